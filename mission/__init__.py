@@ -1,0 +1,1 @@
+"""Colony missions: scenarios, per-drone geodetic missions, export, flight and logs."""

@@ -1,0 +1,35 @@
+"""Exceptions of the mission package: one base, subclasses for each boundary."""
+
+from __future__ import annotations
+
+
+class MissionError(Exception):
+    """Base of every error the mission package raises on purpose."""
+
+
+class ScenarioError(MissionError):
+    """A scenario file is missing, unreadable, or has a field out of range.
+
+    The message names the file and the field path:
+    ``scenarios/x.yaml: formation.overlap_w: must be in [0, 1), got 1.2``.
+    """
+
+
+class PlanFileError(MissionError):
+    """A QGroundControl ``.plan`` or ``.waypoints`` file cannot be read or is invalid."""
+
+
+class CheckError(MissionError):
+    """A safety check failed where an operator would want a stop."""
+
+
+class UploadError(MissionError):
+    """Uploading, downloading or verifying a mission on a vehicle failed."""
+
+
+class FlightError(MissionError):
+    """A flight could not start or had to be stopped."""
+
+
+class LogError(MissionError):
+    """A flight log (MCAP) cannot be written or read."""
