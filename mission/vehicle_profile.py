@@ -1,25 +1,103 @@
-"""The vehicle profile: autopilot dialect, speeds, battery. STUB: mission work."""
+"""The vehicle profile: autopilot dialect, speeds, gimbal, battery (scenario ``vehicle:``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from planner.errors import ParamError
 from planner.validation import check_choice, check_number
+
+AUTOPILOTS = ("ardupilot", "px4")
+PHOTO_COMMANDS = ("auto", "digicam", "image_start_capture")
+
+#: MAV_AUTOPILOT of each dialect, written as the .plan ``firmwareType``.
+FIRMWARE_TYPE = {"ardupilot": 3, "px4": 12}
 
 
 @dataclass(frozen=True)
 class VehicleProfile:
-    """Defaults are a 3DR Solo (ArduCopter) with its gimbal and camera."""
+    """How the drones fly and what their autopilot understands.
+
+    Defaults are a 3DR Solo (ArduCopter 3.x/4.x) with its 3-axis gimbal and a GoPro.
+
+    autopilot : 'ardupilot' (default, the Solo) | 'px4'; chooses the .plan item dialect
+        and ``firmwareType`` (3 / 12).
+    photo_command : 'digicam' (MAV_CMD_DO_DIGICAM_CONTROL, 203) |
+        'image_start_capture' (MAV_CMD_IMAGE_START_CAPTURE, 2000, one image) |
+        'auto' (digicam for ArduPilot, image_start_capture for PX4).
+    max_speed_m_s : no commanded horizontal speed exceeds it.
+    cruise_speed_m_s : speed of the drone with the longest leg (it sets the leg time).
+    min_speed_m_s : commanded speeds are not below it (ArduCopter's WPNAV_SPEED floor
+        is 0.2 m/s); a drone held at this floor arrives early (reported as spread).
+    climb_rate_m_s, descent_rate_m_s : vertical speed limits (ArduCopter WPNAV_SPEED_UP
+        2.5 m/s, WPNAV_SPEED_DN 1.5 m/s).
+    land_speed_m_s : final descent speed of NAV_LAND (ArduCopter LAND_SPEED 0.5 m/s).
+    accel_m_s2 : horizontal acceleration used for timing (ArduCopter WPNAV_ACCEL 2.5).
+    yaw_rate_deg_s : turn rate asked with CONDITION_YAW.
+    hold_s : hover time at each inspection viewpoint before the photo.
+    gimbal_pitch_min_deg, gimbal_pitch_max_deg : the gimbal's pitch range (Solo gimbal:
+        -90 straight down .. 0 horizontal); a look vector outside is clamped and reported.
+    gimbal_yaw : False for the Solo gimbal (pitch only: the vehicle yaws to aim).
+    endurance_s : usable flight time of a full battery (Solo with gimbal + GoPro: about
+        20 minutes).
+    reserve_fraction : fraction of ``endurance_s`` kept in reserve; each sortie must fit
+        in ``endurance_s * (1 - reserve_fraction)``.
+    """
 
     autopilot: str = "ardupilot"
+    photo_command: str = "auto"
     max_speed_m_s: float = 10.0
     cruise_speed_m_s: float = 5.0
+    min_speed_m_s: float = 0.2
+    climb_rate_m_s: float = 2.5
+    descent_rate_m_s: float = 1.5
+    land_speed_m_s: float = 0.5
+    accel_m_s2: float = 2.5
+    yaw_rate_deg_s: float = 30.0
+    hold_s: float = 2.0
+    gimbal_pitch_min_deg: float = -90.0
+    gimbal_pitch_max_deg: float = 0.0
+    gimbal_yaw: bool = False
     endurance_s: float = 1200.0
     reserve_fraction: float = 0.25
 
     def __post_init__(self) -> None:
-        check_choice("autopilot", self.autopilot, ("ardupilot", "px4"))
+        check_choice("autopilot", self.autopilot, AUTOPILOTS)
+        check_choice("photo_command", self.photo_command, PHOTO_COMMANDS)
         check_number("max_speed_m_s", self.max_speed_m_s, lo=0, hi=40, lo_open=True)
         check_number("cruise_speed_m_s", self.cruise_speed_m_s, lo=0, hi=40, lo_open=True)
+        if self.cruise_speed_m_s > self.max_speed_m_s:
+            raise ParamError(
+                "cruise_speed_m_s",
+                f"must be in (0, max_speed_m_s={self.max_speed_m_s:g}], got {self.cruise_speed_m_s!r}",
+            )
+        check_number("min_speed_m_s", self.min_speed_m_s, lo=0, hi=self.cruise_speed_m_s, lo_open=True)
+        check_number("climb_rate_m_s", self.climb_rate_m_s, lo=0, hi=20, lo_open=True)
+        check_number("descent_rate_m_s", self.descent_rate_m_s, lo=0, hi=20, lo_open=True)
+        check_number("land_speed_m_s", self.land_speed_m_s, lo=0, hi=10, lo_open=True)
+        check_number("accel_m_s2", self.accel_m_s2, lo=0, hi=20, lo_open=True)
+        check_number("yaw_rate_deg_s", self.yaw_rate_deg_s, lo=0, hi=360, lo_open=True)
+        check_number("hold_s", self.hold_s, lo=0, hi=600)
+        check_number("gimbal_pitch_min_deg", self.gimbal_pitch_min_deg, lo=-180, hi=90)
+        check_number("gimbal_pitch_max_deg", self.gimbal_pitch_max_deg, lo=self.gimbal_pitch_min_deg, hi=90)
+        if not isinstance(self.gimbal_yaw, bool):
+            raise ParamError("gimbal_yaw", f"must be true or false, got {self.gimbal_yaw!r}")
         check_number("endurance_s", self.endurance_s, lo=0, lo_open=True)
         check_number("reserve_fraction", self.reserve_fraction, lo=0, hi=1, hi_open=True)
+
+    @property
+    def firmware_type(self) -> int:
+        """MAV_AUTOPILOT of the dialect (3 ArduPilot, 12 PX4)."""
+        return FIRMWARE_TYPE[self.autopilot]
+
+    @property
+    def photo(self) -> str:
+        """The photo command actually used: 'digicam' or 'image_start_capture'."""
+        if self.photo_command != "auto":
+            return self.photo_command
+        return "digicam" if self.autopilot == "ardupilot" else "image_start_capture"
+
+    @property
+    def sortie_budget_s(self) -> float:
+        """Flight time one sortie may use: ``endurance_s * (1 - reserve_fraction)``."""
+        return self.endurance_s * (1.0 - self.reserve_fraction)

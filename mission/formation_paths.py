@@ -1,0 +1,160 @@
+"""From the virtual leader's path to every follower's waypoints (paper eq. 4).
+
+At viewpoint k the formation faces the surface: its heading psi_k is the horizontal
+direction of the look vector (a look straight down keeps the previous heading). The
+planner gives each follower's offset Delta_i from the leader in the leader's body frame
+(x forward along the look direction, y left, z up; paper eqs. 3-4, Delta_j = Delta_i +
+delta_ij). Follower i is at
+
+    p_ik = leader_k + R_k @ Delta_i,    R_k = Rz(psi_k) @ Ry(theta_k)
+
+where theta_k is the look vector's elevation. For a vertical wall theta = 0 and this is
+exactly the paper's offset rotated into the heading. For a sloped or horizontal surface
+(``tilt=True``, the default) the whole formation plane tilts with the camera so that it
+stays parallel to the surface: every drone keeps the working distance d and the
+footprints keep their overlaps (over a roof the formation's "height" axis lies along
+the heading). ``tilt=False`` keeps the offsets' z vertical, as the paper's figures do
+for walls only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.gimbal import headings_from_look, look_pitch_deg
+
+
+def body_frames(yaw_rad: np.ndarray, pitch_deg: np.ndarray) -> np.ndarray:
+    """Rotation matrices from the formation body frame to the planning frame.
+
+    Parameters
+    ----------
+    yaw_rad : (n,) float
+        Heading, counter-clockwise from +x.
+    pitch_deg : (n,) float
+        Elevation of the forward axis (0 horizontal, -90 straight down).
+
+    Returns
+    -------
+    (n, 3, 3) float
+        Columns are the body x (forward), y (left) and z (up) axes.
+    """
+    psi = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+    th = np.radians(np.asarray(pitch_deg, dtype=np.float64).reshape(-1))
+    c, s = np.cos(psi), np.sin(psi)
+    ct, st = np.cos(th), np.sin(th)
+    fwd = np.stack([ct * c, ct * s, st], axis=-1)
+    left = np.stack([-s, c, np.zeros_like(c)], axis=-1)
+    up = np.stack([-st * c, -st * s, ct], axis=-1)
+    return np.stack([fwd, left, up], axis=-1)
+
+
+@dataclass(frozen=True)
+class FormationWaypoints:
+    """Every drone's inspection waypoints.
+
+    points_m : (n_uav, n, 3) float, positions in the planning frame.
+    yaw_rad : (n,) float, the formation heading at each viewpoint (CCW from +x).
+    pitch_deg : (n,) float, the look vectors' elevation (the wanted gimbal pitch).
+    frames : (n, 3, 3) float, body-to-planning rotations used for the offsets.
+    """
+
+    points_m: np.ndarray
+    yaw_rad: np.ndarray
+    pitch_deg: np.ndarray
+    frames: np.ndarray
+
+
+def follower_waypoints(
+    leader_points_m: np.ndarray,
+    leader_look: np.ndarray,
+    offsets_m: np.ndarray,
+    *,
+    tilt: bool = True,
+    initial_yaw_rad: float | None = None,
+) -> FormationWaypoints:
+    """Place every follower around the leader at each viewpoint (paper eq. 4).
+
+    Parameters
+    ----------
+    leader_points_m : (n, 3) float
+        The virtual leader's viewpoints in visiting order.
+    leader_look : (n, 3) float
+        Look vectors (towards the surface) in the same order.
+    offsets_m : (n_uav, 3) float
+        Delta_i in the leader body frame (x forward, y left, z up).
+    tilt : bool
+        Tilt the formation plane with the look vector's elevation (see module doc).
+    initial_yaw_rad : float or None
+        Heading for vertical looks before the first non-vertical one.
+
+    Returns
+    -------
+    FormationWaypoints
+    """
+    lead = np.asarray(leader_points_m, dtype=np.float64).reshape(-1, 3)
+    look = np.asarray(leader_look, dtype=np.float64).reshape(-1, 3)
+    off = np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
+    if len(lead) != len(look):
+        raise ValueError(f"leader points and look vectors differ in length: {len(lead)} != {len(look)}")
+    yaw = headings_from_look(look, initial_yaw_rad=initial_yaw_rad)
+    pitch = look_pitch_deg(look)
+    frames = body_frames(yaw, pitch if tilt else np.zeros_like(pitch))
+    # p[i, k] = lead[k] + frames[k] @ off[i]
+    pts = lead[None, :, :] + np.einsum("kab,ib->ika", frames, off)
+    return FormationWaypoints(points_m=pts, yaw_rad=yaw, pitch_deg=pitch, frames=frames)
+
+
+def assign_slots(slots_m: np.ndarray, start_m: np.ndarray | None = None) -> np.ndarray:
+    """Which drone takes which formation slot at each viewpoint, so that paths do not cross.
+
+    When the formation turns (a corner, the far side of a building) a rigid formation
+    would make drones swap sides and cross each other's straight legs. Since all drones
+    are alike, any drone may fill any slot. Per leg we choose the assignment that
+    minimises the sum of squared leg lengths (scipy's ``linear_sum_assignment``): with
+    synchronised straight-line legs this is the CAPT assignment (Turpin, Michael and
+    Kumar, 2014), whose trajectories do not collide when the formation's slots are far
+    enough apart at both ends of the leg.
+
+    Parameters
+    ----------
+    slots_m : (n_uav, n, 3) float
+        Slot positions per viewpoint (slot i = offset i of the formation).
+    start_m : (n_uav, 3) float or None
+        Where the drones are before the first viewpoint (None: drone i takes slot i first).
+
+    Returns
+    -------
+    (n, n_uav) int
+        ``slot[k, d]``: the slot drone d occupies at viewpoint k.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    p = np.asarray(slots_m, dtype=np.float64)
+    n_uav, n = p.shape[:2]
+    out = np.empty((n, n_uav), dtype=np.int64)
+    prev = None if start_m is None else np.asarray(start_m, dtype=np.float64)
+    for k in range(n):
+        if prev is None:
+            out[k] = np.arange(n_uav)
+        else:
+            cost = ((prev[:, None, :] - p[None, :, k, :]) ** 2).sum(axis=2)
+            rows, cols = linear_sum_assignment(cost)
+            out[k, rows] = cols
+        prev = p[out[k], k]
+    return out
+
+
+def apply_slots(slots_m: np.ndarray, slot: np.ndarray) -> np.ndarray:
+    """Each drone's waypoints from slot positions and an assignment.
+
+    ``slots_m`` : (n_uav, n, 3); ``slot`` : (n, n_uav) -> (n_uav, n, 3).
+    """
+    p = np.asarray(slots_m, dtype=np.float64)
+    k = np.arange(p.shape[1])
+    return p[np.asarray(slot).T, k[None, :]]
+
+
+__all__ = ["body_frames", "FormationWaypoints", "follower_waypoints", "assign_slots", "apply_slots"]

@@ -1,0 +1,299 @@
+"""Whole flights: take-off, transit, inspection, return and landing, split into sorties.
+
+Every drone flies the same sequence of formation waypoints (the same index is the same
+moment of the flight for all of them):
+
+==========  =====================================================================
+launch      index 0: the drone's own launch point on the ground (its home; not a
+            mission item)
+takeoff     NAV_TAKEOFF straight up to ``takeoff_alt_m``
+transit     up (or down) above the launch point to the drone's own transit layer,
+            then level to above/below its first slot (the next leg, vertical, ends on
+            the first viewpoint); layers keep the drones apart, see transit_layers
+inspect     the formation's viewpoints of this sortie, each with a photo
+return      up or down from the last viewpoint to the drone's return layer, then
+            level back to above the own launch point
+land        NAV_LAND onto the own launch point
+==========  =====================================================================
+
+A mission longer than the battery allows (``VehicleProfile.sortie_budget_s``) is split
+into consecutive sorties, greedily: each sortie takes as many viewpoints as fit with
+its own take-off, transit, return and landing. All drones split at the same viewpoint
+(the formation flies every sortie together).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mission.errors import CheckError
+from mission.sync import LegTiming, sync_from_profile
+
+#: Below this height ArduCopter's NAV_LAND descends at LAND_SPEED (LAND_ALT_LOW, 10 m).
+LAND_ALT_LOW_M = 10.0
+
+
+@dataclass(frozen=True)
+class SortiePath:
+    """One sortie of every drone.
+
+    index : 1-based sortie number.
+    start, stop : the inspection viewpoints flown, as positions ``start:stop`` in the
+        visiting order.
+    points_m : (n_uav, m, 3) float, each drone's path; index 0 is its launch point.
+    kinds : (m,) str, 'launch', 'takeoff', 'transit', 'inspect', 'return', 'land'.
+    order_pos : (m,) int, position in the visiting order of inspection waypoints, -1 else.
+    yaw_rad : (m,) float, vehicle heading (planning frame, CCW from +x).
+    gimbal_pitch_deg : (m,) float, commanded gimbal pitch (0 = forward on transit).
+    photo : (m,) bool.
+    timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
+    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
+    flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
+    """
+
+    index: int
+    start: int
+    stop: int
+    points_m: np.ndarray
+    kinds: tuple[str, ...]
+    order_pos: np.ndarray
+    yaw_rad: np.ndarray
+    gimbal_pitch_deg: np.ndarray
+    photo: np.ndarray
+    timing: LegTiming
+    hold_s: np.ndarray
+    flight_time_s: np.ndarray
+    distance_m: np.ndarray
+
+    @property
+    def time_s(self) -> float:
+        """The sortie's duration: its slowest drone's flight time."""
+        return float(self.flight_time_s.max())
+
+
+def land_time_s(height_m: np.ndarray, descent_rate_m_s: float, land_speed_m_s: float) -> np.ndarray:
+    """NAV_LAND duration from ``height_m``: fast down to 10 m, then at the landing speed."""
+    h = np.maximum(np.asarray(height_m, dtype=np.float64), 0.0)
+    return np.maximum(h - LAND_ALT_LOW_M, 0.0) / descent_rate_m_s + np.minimum(h, LAND_ALT_LOW_M) / land_speed_m_s
+
+
+def transit_layers(target_z_m: np.ndarray, launch_z_m: np.ndarray, params) -> np.ndarray:
+    """Each drone's altitude (planning-frame z) for its level transit or return leg.
+
+    Drones fly level legs at distinct altitudes, ``transit_layer_spacing_m`` apart, and
+    change height only on vertical legs (above their launch points, which are
+    ``launch_spacing_m`` apart, or above/below their formation slots). All drones fly
+    the same leg at the same time (synchronised speeds), so on a level leg they are
+    separated vertically and on a vertical leg horizontally; two drones whose slots share
+    a vertical line (the rows of a 2 x 2 formation) get layers in the order of their
+    slots' heights, so they never pass each other on that line.
+
+    ``target_z_m`` : (n_uav,) float, the height of each drone's first (or last) slot;
+    ``launch_z_m`` : (n_uav,) float. The lowest layer is ``launch z + transit_alt_m``,
+    or with ``transit_alt_m`` None the lowest target height.
+    """
+    tz = np.asarray(target_z_m, dtype=np.float64)
+    lz = np.asarray(launch_z_m, dtype=np.float64)
+    spacing = params.transit_layer_spacing_m
+    if spacing is None:
+        spacing = params.min_separation_m + 2.0
+    base = float(tz.min()) if params.transit_alt_m is None else float((lz + params.transit_alt_m).max())
+    rank = np.argsort(np.argsort(tz, kind="stable"), kind="stable")
+    return base + rank * spacing
+
+
+def build_sortie(
+    inspect_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    pitch_deg: np.ndarray,
+    launch_m: np.ndarray,
+    start: int,
+    stop: int,
+    params,
+    profile,
+    *,
+    index: int = 1,
+) -> SortiePath:
+    """Assemble one sortie over the viewpoints ``start:stop``.
+
+    Parameters
+    ----------
+    inspect_m : (n_uav, n, 3) float
+        Every drone's inspection waypoints in visiting order.
+    yaw_rad : (n,) float
+        Formation heading at each viewpoint.
+    pitch_deg : (n,) float
+        Gimbal pitch at each viewpoint (already clamped to the gimbal's range).
+    launch_m : (n_uav, 3) float
+        Launch points.
+    start, stop : int
+        Viewpoints of this sortie (``0 <= start < stop <= n``).
+    params : MissionParams
+    profile : VehicleProfile
+    index : int
+        1-based sortie number.
+
+    Returns
+    -------
+    SortiePath
+    """
+    ins = np.asarray(inspect_m, dtype=np.float64)[:, start:stop]
+    launch = np.asarray(launch_m, dtype=np.float64)
+    n_uav, k = ins.shape[0], ins.shape[1]
+    if k == 0:
+        raise ValueError("a sortie needs at least one viewpoint")
+    lz = launch[:, 2]
+    cols: list[np.ndarray] = []
+    kinds: list[str] = []
+
+    def add(points: np.ndarray, kind: str) -> None:
+        cols.append(points)
+        kinds.append(kind)
+
+    add(launch, "launch")
+    add(np.column_stack([launch[:, :2], lz + params.takeoff_alt_m]), "takeoff")
+    first, last = ins[:, 0], ins[:, -1]
+    layer_in = transit_layers(first[:, 2], lz, params)
+    layer_out = transit_layers(last[:, 2], lz, params)
+    add(np.column_stack([launch[:, :2], layer_in]), "transit")
+    add(np.column_stack([first[:, :2], layer_in]), "transit")
+    n_before = len(cols)
+    for j in range(k):
+        add(ins[:, j], "inspect")
+    add(np.column_stack([last[:, :2], layer_out]), "return")
+    add(np.column_stack([launch[:, :2], layer_out]), "return")
+    add(launch, "land")
+    pts = np.stack(cols, axis=1)
+    m = pts.shape[1]
+
+    yaw_v = np.asarray(yaw_rad, dtype=np.float64)[start:stop]
+    pitch_v = np.asarray(pitch_deg, dtype=np.float64)[start:stop]
+    yaw = np.empty(m)
+    pitch = np.zeros(m)
+    order_pos = np.full(m, -1, dtype=np.int64)
+    photo = np.zeros(m, dtype=bool)
+    yaw[:n_before] = yaw_v[0]
+    yaw[n_before : n_before + k] = yaw_v
+    yaw[n_before + k :] = yaw_v[-1]
+    pitch[n_before : n_before + k] = pitch_v
+    order_pos[n_before : n_before + k] = np.arange(start, stop)
+    photo[n_before : n_before + k] = True
+
+    timing = sync_from_profile(pts, profile)
+    # the landing leg follows NAV_LAND's own profile, not the waypoint controller's
+    h_land = pts[:, -2, 2] - pts[:, -1, 2]
+    t_land = land_time_s(h_land, profile.descent_rate_m_s, profile.land_speed_m_s)
+    leg_t = timing.leg_time_s.copy()
+    arrival = timing.arrival_s.copy()
+    arrival[:, -1] = t_land
+    leg_t[-1] = t_land.max()
+    spread = arrival.max(axis=0) - arrival.min(axis=0)
+    timing = LegTiming(
+        leg_time_s=leg_t,
+        speed_m_s=timing.speed_m_s,
+        arrival_s=arrival,
+        spread_s=spread,
+        unsynced_spread_s=timing.unsynced_spread_s,
+        horiz_m=timing.horiz_m,
+        dz_m=timing.dz_m,
+    )
+    hold = np.zeros((n_uav, m))
+    # wait for the slowest drone on every leg but the landing (whole seconds: ArduPilot
+    # stores NAV_WAYPOINT's hold time as an integer)
+    wait = np.rint(leg_t[None, :-1] - arrival[:, :-1])
+    hold[:, 1:-1] = np.maximum(wait, 0.0)
+    hold[:, photo] += math.ceil(profile.hold_s)
+    hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
+    flight = arrival.sum(axis=1) + hold.sum(axis=1)
+    dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
+    return SortiePath(
+        index=index,
+        start=start,
+        stop=stop,
+        points_m=pts,
+        kinds=tuple(kinds),
+        order_pos=order_pos,
+        yaw_rad=yaw,
+        gimbal_pitch_deg=pitch,
+        photo=photo,
+        timing=timing,
+        hold_s=hold,
+        flight_time_s=flight,
+        distance_m=dist,
+    )
+
+
+def split_sorties(
+    inspect_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    pitch_deg: np.ndarray,
+    launch_m: np.ndarray,
+    params,
+    profile,
+) -> tuple[list[SortiePath], dict]:
+    """Split the inspection into sorties that each fit the battery budget.
+
+    Parameters are those of :func:`build_sortie` without ``start``/``stop``.
+
+    Returns
+    -------
+    sorties : list of SortiePath
+    report : dict
+        The endurance check: budget, per-sortie times, number of sorties, pass/fail.
+
+    Raises
+    ------
+    CheckError
+        If a sortie with a single viewpoint already exceeds the budget and
+        'endurance' is in ``params.fail_on``.
+    """
+    n = np.asarray(inspect_m).shape[1]
+    budget = profile.sortie_budget_s
+    whole = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, 0, n, params, profile, index=1)
+    sorties: list[SortiePath] = []
+    too_long: list[int] = []
+    if whole.time_s <= budget:
+        sorties.append(whole)
+    else:
+        start = 0
+        while start < n:
+            best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=len(sorties) + 1)
+            if best.time_s > budget:
+                too_long.append(best.index)
+            stop = start + 1
+            while stop < n:
+                trial = build_sortie(
+                    inspect_m, yaw_rad, pitch_deg, launch_m, start, stop + 1, params, profile, index=len(sorties) + 1
+                )
+                if trial.time_s > budget:
+                    break
+                best, stop = trial, stop + 1
+            sorties.append(best)
+            start = stop
+    report = {
+        "budget_s": budget,
+        "endurance_s": profile.endurance_s,
+        "reserve_fraction": profile.reserve_fraction,
+        "single_sortie_time_s": whole.time_s,
+        "sorties": len(sorties),
+        "sortie_time_s": [s.time_s for s in sorties],
+        "flight_time_s_per_drone": [float(sum(s.flight_time_s[i] for s in sorties)) for i in range(whole.points_m.shape[0])],
+        "pass": not too_long,
+    }
+    if too_long:
+        msg = (
+            f"endurance: sortie {too_long[0]} with a single viewpoint needs "
+            f"{max(sorties[i - 1].time_s for i in too_long):.0f} s, more than the budget "
+            f"{budget:.0f} s (vehicle.endurance_s * (1 - reserve_fraction)); launch closer or "
+            f"raise vehicle.endurance_s"
+        )
+        report["message"] = msg
+        if "endurance" in params.fail_on:
+            raise CheckError(msg)
+    return sorties, report
+
+
+__all__ = ["LAND_ALT_LOW_M", "SortiePath", "land_time_s", "build_sortie", "split_sorties"]

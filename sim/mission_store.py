@@ -1,0 +1,233 @@
+"""The MAVLink mission protocol, vehicle side: upload, download, clear, set current.
+
+Only the ``*_INT`` messages are answered (MISSION_REQUEST_INT / MISSION_ITEM_INT), as
+MAVSDK uses them and AUTOPILOT_VERSION advertises MAV_PROTOCOL_CAPABILITY_MISSION_INT.
+Upload (GCS sends MISSION_COUNT): the vehicle drives the transfer and its retries —
+it requests item 0, 1, ... with MISSION_REQUEST_INT and re-requests the awaited item
+after ``mission_retry_wall_s`` (0.15 s) of silence — or 2.5 round trips, if the measured
+round trip is longer, doubled for each further retry of the same item (up to x8) — up to ``mission_max_retries`` times, then
+gives up with MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED). A duplicate item is
+ignored (the awaited one is requested again); when the last item arrives the vehicle
+commits the new mission and sends MISSION_ACK(ACCEPTED), re-sends that ACK if the
+last item arrives again (its ACK was lost), and also repeats it twice unprompted, one
+retry interval apart (a real autopilot sends it once; see ``ACK_REPEATS``). A new MISSION_COUNT restarts the upload.
+Download (GCS sends MISSION_REQUEST_LIST): MISSION_COUNT, then one MISSION_ITEM_INT per
+MISSION_REQUEST_INT; the ground station drives the retries. Mission, fence and rally
+lists are kept separately (MAV_MISSION_TYPE 0, 1, 2).
+
+ArduPilot personality: item 0 of the mission is home. On download it carries the
+vehicle's current home position (frame MAV_FRAME_GLOBAL, x/y degE7, z AMSL metres),
+whatever was uploaded there, and a cleared mission still holds that home item
+(count 1), as ArduPilot does.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Callable
+
+from mission.plan_items import PlanItem
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+log = logging.getLogger(__name__)
+
+SUPPORTED_FRAMES = (0, 2, 3, 5, 6, 10, 11)
+
+
+def item_from_msg(m) -> PlanItem:
+    return PlanItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
+                    autocontinue=m.autocontinue, param1=m.param1, param2=m.param2,
+                    param3=m.param3, param4=m.param4, x=m.x, y=m.y, z=m.z,
+                    mission_type=getattr(m, "mission_type", 0))
+
+
+class MissionStore:
+    """Mission lists and the transfer state machine of one vehicle.
+
+    ``send(msg)`` sends a pymavlink message; ``home_item()`` gives the ArduPilot home
+    item (``None`` for PX4: no home item); ``on_change(mission_type)`` is called after
+    a list changed.
+    """
+
+    def __init__(self, mav: mavlink.MAVLink, send: Callable, *,
+                 home_item: Callable[[], PlanItem] | None,
+                 on_change: Callable[[int], None], retry_wall_s: float = 0.15,
+                 max_retries: int = 10) -> None:
+        self._mav = mav
+        self._send = send
+        self._home_item = home_item
+        self._on_change = on_change
+        self._retry_s = retry_wall_s
+        self._max_retries = max_retries
+        self.lists: dict[int, list[PlanItem]] = {0: [], 1: [], 2: []}
+        self._up: dict | None = None
+        self._last_done: tuple[int, int, int, int] | None = None  # type, count, sys, comp
+        self.upload_count = 0
+        self._ack_repeats: dict | None = None
+        self._rtt_s: float | None = None
+
+    @property
+    def retry_interval_s(self) -> float:
+        """Silence before a re-request: the configured interval, or 2.5 x the measured
+        round trip if that is longer (a re-request sent while the item is still on its way
+        makes MAVSDK count a retry, and it gives up after 5 for one item)."""
+        if self._rtt_s is None:
+            return self._retry_s
+        return max(self._retry_s, 2.5 * self._rtt_s)
+
+    #: extra copies of the final MISSION_ACK(ACCEPTED) of an upload, one per retry
+    #: interval: MAVSDK 4.1 does not re-send the last item when that ACK is lost (it
+    #: only counts timeouts and then fails), so a single lost ACK would fail the upload.
+    ACK_REPEATS = 2
+
+    # --- views -----------------------------------------------------------------
+    def download_view(self, mission_type: int) -> list[PlanItem]:
+        items = list(self.lists.get(mission_type, []))
+        if mission_type == 0 and self._home_item is not None:
+            home = self._home_item()
+            if items:
+                items[0] = PlanItem(seq=0, frame=home.frame, command=items[0].command,
+                                    current=items[0].current, autocontinue=items[0].autocontinue,
+                                    param1=items[0].param1, param2=items[0].param2,
+                                    param3=items[0].param3, param4=items[0].param4,
+                                    x=home.x, y=home.y, z=home.z, mission_type=0)
+            else:
+                items = [home]
+        return items
+
+    @property
+    def busy(self) -> bool:
+        return self._up is not None
+
+    # --- protocol ----------------------------------------------------------------
+    def handle(self, m, now: float) -> bool:
+        t = m.get_type()
+        if t == "MISSION_COUNT":
+            self._start_upload(m, now)
+        elif t == "MISSION_ITEM_INT":
+            self._item(m, now)
+        elif t == "MISSION_REQUEST_LIST":
+            mt = getattr(m, "mission_type", 0)
+            items = self.download_view(mt)
+            self._send(self._mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                      len(items), mt))
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            mt = getattr(m, "mission_type", 0)
+            items = self.download_view(mt)
+            if 0 <= m.seq < len(items):
+                it = items[m.seq]
+                self._send(self._mav.mission_item_int_encode(
+                    m.get_srcSystem(), m.get_srcComponent(), it.seq, it.frame, it.command,
+                    it.current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
+                    it.x, it.y, it.z, mt))
+            else:
+                self._ack(m.get_srcSystem(), m.get_srcComponent(),
+                          mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+        elif t == "MISSION_CLEAR_ALL":
+            mt = getattr(m, "mission_type", 0)
+            if mt == mavlink.MAV_MISSION_TYPE_ALL:
+                for k in self.lists:
+                    self.lists[k] = []
+                    self._on_change(k)
+            else:
+                self.lists[mt] = []
+                self._on_change(mt)
+            self._up = None
+            self._ack(m.get_srcSystem(), m.get_srcComponent(), mavlink.MAV_MISSION_ACCEPTED, mt)
+        elif t == "MISSION_ACK":
+            pass  # end of a download: nothing to do
+        else:
+            return False
+        return True
+
+    def _ack(self, sysid: int, compid: int, result: int, mission_type: int) -> None:
+        self._send(self._mav.mission_ack_encode(sysid, compid, result, mission_type))
+
+    def _start_upload(self, m, now: float) -> None:
+        mt = getattr(m, "mission_type", 0)
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if mt not in self.lists:
+            self._ack(*src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        if m.count == 0:
+            self.lists[mt] = []
+            self._up = None
+            self._last_done = None
+            self._on_change(mt)
+            self._ack(*src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
+        if m.count > 10000:
+            self._ack(*src, mavlink.MAV_MISSION_NO_SPACE, mt)
+            return
+        self._ack_repeats = None
+        self._up = {"type": mt, "count": m.count, "next": 0, "items": [], "src": src,
+                    "last": now, "retries": 0, "t0": now}
+        self._last_done = None
+        self._request(now)
+
+    def _request(self, now: float) -> None:
+        up = self._up
+        if up["retries"] == 0:
+            up["first"] = now
+        up["last"] = now
+        self._send(self._mav.mission_request_int_encode(up["src"][0], up["src"][1], up["next"],
+                                                         up["type"]))
+
+    def _item(self, m, now: float) -> None:
+        mt = getattr(m, "mission_type", 0)
+        up = self._up
+        if up is None:
+            done = self._last_done
+            if done is not None and done[0] == mt and m.seq == done[1] - 1:
+                self._ack(done[2], done[3], mavlink.MAV_MISSION_ACCEPTED, mt)  # our ACK was lost
+            return
+        if mt != up["type"]:
+            return
+        if m.seq != up["next"]:
+            if m.seq < up["next"]:
+                self._request(now)  # a duplicate: ask again for what we wait for
+            return
+        if m.frame not in SUPPORTED_FRAMES:
+            self._up = None
+            self._ack(*up["src"], mavlink.MAV_MISSION_UNSUPPORTED_FRAME, mt)
+            return
+        up["items"].append(item_from_msg(m))
+        if up["retries"] == 0:  # a clean round trip: update the RTT estimate
+            rtt = now - up["last"]
+            self._rtt_s = rtt if self._rtt_s is None else 0.8 * self._rtt_s + 0.2 * rtt
+        up["next"] += 1
+        up["retries"] = 0
+        if up["next"] < up["count"]:
+            self._request(now)
+            return
+        self.lists[mt] = up["items"]
+        self._up = None
+        self._last_done = (mt, up["count"], *up["src"])
+        self.upload_count += 1
+        log.debug("mission type %d: %d items uploaded in %.2f s", mt, up["count"], now - up["t0"])
+        self._on_change(mt)
+        self._ack(*up["src"], mavlink.MAV_MISSION_ACCEPTED, mt)
+        self._ack_repeats = {"left": self.ACK_REPEATS, "next": now + self._retry_s}
+
+    def tick(self, now: float) -> None:
+        """Re-request the awaited item after a silence; give up after too many."""
+        rep = self._ack_repeats
+        if rep is not None and now >= rep["next"] and self._last_done is not None:
+            done = self._last_done
+            self._ack(done[2], done[3], mavlink.MAV_MISSION_ACCEPTED, done[0])
+            rep["left"] -= 1
+            rep["next"] = now + self.retry_interval_s
+            if rep["left"] <= 0:
+                self._ack_repeats = None
+        up = self._up
+        # back off for each further retry of the same item (x2, up to x8): a slow link
+        # must not be flooded with duplicate requests
+        if up is None or now - up["last"] < self.retry_interval_s * 2 ** min(up["retries"], 3):
+            return
+        up["retries"] += 1
+        if up["retries"] > self._max_retries:
+            self._up = None
+            self._ack(*up["src"], mavlink.MAV_MISSION_OPERATION_CANCELLED, up["type"])
+            log.info("mission upload abandoned at item %d/%d", up["next"], up["count"])
+            return
+        self._request(now)

@@ -1,0 +1,60 @@
+"""Gimbal aiming: the camera looks along the look vector (perpendicular to the face)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from mission.gimbal import aim_along, camera_axis, look_pitch_deg
+
+
+def _aimed_axes(look, **kw):
+    aim = aim_along(look, **kw)
+    return aim, camera_axis(aim.yaw_rad, aim.gimbal_pitch_deg, aim.gimbal_yaw_deg)
+
+
+def test_vertical_walls_pitch_zero():
+    mesh = trimesh.creation.box(extents=(10, 20, 30))
+    walls = np.abs(mesh.face_normals[:, 2]) < 1e-9
+    look = -mesh.face_normals[walls]
+    aim, axis = _aimed_axes(look)
+    np.testing.assert_allclose(aim.gimbal_pitch_deg, 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", axis, look), 1.0, atol=1e-12)
+    np.testing.assert_allclose(aim.gimbal_yaw_deg, 0.0)
+
+
+@pytest.mark.parametrize("slope_deg", [15.0, 45.0, 70.0])
+def test_sloped_faces_are_seen_perpendicularly(slope_deg):
+    # a pyramid-like roof face tilted by slope_deg, facing four directions
+    s = math.radians(slope_deg)
+    normals = np.array([[math.sin(s) * math.cos(a), math.sin(s) * math.sin(a), math.cos(s)] for a in np.linspace(0, 6, 4)])
+    look = -normals
+    aim, axis = _aimed_axes(look)
+    np.testing.assert_allclose(aim.gimbal_pitch_deg, -(90.0 - slope_deg), atol=1e-9)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", axis, look), 1.0, atol=1e-12)
+    assert not aim.clamped.any()
+
+
+def test_roof_looks_straight_down_and_keeps_heading():
+    look = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+    aim, axis = _aimed_axes(look)
+    assert aim.gimbal_pitch_deg[1] == pytest.approx(-90.0)
+    assert aim.yaw_rad[1] == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(axis[1], [0, 0, -1], atol=1e-12)
+
+
+def test_looking_up_is_clamped_for_the_solo_gimbal():
+    look = np.array([[1.0, 0.0, 0.5], [1.0, 0.0, -0.5]])
+    aim = aim_along(look, pitch_min_deg=-90.0, pitch_max_deg=0.0)
+    assert aim.clamped.tolist() == [True, False]
+    assert aim.gimbal_pitch_deg[0] == 0.0
+    assert aim.wanted_pitch_deg[0] == pytest.approx(math.degrees(math.atan(0.5)))
+    # a gimbal that can look up is not clamped
+    assert not aim_along(look, pitch_min_deg=-90.0, pitch_max_deg=30.0).clamped.any()
+
+
+def test_pitch_sign():
+    assert look_pitch_deg(np.array([[0.0, 1.0, -1.0]]))[0] == pytest.approx(-45.0)

@@ -1,0 +1,109 @@
+"""Coverage estimate: the ray caster against trimesh's, occlusion, fractions, seeding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage, sample_surface
+from planner.errors import ParamError
+from planner.formation import Camera, FormationSpec, make_formation
+from planner.mesh import face_components
+from planner.model_io import ModelSpec, load_model
+
+CAM = Camera()
+FORM = make_formation(CAM, FormationSpec())
+PARAMS = CoverageParams(samples=4000)
+
+
+def test_segment_hits_match_trimesh(shared_dir):
+    mesh = load_model(ModelSpec(path=str(shared_dir / "models" / "turtle_tower_raw.stl"),
+                                up_axis="y", scale=3.0, rotate_z_deg=180.0))
+    rng = np.random.default_rng(5)
+    lo, hi = mesh.bounds
+    a = rng.uniform(lo - 20, hi + 20, size=(3000, 3))
+    b = a + rng.normal(0, 25, size=a.shape)
+    mine = SegmentIndex(mesh.triangles).segment_hits(a, b)
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    loc, idx, _ = trimesh.ray.ray_triangle.RayMeshIntersector(mesh).intersects_location(
+        a, d / length[:, None], multiple_hits=True)
+    t = np.linalg.norm(loc - a[idx], axis=1)
+    ref = np.zeros(len(a), bool)
+    ref[idx[(t > 1e-6) & (t < length[idx] - 1e-6)]] = True
+    assert mine.sum() > 200  # the test is not vacuous
+    assert (mine != ref).mean() < 0.002  # grazing hits on edges may differ
+
+
+def test_inside_with_overlapping_and_open_parts():
+    a = trimesh.creation.box(extents=(10, 10, 10))
+    b = trimesh.creation.box(extents=(10, 10, 10)).apply_translation([5, 0, 0])  # overlaps a
+    mesh = trimesh.util.concatenate([a, b])
+    idx = SegmentIndex(mesh.triangles, face_components(mesh))
+    pts = np.array([[0.0, 0, 0], [3, 0, 0], [8, 0, 0], [20, 0, 0], [0, 0, 8]])
+    np.testing.assert_array_equal(idx.inside(pts), [True, True, True, False, False])
+    keep = a.face_normals[:, 2] < 0.5  # a tube: no roof, no floor
+    tube = trimesh.Trimesh(a.vertices, a.faces[keep])
+    assert not SegmentIndex(tube.triangles).inside(np.zeros((1, 3)))[0]
+
+
+def _ring_of_viewpoints(half, z, d):
+    """Viewpoints d in front of each side of a square block of half-width ``half``."""
+    pts, looks = [], []
+    for nx, ny in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        for s in np.linspace(-half + 10, half - 10, 3):
+            p = np.array([nx * (half + d) + (s if ny else 0), ny * (half + d) + (s if nx else 0), z])
+            pts.append(p)
+            looks.append([-nx, -ny, 0.0])
+    return np.array(pts), np.array(looks, float)
+
+
+def test_walls_seen_from_all_around_are_covered():
+    block = trimesh.creation.box(extents=(40, 40, 30)).apply_translation([0, 0, 15])
+    pts, looks = _ring_of_viewpoints(20.0, 15.0, CAM.distance_m)
+    cov = estimate_coverage(block, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(0))
+    assert cov["vertical"] > 0.95
+    assert cov["upward"] < 0.05  # the roof is not seen from the side
+    assert cov["downward"] is None  # the floor is on the ground and left out
+    none = estimate_coverage(block, np.zeros((0, 3)), np.zeros((0, 3)), FORM, CAM, PARAMS,
+                             rng=np.random.default_rng(0))
+    assert none["overall"] == 0.0
+
+
+def test_occluded_block_is_not_covered():
+    block = trimesh.creation.box(extents=(40, 40, 30)).apply_translation([0, 0, 15])
+    screen = trimesh.creation.box(extents=(1, 80, 60)).apply_translation([30, 0, 30])  # between
+    scene = trimesh.util.concatenate([block, screen])
+    p = np.array([[20.0 + CAM.distance_m, 0, 15]])
+    look = np.array([[-1.0, 0, 0]])
+    cov_free = estimate_coverage(block, p, look, FORM, CAM, PARAMS, rng=np.random.default_rng(0))
+    idx = SegmentIndex(scene.triangles)
+    cov_hidden = estimate_coverage(block, p, look, FORM, CAM, PARAMS, rng=np.random.default_rng(0), index=idx)
+    assert cov_free["vertical"] > 0.1
+    assert cov_hidden["vertical"] == 0.0
+
+
+def test_same_seed_same_estimate():
+    mesh = load_model(ModelSpec(procedural="small_tower"))
+    pts, looks = _ring_of_viewpoints(20.0, 17.0, CAM.distance_m)
+    pts[:, :2] += 20.0
+    a = estimate_coverage(mesh, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(7))
+    b = estimate_coverage(mesh, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(7))
+    assert a == b
+
+
+def test_samples_are_area_weighted():
+    mesh = trimesh.creation.box(extents=(100, 1, 1))
+    pts, normals, _ = sample_surface(mesh, 20000, np.random.default_rng(0))
+    big = np.abs(normals[:, 0]) < 0.5
+    assert big.mean() == pytest.approx(400 / 402, abs=0.01)
+    assert np.allclose(np.abs(pts).max(axis=0), [50, 0.5, 0.5])
+
+
+@pytest.mark.parametrize("kwargs, field", [({"samples": 10}, "samples"), ({"max_range_factor": 0.5}, "max_range_factor"),
+                                           ({"max_incidence_deg": 0}, "max_incidence_deg")])
+def test_invalid_params(kwargs, field):
+    with pytest.raises(ParamError) as e:
+        CoverageParams(**kwargs)
+    assert e.value.field == field

@@ -1,0 +1,77 @@
+"""The whole planning pipeline on procedural models and the real Turtle Tower."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from planner.coverage import CoverageParams
+from planner.formation import Camera, FormationSpec
+from planner.model_io import ModelSpec, load_model
+from planner.pipeline import PlanResult, plan
+from planner.solve import SolverParams
+from planner.viewpoints import ViewpointParams
+
+FAST_ACO = SolverParams(name="aco", time_limit_s=0.5, aco_iterations=100, runs=2)
+
+
+def _plan(mesh, solver=FAST_ACO, *, seed=0, solvers=None, samples=5000, **kw):
+    return plan(mesh, Camera(), FormationSpec(), ViewpointParams(**kw), CoverageParams(samples=samples),
+                solver, rng=np.random.default_rng(seed), solvers=solvers)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return load_model(ModelSpec(procedural="small_tower"))
+
+
+def test_small_tower_plan(small):
+    r = _plan(small, solvers=["aco", "baf"])
+    assert isinstance(r, PlanResult)
+    n = len(r.viewpoints)
+    assert n >= 8
+    for name, runs in r.results.items():  # every solver visits every viewpoint once
+        for run in runs:
+            assert sorted(run.order.tolist()) == list(range(n)), name
+    np.testing.assert_allclose(r.leader_points_m, r.viewpoints.positions_m[r.order])
+    np.testing.assert_allclose(r.leader_look, r.viewpoints.look[r.order])
+    assert r.solver_runs["aco"]["runs"] == 2 and r.solver_runs["baf"]["runs"] == 1
+    assert r.solver_runs["aco"]["J_mean"] <= r.solver_runs["baf"]["J_mean"] + 1e-9
+    c = r.coverage
+    assert 0.5 < c["overall"] <= 1.0
+    # the roof viewpoints of mode full see roofs that the paper's slices miss
+    assert c["by_mode"]["full"]["upward"] > c["by_mode"]["paper"]["upward"]
+    assert set(r.timings_s) >= {"viewpoints", "coverage", "solve_aco", "solve_baf"}
+
+
+def test_same_seed_same_plan(small):
+    a = _plan(small, seed=3)
+    b = _plan(small, seed=3)
+    np.testing.assert_array_equal(a.order, b.order)
+    np.testing.assert_array_equal(a.viewpoints.positions_m, b.viewpoints.positions_m)
+    assert a.coverage == b.coverage
+
+
+def test_turtle_tower_plan(shared_dir):
+    spec = ModelSpec(path=str(shared_dir / "models" / "turtle_tower_raw.stl"), up_axis="y", scale=3.0,
+                     rotate_z_deg=180.0)
+    mesh = load_model(spec)
+    np.testing.assert_allclose(mesh.extents, [150, 210, 231], atol=0.05)
+    r = _plan(mesh, dataclasses.replace(FAST_ACO, runs=1), solvers=["aco", "baf"])
+    assert len(r.viewpoints) > 50
+    assert sorted(r.order.tolist()) == list(range(len(r.viewpoints)))
+    assert r.coverage["overall"] > 0.1
+    assert 0 < r.coverage["reachable"] < 1
+    # every viewpoint looks at the tower from d, with nothing closer than 0.9 d
+    ray = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
+    vp = r.viewpoints
+    loc, idx, _ = ray.intersects_location(vp.positions_m, vp.look, multiple_hits=False)
+    assert len(idx) == len(vp)
+    hit = np.linalg.norm(loc - vp.positions_m[idx], axis=1)
+    assert np.median(np.abs(hit - 20.0)) < 0.5 and hit.min() > 0.9 * 20.0 - 1.0
+    closest, _, _ = trimesh.proximity.closest_point(mesh, vp.positions_m)
+    assert np.linalg.norm(closest - vp.positions_m, axis=1).min() > 0.9 * 20.0 - 1.0
+    assert r.coverage["by_mode"]["paper"]["viewpoints"] < len(r.viewpoints)

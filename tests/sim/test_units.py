@@ -1,0 +1,266 @@
+"""The simulator's parts without MAVSDK: dynamics, battery, gimbal, settings, the
+mission protocol driven by a bare pymavlink ground station, and mission semantics
+stepped by hand (deterministic)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mission.plan_items import PlanItem
+from planner.errors import ParamError
+from sim.battery import Battery
+from sim.config import VehicleConfig
+from sim.fleet import SimFleet
+from sim.gimbal import Gimbal
+from sim.pointmass import PointMass
+from sim.vehicle import SimVehicle
+from sim_testkit import next_base_port, offset
+
+pytestmark = pytest.mark.timeout(30)
+
+
+def fly(pm: PointMass, target, steps: int, dt: float = 0.05, **kw):
+    args = dict(speed_m_s=5.0, climb_m_s=2.5, descent_m_s=1.5, accel_m_s2=2.5,
+                max_speed_m_s=12.0)
+    args.update(kw)
+    peak_h = peak_up = peak_acc = 0.0
+    for _ in range(steps):
+        ve, vn, vu = pm.ve_m_s, pm.vn_m_s, pm.vu_m_s
+        pm.step(dt, target, **args)
+        peak_h = max(peak_h, pm.ground_speed_m_s())
+        peak_up = max(peak_up, pm.vu_m_s)
+        peak_acc = max(peak_acc, math.dist((ve, vn, vu), (pm.ve_m_s, pm.vn_m_s, pm.vu_m_s)) / dt)
+    return peak_h, peak_up, peak_acc
+
+
+def test_pointmass_respects_limits_and_arrives():
+    pm = PointMass(u_m=10.0)
+    peak_h, peak_up, peak_acc = fly(pm, (100.0, 0.0, 30.0), 1200)
+    assert peak_h <= 5.0 + 1e-6 and peak_up <= 2.5 + 1e-6 and peak_acc <= 2.5 + 1e-6
+    assert math.dist((pm.e_m, pm.n_m, pm.u_m), (100.0, 0.0, 30.0)) < 0.05
+
+
+def test_pointmass_compensates_steady_wind():
+    pm = PointMass(u_m=10.0)
+    fly(pm, (0.0, 50.0, 10.0), 1200, wind_en_m_s=(3.0, 0.0))
+    assert math.dist((pm.e_m, pm.n_m), (0.0, 50.0)) < 0.05
+
+
+def test_pointmass_heading_turns_at_yaw_rate():
+    pm = PointMass(u_m=10.0, heading_deg=0.0)
+    pm.step(0.5, None, speed_m_s=5, climb_m_s=2, descent_m_s=1, accel_m_s2=2,
+            max_speed_m_s=10, heading_target_deg=90.0, yaw_rate_deg_s=40.0)
+    assert pm.heading_deg == pytest.approx(20.0)
+
+
+def test_battery_drains_faster_when_fast_and_voltage_drops():
+    slow, fast = Battery(), Battery()
+    for _ in range(600):
+        slow.step(1.0, airborne=True, armed=True, airspeed_m_s=0.0)
+        fast.step(1.0, airborne=True, armed=True, airspeed_m_s=10.0)
+    assert 100 > slow.percent > fast.percent > 0
+    assert Battery().voltage_v > fast.voltage_v
+    hover_s = Battery().capacity_mah * 3.6 / Battery().hover_current_a
+    assert 1000 < hover_s < 1500  # about 20 minutes, like a 3DR Solo with a gimbal
+
+
+def test_gimbal_slews_and_clamps():
+    g = Gimbal(pitch_min_deg=-90, pitch_max_deg=30, rate_deg_s=60)
+    g.command(-120.0, 45.0)
+    assert g.target_pitch_deg == -90.0
+    g.step(0.5, 0.0)
+    assert g.pitch_deg == pytest.approx(-30.0) and g.yaw_deg == pytest.approx(30.0)
+    for _ in range(10):
+        g.step(0.5, 0.0)
+    assert g.settled and g.pitch_deg == -90.0
+    g.command(0.0, 90.0, yaw_lock=True)  # earth frame: follows the vehicle's heading
+    for _ in range(10):
+        g.step(0.5, 30.0)
+    assert g.yaw_deg == pytest.approx(60.0)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("autopilot", "inav"), ("speedup", 0.0), ("cruise_speed_m_s", 50.0),
+    ("battery_start_percent", 120.0), ("gimbal_pitch_max_deg", -100.0),
+    ("link_loss_action", "explode"), ("cells", 2.5), ("sim_dt_s", 0.0),
+])
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ParamError, match=field):
+        VehicleConfig(**{field: value})
+
+
+@pytest.mark.parametrize("kw", [{"n": 0}, {"autopilot": "apm"}, {"drop": 1.5},
+                                {"homes": [(0.0, 0.0, 0.0)], "n": 2},
+                                {"homes": [(95.0, 0.0, 0.0)], "n": 1}])
+def test_fleet_rejects_bad_arguments(kw):
+    with pytest.raises(ParamError):
+        SimFleet(base_port=next_base_port(), **kw)
+
+
+# --- the mission protocol, vehicle side, against a bare pymavlink ground station ----
+class BareGcs:
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.05)
+        self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+        self.parser = mavlink.MAVLink(None)
+        self.peer = None
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+        self.mav.seq = (self.mav.seq + 1) % 256
+
+    def collect(self, seconds: float, types: set[str]) -> list:
+        out, t_end = [], time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            try:
+                data, self.peer = self.sock.recvfrom(4096)
+            except socket.timeout:
+                continue
+            for m in self.parser.parse_buffer(data) or []:
+                if m.get_type() in types:
+                    out.append(m)
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def test_vehicle_drives_upload_retries_and_repeats_its_ack():
+    port = next_base_port(1)
+    gcs = BareGcs(port)
+    v = SimVehicle(1, home=(47.0, 8.0, 400.0), gcs_port=port,
+                   config=VehicleConfig(autopilot="px4")).start()
+    try:
+        gcs.collect(0.3, set())  # learn the vehicle's address from its heartbeats
+        gcs.send(gcs.mav.mission_count_encode(1, 1, 3, 0))
+        reqs = gcs.collect(0.8, {"MISSION_REQUEST_INT"})
+        assert len(reqs) >= 3 and {r.seq for r in reqs} == {0}  # re-requested on silence
+        for seq in range(3):
+            gcs.send(gcs.mav.mission_item_int_encode(1, 1, seq, 3, 16, 0, 1, 0, 0, 0, 0,
+                                                     470000000 + seq, 80000000, 10.0, 0))
+            time.sleep(0.02)
+        acks = gcs.collect(0.6, {"MISSION_ACK"})
+        assert len(acks) == 3 and all(a.type == 0 for a in acks)  # ACK + 2 repeats
+        gcs.send(gcs.mav.mission_item_int_encode(1, 1, 2, 3, 16, 0, 1, 0, 0, 0, 0,
+                                                 470000002, 80000000, 10.0, 0))
+        assert len(gcs.collect(0.3, {"MISSION_ACK"})) == 1  # last item again: ACK again
+        assert [it.x for it in v.mission_items] == [470000000, 470000001, 470000002]
+    finally:
+        v.stop()
+        gcs.close()
+
+
+def test_vehicle_gives_up_a_silent_upload_and_keeps_its_mission():
+    port = next_base_port(1)
+    gcs = BareGcs(port)
+    cfg = VehicleConfig(mission_retry_wall_s=0.05, mission_max_retries=4)
+    v = SimVehicle(1, home=(47.0, 8.0, 400.0), gcs_port=port, config=cfg).start()
+    try:
+        gcs.collect(0.2, set())
+        gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
+        acks = gcs.collect(1.6, {"MISSION_ACK"})  # 0.05 s x (1 + 2 + 4 + 8 + 8) of silence
+        assert [a.type for a in acks] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
+        assert v.mission_items == []
+    finally:
+        v.stop()
+        gcs.close()
+
+
+# --- mission semantics, stepped by hand ----------------------------------------------
+def stepped_vehicle(autopilot: str, items, **cfg) -> SimVehicle:
+    v = SimVehicle(1, home=(47.0, 8.0, 400.0), gcs_port=next_base_port(1),
+                   config=VehicleConfig(autopilot=autopilot, **cfg),
+                   rng=np.random.default_rng(3))
+    v.store.lists[0] = list(items)
+    v._on_list_changed(0)
+    return v
+
+
+def run_mission(v: SimVehicle, max_sim_s: float = 600.0) -> None:
+    assert v.arm() == mavlink.MAV_RESULT_ACCEPTED
+    assert v.set_mode("AUTO") == mavlink.MAV_RESULT_ACCEPTED
+    t = 0.0
+    while t < max_sim_s and not (v.executor.complete and not v.armed):
+        v._step(0.05)
+        v.sim_time_s += 0.05
+        t += 0.05
+    v.stop()
+
+
+def apm_items(home, *, photo_after: bool):
+    """ArduPilot: home, takeoff, then [yaw, mount] WP1 [photo] ... RTL."""
+    items = [PlanItem(0, 0, 16, x=int(home[0] * 1e7), y=int(home[1] * 1e7), z=home[2]),
+             PlanItem(1, 3, 22, z=10.0)]
+    for k, (north, heading, pitch) in enumerate([(30.0, 90.0, -30.0), (60.0, 200.0, -60.0)]):
+        lat, lon = offset(home, north, 0.0)
+        seq = len(items)
+        pre = [PlanItem(seq, 2, 115, param1=heading, param3=1),
+               PlanItem(seq + 1, 2, 205, param1=pitch)]
+        wp = PlanItem(seq + 2, 3, 16, param1=1.0, x=int(lat * 1e7), y=int(lon * 1e7), z=12.0)
+        if photo_after:
+            items += pre + [wp]
+            items.append(PlanItem(len(items), 2, 203, param1=0.0, x=1))  # p5 (x) = shoot
+        else:  # the photo before the waypoint: taken when the previous leg ends
+            items.append(PlanItem(len(items), 2, 203, x=1))
+            items += [PlanItem(len(items), 2, 115, param1=heading, param3=1),
+                      PlanItem(len(items) + 1, 2, 205, param1=pitch)]
+            items.append(PlanItem(len(items), 3, 16, param1=1.0, x=int(lat * 1e7),
+                                  y=int(lon * 1e7), z=12.0))
+    items.append(PlanItem(len(items), 3, 20))
+    return [PlanItem(i, it.frame, it.command, param1=it.param1, param2=it.param2,
+                     param3=it.param3, param4=it.param4, x=it.x, y=it.y, z=it.z)
+            for i, it in enumerate(items)]
+
+
+def test_ardupilot_photo_after_waypoint_is_taken_on_it_turned_and_aimed():
+    home = (47.0, 8.0, 400.0)
+    v = stepped_vehicle("ardupilot", apm_items(home, photo_after=True))
+    run_mission(v)
+    photos = v.photos
+    assert len(photos) == 2
+    for ph, (north, heading, pitch) in zip(photos, [(30.0, 90.0, -30.0), (60.0, 200.0, -60.0)]):
+        assert (ph.lat - home[0]) * 111_320 == pytest.approx(north, abs=0.5)
+        assert ph.heading_deg == pytest.approx(heading, abs=2.0)
+        assert ph.gimbal_pitch_deg == pytest.approx(pitch, abs=0.5)
+        assert ph.rel_alt == pytest.approx(12.0, abs=0.3)
+    assert v.landed and not v.armed
+
+
+def test_ardupilot_do_items_run_when_the_previous_nav_item_completes():
+    """A DO_DIGICAM_CONTROL placed *before* waypoint N fires when N-1 completes (AP_Mission)."""
+    home = (47.0, 8.0, 400.0)
+    v = stepped_vehicle("ardupilot", apm_items(home, photo_after=False))
+    run_mission(v)
+    photos = v.photos
+    assert len(photos) == 2
+    assert photos[0].rel_alt == pytest.approx(10.0, abs=0.4)  # right after the takeoff
+    assert (photos[1].lat - home[0]) * 111_320 == pytest.approx(30.0, abs=0.5)
+
+
+def test_same_seed_same_flight():
+    home = (47.0, 8.0, 400.0)
+    runs = []
+    for _ in range(2):
+        v = stepped_vehicle("ardupilot", apm_items(home, photo_after=True), wind_e_m_s=2.0)
+        run_mission(v)
+        runs.append([(p.time_s, p.lat, p.lon, p.heading_deg) for p in v.photos])
+    assert runs[0] == runs[1] and len(runs[0]) == 2
+
+
+def test_crash_silences_the_vehicle():
+    with SimFleet(n=1, base_port=next_base_port(1), speedup=5.0) as fleet:
+        v = fleet.vehicles[0]
+        time.sleep(0.3)
+        v.crash()
+        time.sleep(0.1)
+        sent = v.link_stats["sent"]
+        time.sleep(0.5)
+        assert v.link_stats["sent"] == sent and sent > 0
