@@ -15,7 +15,7 @@ cost for LKH's integer weights and re-scored with the exact J. Nothing is hard-c
 
 ``aco-paper`` (100 ants) runs its 500 iterations only where that is feasible in the
 benchmark's time; on larger cases its iteration count is reduced (shown in the table).
-Peak memory of ``aco`` on 2,000 points is measured in a fresh subprocess (ru_maxrss).
+Peak memory of ``aco`` on 2,000 points is measured in a fresh subprocess (VmHWM).
 """
 
 from __future__ import annotations
@@ -118,15 +118,26 @@ def paper_iterations(n: int, quick: bool) -> int:
     return 2 if quick else 5
 
 
+def peak_rss_mib() -> float:
+    """This process's peak resident memory: VmHWM (Linux; reset by exec, unlike ru_maxrss,
+    which a child started by this benchmark would inherit from it), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def memory_probe() -> None:
     """Peak RSS of a fresh process before and after ``aco`` on 2,000 points."""
     rng = np.random.default_rng(2)
     pts = rng.uniform([0, 0, 0], [500, 500, 300], (2000, 3))
     solve(pts[:800], SolverParams(aco_iterations=2), rng=np.random.default_rng(0))  # load/compile
-    before_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = peak_rss_mib()
     res = solve(pts, SolverParams(), rng=np.random.default_rng(0))
-    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(f"{peak_kib / 1024:.1f} {before_kib / 1024:.1f} {res.wall_s:.2f}")
+    print(f"{peak_rss_mib():.1f} {before:.1f} {res.wall_s:.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -218,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     out = subprocess.run([sys.executable, __file__, "--memory-probe"], capture_output=True, text=True, check=False)
     if out.returncode == 0 and out.stdout.strip():
         mib, before, wall = out.stdout.split()
-        print(f"peak memory, aco on 2,000 random points (fresh process, ru_maxrss): {mib} MiB "
+        print(f"peak memory, aco on 2,000 random points (fresh process, VmHWM): {mib} MiB "
               f"(before the solve, with numba's compiled code loaded: {before} MiB); wall {wall} s")
     else:
         print(f"memory probe failed: {out.stderr.strip()[-300:]}")

@@ -237,6 +237,58 @@ def check_clearance(
     }
 
 
+class ObstacleTops:
+    """How high a level leg must fly to pass over the structure between two points.
+
+    Parameters
+    ----------
+    points_m : (k, 3) float
+        Points on the structure (surface samples and vertices).
+    half_width_m : float
+        Half-width of the corridor around a leg's ground track.
+    """
+
+    def __init__(self, points_m: np.ndarray, half_width_m: float):
+        self.points = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+        self.xy_tree = cKDTree(self.points[:, :2])
+        self.half_width_m = float(half_width_m)
+        self._cache: dict[tuple, float] = {}
+
+    def top_between(self, a_xy: np.ndarray, b_xy: np.ndarray) -> float:
+        """Highest structure point within the corridor of the ground track a -> b (-inf if none)."""
+        a = np.asarray(a_xy, dtype=np.float64)[:2]
+        b = np.asarray(b_xy, dtype=np.float64)[:2]
+        key = (round(a[0], 2), round(a[1], 2), round(b[0], 2), round(b[1], 2))
+        if key in self._cache:
+            return self._cache[key]
+        length = float(np.linalg.norm(b - a))
+        n = max(2, int(math.ceil(length / max(self.half_width_m, 0.5))) + 1)
+        q = a + (b - a) * np.linspace(0.0, 1.0, n)[:, None]
+        r = self.half_width_m + length / (n - 1) / 2.0 + 1e-9
+        idx = set()
+        for hits in self.xy_tree.query_ball_point(q, r):
+            idx.update(hits)
+        top = -math.inf
+        if idx:
+            cand = self.points[np.fromiter(idx, dtype=np.int64)]
+            d = cand[:, :2] - a
+            ab = b - a
+            den = float(ab @ ab)
+            u = np.clip((d @ ab) / den, 0.0, 1.0) if den > 0 else np.zeros(len(cand))
+            dist = np.linalg.norm(cand[:, :2] - (a + u[:, None] * ab), axis=1)
+            near = dist <= self.half_width_m
+            if near.any():
+                top = float(cand[near, 2].max())
+        self._cache[key] = top
+        return top
+
+    def clear_height(self, a_xy: np.ndarray, b_xy: np.ndarray, margin_m: float) -> np.ndarray:
+        """For (n, 2) ground tracks a[i] -> b[i]: the height that clears them all (max top + margin)."""
+        a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
+        return max(self.top_between(x, y) for x, y in zip(a, b)) + margin_m
+
+
 # --------------------------------------------------------------------------- separation
 def _min_dist_linear(r0: np.ndarray, r1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Min over s in [0, 1] of |r0 + (r1 - r0) s| for (k, 3) arrays -> (dist, s)."""
@@ -426,6 +478,7 @@ def check_geofence(paths_m: np.ndarray, polygon_xy_m: np.ndarray, *, step_m: flo
 __all__ = [
     "MAX_SURFACE_SAMPLES",
     "SurfaceIndex",
+    "ObstacleTops",
     "check_clearance",
     "check_separation",
     "check_altitude",

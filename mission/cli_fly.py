@@ -12,6 +12,7 @@ import asyncio
 import logging
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Sequence
@@ -48,10 +49,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 async def _ask_terminal(question: str, choices: Sequence[str]) -> str:
+    """Ask on the terminal. A daemon thread reads the answer, so an unanswered question
+    (the flight went on, a second Ctrl-C) never keeps the process alive."""
     loop = asyncio.get_running_loop()
-    prompt = f"{question} [{'/'.join(choices)}] "
-    ans = await loop.run_in_executor(None, lambda: input(prompt))
-    return ans.strip().lower()
+    fut: asyncio.Future = loop.create_future()
+
+    def read() -> None:
+        try:
+            ans = input(f"{question} [{'/'.join(choices)}] ")
+        except (EOFError, OSError):
+            ans = ""
+        try:
+            loop.call_soon_threadsafe(lambda: fut.done() or fut.set_result(ans))
+        except RuntimeError:  # the flight is over and its loop closed
+            pass
+
+    threading.Thread(target=read, name="fly-mission-ask", daemon=True).start()
+    return (await fut).strip().lower()
 
 
 async def _fly(flight: FleetFlight) -> None:

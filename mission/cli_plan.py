@@ -6,7 +6,8 @@
 
 Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into OUT
 (default ``out/<scenario name>``), atomically: ``report.json``, ``leader_path.csv``,
-``model.ply``, ``viewpoints.png``, ``inspection_path.png``, ``convergence.png`` and the
+``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
+``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
 per-drone mission files of :func:`mission.export.export_missions`. Prints a summary like
 the paper's Table I. User mistakes exit with status 2 and one line
 ``plan-mission: error: <message>``.
@@ -113,8 +114,13 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
         "solvers": result.solver_runs,
         "home_m": None if result.home_m is None else [float(x) for x in result.home_m],
         "coverage": result.coverage,
+        "routing": result.routing,
         "timings_s": timings,
     }
+
+
+def _m(x: float | None) -> str:
+    return "n/a" if x is None else ("inside" if x < 0 else f"{x:.1f} m")
 
 
 def summary_table(result: PlanResult, *, chosen: str) -> str:
@@ -143,6 +149,22 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
             if mode != c["mode"]:
                 lines.append(f"coverage ({mode}, {m['viewpoints']} viewpoints): overall {pct(m['overall'])}, "
                              f"vertical {pct(m['vertical'])}, upward {pct(m['upward'])}")
+    r = result.routing
+    if r:
+        lines.append(
+            f"legs ({r['legs']}): straight (paper) {r['blocked_straight']} blocked "
+            f"({r['through_structure_straight']} through the structure), J {r['J_straight']:.1f}, "
+            f"{r['length_straight_m']:.1f} m, min distance {_m(r['min_distance_straight_m'])}"
+        )
+        if r["mode"] == "detour":
+            lines.append(
+                f"legs routed (clearance {r['clearance_m']:.1f} m): {r['detoured']} detoured, "
+                f"{r['blocked_after']} still blocked, J {r['J_routed']:.1f} ({r['J_increase_pct']:+.1f}%), "
+                f"{r['length_routed_m']:.1f} m, min distance {_m(r['min_distance_flown_m'])}, "
+                f"{r['wall_s']['total']:.1f} s"
+            )
+        else:
+            lines.append("legs flown straight (routing.mode: straight, the paper's)")
     lines.append("(* = path written to leader_path.csv)")
     return "\n".join(lines)
 
@@ -175,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         result = plan(
             mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
             rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-            home_m=scenario.mission.home_m, progress=bar,
+            home_m=scenario.mission.home_m, progress=bar, routing=scenario.routing,
         )
     finally:
         bar.close()
@@ -192,6 +214,15 @@ def run(args: argparse.Namespace) -> int:
         plots.plot_path(mesh, result.leader_points_m, stage / "inspection_path.png",
                         home_m=result.home_m if solver.endpoints == "home" else None,
                         title=f"{scenario.name}: {solver.name} path")
+        if result.routing and result.routing["detoured"]:
+            from planner.routing import flown_path
+
+            flown, _ = flown_path(result.leader_points_m, result.leader_detours)
+            r = result.routing
+            plots.plot_path(mesh, flown, stage / "inspection_path_routed.png",
+                            home_m=result.home_m if solver.endpoints == "home" else None,
+                            title=f"{scenario.name}: {solver.name} path, {r['detoured']} of {r['legs']} legs "
+                                  f"routed around the structure (J {r['J_straight']:.0f} -> {r['J_routed']:.0f})")
         plots.plot_convergence(result.results, stage / "convergence.png")
         timings["outputs"] = time.perf_counter() - t
         t = time.perf_counter()

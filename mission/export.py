@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from mission.checks import SurfaceIndex, check_altitude, check_clearance, check_geofence, check_separation, fence_polygon
+from mission.checks import ObstacleTops, SurfaceIndex, check_altitude, check_clearance, check_geofence, check_separation, fence_polygon
 from mission.dialects import sortie_items
 from mission.errors import CheckError, MissionError
 from mission.formation_paths import apply_slots, assign_slots, follower_waypoints
@@ -218,20 +218,28 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         home = default_home(verts, lead[0], mp.launch_clearance_m)
         home_source = "default beside the model"
     centre = (verts.min(axis=0)[:2] + verts.max(axis=0)[:2]) / 2
-    launch = launch_points(home, fw.points_m[:, 0], centre, mp, n_uav)
+    # the planner's detour points between viewpoints (no photo): the formation keeps the
+    # frame of the viewpoint it comes from and turns on the last leg into the next one
+    seq_lead, seq_frame, seq_vp = _inspection_sequence(lead, getattr(plan, "leader_detours", ()) or ())
+    slots_m = seq_lead[None, :, :] + np.einsum("kab,ib->ika", fw.frames[seq_frame], offsets)
+    seq_yaw, seq_pitch = aim.yaw_rad[seq_frame], aim.gimbal_pitch_deg[seq_frame]
+    launch = launch_points(home, slots_m[:, 0], centre, mp, n_uav)
     if mp.reassign_slots:
-        slot = assign_slots(fw.points_m)
-        inspect_m = apply_slots(fw.points_m, slot)
+        slot = assign_slots(slots_m)
+        inspect_m = apply_slots(slots_m, slot)
     else:
-        slot = np.broadcast_to(np.arange(n_uav), (n, n_uav))
-        inspect_m = fw.points_m
-    sorties, endurance = split_sorties(inspect_m, aim.yaw_rad, aim.gimbal_pitch_deg, launch, mp, prof)
+        slot = np.broadcast_to(np.arange(n_uav), (len(seq_vp), n_uav))
+        inspect_m = slots_m
+    rng = np.random.default_rng(int(getattr(scenario.solver, "seed", 0)))
+    surf = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
+    obstacles = ObstacleTops(surf.points, mp.safety_margin_m) if mp.route_over else None
+    sorties, endurance = split_sorties(
+        inspect_m, seq_yaw, seq_pitch, launch, mp, prof, obstacles=obstacles, seq_vp=seq_vp
+    )
     if len(sorties) > 1:
         log.warning("endurance: the mission needs %d sorties (budget %.0f s each)", len(sorties), endurance["budget_s"])
 
     # 4: checks
-    rng = np.random.default_rng(int(getattr(scenario.solver, "seed", 0)))
-    surf = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
     clear_runs, sep_runs = [], []
     for s in sorties:
         clear_runs.append(
@@ -267,6 +275,7 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         fence_source = "convex hull + geofence_margin_m"
     geofence = check_geofence(np.concatenate([s.points_m for s in sorties], axis=1), fence_xy, step_m=max(mp.clearance_step_m, 1.0))
     geofence["source"] = fence_source
+    geofence["alt_max_m"] = mp.max_alt_m  # not part of a .plan: set FENCE_ALT_MAX on ArduPilot
     geofence["margin_m"] = mp.geofence_margin_m
     fence_lat, fence_lon, _ = model_to_geodetic(np.column_stack([fence_xy, np.zeros(len(fence_xy))]), origin)
     fence = {"polygons": [{"inclusion": True, "polygon": list(zip(fence_lat.tolist(), fence_lon.tolist()))}], "circles": []}
@@ -338,7 +347,8 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
                         "photo": bool(s.photo[w]),
                         "viewpoint": int(order[op]) if op >= 0 else None,
                         "order_pos": op if op >= 0 else None,
-                        "slot": int(slot[op, i]) if op >= 0 else None,
+                        "slot": int(slot[s.seq_index[w], i]) if s.seq_index[w] >= 0 else None,
+                        "detour": bool(s.seq_index[w] >= 0 and op < 0),
                         "kind": s.kinds[w],
                         "plan_seq": int(nav_seq[w]),
                     }
@@ -352,7 +362,7 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
                     "distance_m": _r(s.distance_m[i], 1),
                     "items": len(plan_i.items),
                     "photos": int(s.photo.sum()),
-                    "viewpoints": [s.start, s.stop],
+                    "viewpoints": [int(s.order_pos[s.photo].min()), int(s.order_pos[s.photo].max()) + 1],
                     "waypoints": wps,
                 }
             )
@@ -404,10 +414,8 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         "files": sorted(files),
         "n_drones": n_uav,
         "n_sorties": len(sorties),
-        "formation_offsets_m": [[_r(v) for v in o] for o in offsets],
-        "slot_note": "waypoint 'slot' indexes formation_offsets_m (leader body frame: x forward, y left, z up); "
-        "drones may change slots between viewpoints so that their legs do not cross",
-        "slot_changes": int((np.diff(slot, axis=0) != 0).any(axis=1).sum()),
+        "slot_changes": doc["slot_changes"],
+        "detour_points": int((seq_vp < 0).sum()),
         "autopilot": prof.autopilot,
         "waypoints_per_drone": [sum(len(sd["waypoints"]) for sd in d["sorties"]) for d in drones_doc],
         "photos_per_drone": [sum(sd["photos"] for sd in d["sorties"]) for d in drones_doc],
@@ -422,6 +430,31 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         "checks_pass": {k: v["pass"] for k, v in checks.items() if isinstance(v, dict) and "pass" in v},
     }
     return BuiltMissions(files=files, summary=summary, doc=doc, sorties=sorties, launch_m=launch)
+
+
+def _inspection_sequence(lead: np.ndarray, detours) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Viewpoints with the planner's detour points between them.
+
+    Returns ``points`` (s, 3), ``frame`` (s,) int (the viewpoint whose formation frame
+    each point uses) and ``vp`` (s,) int (visiting-order position, -1 for detours).
+    """
+    n = len(lead)
+    if len(detours) != n - 1 or not any(len(np.asarray(d).reshape(-1, 3)) for d in detours):
+        return lead, np.arange(n), np.arange(n)
+    pts, frame, vp = [], [], []
+    for k in range(n):
+        pts.append(lead[k])
+        frame.append(k)
+        vp.append(k)
+        if k < n - 1:
+            d = np.asarray(detours[k], dtype=np.float64).reshape(-1, 3)
+            if not np.all(np.isfinite(d)):
+                raise MissionError(f"plan.leader_detours[{k}]: contains NaN or infinite values")
+            for q in d:
+                pts.append(q)
+                frame.append(k)
+                vp.append(-1)
+    return np.asarray(pts), np.asarray(frame), np.asarray(vp)
 
 
 def _merge_clearance(runs: list[dict], margin: float) -> dict:
@@ -461,9 +494,7 @@ def _sync_report(sorties: list[SortiePath]) -> dict:
         t = s.timing
         kinds = s.kinds
         legs = len(t.leg_time_s)
-        wait = s.hold_s[:, 1:].copy()
-        # the hold that waits for the slowest drone = hold minus the photo hold
-        wait[:, np.asarray(s.photo[1:])] -= wait[:, np.asarray(s.photo[1:])].min(axis=0, keepdims=True)
+        wait = s.wait_s[:, 1:]
         for j in range(legs - 1):  # the landing leg is not synchronised
             spreads.append(float(t.spread_s[j]))
             unsynced.append(float(t.unsynced_spread_s[j]))
@@ -529,12 +560,7 @@ def write_files(files: dict[str, Any], out_dir: Path) -> list[Path]:
     written = []
     for name, content in files.items():
         path = out / name
-        if isinstance(content, bytes):
-            tmp = out / f".{name}.tmp"
-            tmp.write_bytes(content)
-            tmp.replace(path)
-        else:
-            write_atomic(path, content)
+        write_atomic(path, content)
         written.append(path)
     return written
 

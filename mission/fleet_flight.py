@@ -75,7 +75,8 @@ class FlightParams:
         planned launch point.
     gps_min_fix : smallest GPS fix type accepted (3: 3D fix).
     check_timeout_s : wall seconds to wait for the checks to pass before failing them.
-    upload_attempts : uploads tried per vehicle and sortie (each followed by a download).
+    upload_attempts : uploads tried per vehicle and sortie.
+    download_attempts : verifying downloads tried after each upload.
     lag_waypoints : a drone this many waypoints behind the most advanced one pauses the
         fleet (the formation flies waypoint k together).
     link_timeout_s : wall seconds without telemetry after which a vehicle counts as lost
@@ -94,6 +95,7 @@ class FlightParams:
     gps_min_fix: int = 3
     check_timeout_s: float = 20.0
     upload_attempts: int = 4
+    download_attempts: int = 3
     lag_waypoints: int = 2
     link_timeout_s: float = 3.0
     takeoff_timeout_s: float = 60.0
@@ -111,6 +113,7 @@ class FlightParams:
         check_number("gps_min_fix", self.gps_min_fix, lo=0, hi=6)
         check_number("check_timeout_s", self.check_timeout_s, lo=0)
         check_number("upload_attempts", self.upload_attempts, lo=1, hi=100)
+        check_number("download_attempts", self.download_attempts, lo=1, hi=100)
         check_number("lag_waypoints", self.lag_waypoints, lo=1)
         check_number("link_timeout_s", self.link_timeout_s, lo=0, lo_open=True)
         check_number("takeoff_timeout_s", self.takeoff_timeout_s, lo=0, lo_open=True)
@@ -610,7 +613,14 @@ class FleetFlight:
                 raise CheckError(msg)
 
     async def upload_verified(self, run: DroneRun, sortie: Sortie) -> int:
-        """Upload one sortie and verify it by downloading it back; returns the attempts used."""
+        """Upload one sortie and verify it by downloading it back; returns the uploads used.
+
+        After every upload, successful or not (under packet loss MAVSDK can report a
+        timeout although the vehicle received every item), the mission is downloaded (up
+        to ``download_attempts`` tries: a download is driven by MAVSDK's retries and can
+        time out on a lossy link) and compared item by item; the upload is repeated only
+        when the vehicle's copy differs or cannot be read at all.
+        """
         v = run.vehicle
         items = list(sortie.items)
         ignore_home = self.mission.autopilot == "ardupilot"
@@ -621,18 +631,21 @@ class FleetFlight:
             except UploadError as e:
                 last = e
                 log.info("%s: upload attempt %d: %s; checking what the vehicle has", run.name, attempt, e)
-            try:
-                got = await v.download_mission()
-            except UploadError as e:
-                last = e
-                log.info("%s: download after upload attempt %d: %s", run.name, attempt, e)
-                continue
-            diffs = compare_missions(items, got, ignore_home=ignore_home)
-            if not diffs:
-                self.event("INFO", f"{run.name}: sortie {sortie.index} uploaded and verified ({len(items)} items, attempt {attempt})")
-                return attempt
-            last = UploadError(f"{run.name}: the vehicle's mission differs: {'; '.join(diffs[:3])}")
-            log.info("%s", last)
+            for k in range(1, self.params.download_attempts + 1):
+                try:
+                    got = await v.download_mission()
+                except UploadError as e:
+                    last = e
+                    log.info("%s: download %d after upload attempt %d: %s", run.name, k, attempt, e)
+                    continue
+                diffs = compare_missions(items, got, ignore_home=ignore_home)
+                if not diffs:
+                    self.event("INFO", f"{run.name}: sortie {sortie.index} uploaded and verified "
+                                       f"({len(items)} items, upload {attempt}, download {k})")
+                    return attempt
+                last = UploadError(f"{run.name}: the vehicle's mission differs: {'; '.join(diffs[:3])}")
+                log.info("%s", last)
+                break
         raise UploadError(f"{run.name}: sortie {sortie.index} could not be uploaded and verified "
                           f"in {self.params.upload_attempts} attempts: {last}")
 
@@ -748,18 +761,35 @@ class FleetFlight:
         )
 
     async def _decide(self, question: str) -> str:
-        """Ask the operator (or apply ``on_stop``)."""
-        if self.ask is not None:
-            try:
-                ans = await asyncio.wait_for(self.ask(question, DECISIONS), self.params.decision_timeout_s or None)
-                if ans in DECISIONS:
-                    return ans
-            except asyncio.TimeoutError:
-                self.event("WARNING", f"no answer within {self.params.decision_timeout_s:g} s")
-        if self.params.on_stop == "hold":
-            await asyncio.sleep(self.params.decision_timeout_s)
+        """Ask the operator, or apply ``on_stop`` without one ('hold' waits
+        ``decision_timeout_s`` first). A Ctrl-C while waiting means the second Ctrl-C:
+        return all home."""
+        self._interrupt_event.clear()
+        if self.ask is None and self.params.on_stop != "hold":
+            return self.params.on_stop
+        intr = asyncio.ensure_future(self._interrupt_event.wait())
+        ask = asyncio.ensure_future(self.ask(question, DECISIONS)) if self.ask is not None else None
+        tasks = [t for t in (intr, ask) if t is not None]
+        try:
+            done, _ = await asyncio.wait(tasks, timeout=self.params.decision_timeout_s or None,
+                                         return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in tasks:
+                if not t.done():
+                    t.cancel()
+        if intr in done:
+            self._interrupt_event.clear()
+            self._interrupts = max(self._interrupts, 2)
+            self.event("WARNING", "second Ctrl-C: returning all home")
             return "return"
-        return self.params.on_stop
+        if ask is not None and ask in done and ask.exception() is None:
+            ans = str(ask.result()).strip().lower()
+            if ans in DECISIONS:
+                return ans
+            self.event("WARNING", f"unknown answer {ans!r}")
+        elif ask is not None:
+            self.event("WARNING", f"no answer within {self.params.decision_timeout_s:g} s")
+        return "return" if self.params.on_stop == "hold" else self.params.on_stop
 
     def interrupt(self) -> None:
         """Ctrl-C: the first pauses the fleet and asks; the second returns all home."""
@@ -776,6 +806,7 @@ class FleetFlight:
                 for r in runs:
                     r.status = "flying"
                 self.paused_by.clear()
+                self._interrupts = 0
                 return True
             decision = "return"
         if decision == "hold":
@@ -816,7 +847,8 @@ class FleetFlight:
                     if r.status in ("flying", "behind"):
                         r.status = "paused"
                 decision = await self._decide("Fleet paused. hold, return, land or resume?")
-                if not await self._handle_decision(runs, decision, "operator"):
+                why = "second Ctrl-C" if self._interrupts >= 2 else "operator"
+                if not await self._handle_decision(runs, decision, why):
                     aborted = True
                     break
                 holding = decision == "hold"
@@ -889,7 +921,11 @@ class FleetFlight:
                 if r.status == "returning" and not r.vehicle.state.in_air:
                     r.status = "landed"
                     self.event("INFO", f"{r.name}: landed")
-            if all(r.status == "landed" for r in runs):
+                elif r.status == "returning" and self._stopped_reason(r) == "link lost":
+                    r.status = "lost"
+                    self.event("WARNING", f"{r.name}: link lost on its way home (it flew its sortie; "
+                                          "its own failsafe brings it home)")
+            if all(r.status in ("landed", "lost") for r in runs):
                 break
             await asyncio.sleep(0.05)
         if aborted:

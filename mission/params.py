@@ -51,6 +51,9 @@ class MissionParams:
     reassign_slots : let drones change formation slots between viewpoints so that their
         legs do not cross when the formation turns (see
         :func:`mission.formation_paths.assign_slots`); False keeps drone i in slot i.
+    route_over : raise the level transit/return legs over the structure where they would
+        cross it (within ``max_alt_m``); the inspection legs are the planner's and are
+        only checked.
     fail_on : checks whose failure stops the export with CheckError (an operator's
         stop); every other failed check is reported in missions.json and the log.
         Names: clearance, separation, altitude, geofence, endurance.
@@ -73,6 +76,7 @@ class MissionParams:
     clearance_step_m: float = 0.5
     formation_tilt: bool = True
     reassign_slots: bool = True
+    route_over: bool = True
     fail_on: tuple[str, ...] = ("altitude", "geofence", "endurance")
 
     def __post_init__(self) -> None:
@@ -102,6 +106,8 @@ class MissionParams:
             for i, p in enumerate(self.geofence_m):
                 check_vector(f"geofence_m[{i}]", p, 2)
         check_number("clearance_step_m", self.clearance_step_m, lo=0.01, hi=100)
+        if not isinstance(self.route_over, bool):
+            raise ParamError("route_over", f"must be true or false, got {self.route_over!r}")
         if not isinstance(self.reassign_slots, bool):
             raise ParamError("reassign_slots", f"must be true or false, got {self.reassign_slots!r}")
         if not isinstance(self.formation_tilt, bool):

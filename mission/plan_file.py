@@ -65,6 +65,9 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
 RELATIVE_FRAMES = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 
 _MAV_CMD: frozenset[int] | None = None
+#: The process umask, read once (mkstemp creates 0600 files; outputs get the usual mode).
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 _MAV_FRAME: frozenset[int] | None = None
 
 
@@ -174,13 +177,22 @@ def dumps_plan(plan: Plan) -> str:
     return json.dumps(plan_to_json(plan), indent=4, sort_keys=True, allow_nan=False) + "\n"
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder + rename."""
+def write_atomic(path: str | os.PathLike, content: str | bytes) -> None:
+    """Write text (UTF-8, ``\\n`` line ends) or bytes to ``path`` atomically.
+
+    The content goes to a temporary file in the same folder, which is then renamed over
+    ``path``: a reader never sees a half-written file, and a failure leaves no file.
+    """
     p = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
+        if isinstance(content, bytes):
+            with os.fdopen(fd, "wb") as f:
+                f.write(content)
+        else:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+                f.write(content)
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, p)
     except BaseException:
         try:

@@ -47,8 +47,16 @@ def render_missions_png(mesh, sorties, *, title: str = "", dpi: int = 110) -> by
     else:
         v = verts if len(verts) <= MAX_POINTS else verts[rng.choice(len(verts), MAX_POINTS, replace=False)]
         ax3.scatter(v[:, 0], v[:, 1], v[:, 2], s=0.5, c="0.6")
-    top = verts if len(verts) <= MAX_POINTS else verts[rng.choice(len(verts), MAX_POINTS, replace=False)]
-    ax2.scatter(top[:, 0], top[:, 1], s=0.5, c="0.7", label="model")
+    if faces is not None and len(faces):
+        from matplotlib.collections import PolyCollection
+
+        f = np.asarray(faces)
+        if len(f) > 4 * MAX_FACES:
+            f = f[rng.choice(len(f), 4 * MAX_FACES, replace=False)]
+        ax2.add_collection(PolyCollection(verts[f][:, :, :2], facecolor="0.8", edgecolor="none", alpha=0.6))
+    else:
+        top = verts if len(verts) <= MAX_POINTS else verts[rng.choice(len(verts), MAX_POINTS, replace=False)]
+        ax2.scatter(top[:, 0], top[:, 1], s=0.5, c="0.7")
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
     all_pts = [verts]
     for s in sorties:

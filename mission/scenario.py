@@ -17,6 +17,7 @@ Sections (all optional except ``model``; every field has a default):
 ``origin``     :class:`mission.geodetic.GeoOrigin`
 ``vehicle``    :class:`mission.vehicle_profile.VehicleProfile`
 ``mission``    :class:`mission.params.MissionParams`
+``routing``    :class:`planner.routing.RoutingParams`
 =============  ==========================================
 """
 
@@ -38,6 +39,7 @@ from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec
 from planner.model_io import ModelSpec
+from planner.routing import RoutingParams
 from planner.solve import SolverParams
 from planner.viewpoints import ViewpointParams
 
@@ -51,6 +53,7 @@ SECTIONS: dict[str, type] = {
     "origin": GeoOrigin,
     "vehicle": VehicleProfile,
     "mission": MissionParams,
+    "routing": RoutingParams,
 }
 TOP_LEVEL = {"name", "description", *SECTIONS}
 
@@ -79,6 +82,7 @@ class Scenario:
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     vehicle: VehicleProfile = field(default_factory=VehicleProfile)
     mission: MissionParams = field(default_factory=MissionParams)
+    routing: RoutingParams = field(default_factory=RoutingParams)
     description: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 

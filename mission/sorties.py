@@ -41,16 +41,18 @@ class SortiePath:
     """One sortie of every drone.
 
     index : 1-based sortie number.
-    start, stop : the inspection viewpoints flown, as positions ``start:stop`` in the
-        visiting order.
+    start, stop : the part ``start:stop`` of the inspection sequence flown (viewpoints in
+        visiting order with the planner's detour points between them).
     points_m : (n_uav, m, 3) float, each drone's path; index 0 is its launch point.
     kinds : (m,) str, 'launch', 'takeoff', 'transit', 'inspect', 'return', 'land'.
     order_pos : (m,) int, position in the visiting order of inspection waypoints, -1 else.
+    seq_index : (m,) int, index in the inspection sequence (viewpoints and detours), -1 else.
     yaw_rad : (m,) float, vehicle heading (planning frame, CCW from +x).
     gimbal_pitch_deg : (m,) float, commanded gimbal pitch (0 = forward on transit).
     photo : (m,) bool.
     timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
     hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
+    wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
     """
 
@@ -60,11 +62,13 @@ class SortiePath:
     points_m: np.ndarray
     kinds: tuple[str, ...]
     order_pos: np.ndarray
+    seq_index: np.ndarray
     yaw_rad: np.ndarray
     gimbal_pitch_deg: np.ndarray
     photo: np.ndarray
     timing: LegTiming
     hold_s: np.ndarray
+    wait_s: np.ndarray
     flight_time_s: np.ndarray
     distance_m: np.ndarray
 
@@ -80,7 +84,13 @@ def land_time_s(height_m: np.ndarray, descent_rate_m_s: float, land_speed_m_s: f
     return np.maximum(h - LAND_ALT_LOW_M, 0.0) / descent_rate_m_s + np.minimum(h, LAND_ALT_LOW_M) / land_speed_m_s
 
 
-def transit_layers(target_z_m: np.ndarray, launch_z_m: np.ndarray, params) -> np.ndarray:
+def transit_layers(
+    target_z_m: np.ndarray,
+    launch_z_m: np.ndarray,
+    params,
+    *,
+    clear_z_m: float | None = None,
+) -> np.ndarray:
     """Each drone's altitude (planning-frame z) for its level transit or return leg.
 
     Drones fly level legs at distinct altitudes, ``transit_layer_spacing_m`` apart, and
@@ -93,7 +103,11 @@ def transit_layers(target_z_m: np.ndarray, launch_z_m: np.ndarray, params) -> np
 
     ``target_z_m`` : (n_uav,) float, the height of each drone's first (or last) slot;
     ``launch_z_m`` : (n_uav,) float. The lowest layer is ``launch z + transit_alt_m``,
-    or with ``transit_alt_m`` None the lowest target height.
+    or with ``transit_alt_m`` None the lowest target height. ``clear_z_m`` (the height
+    that clears the structure under the level legs, from
+    :class:`mission.checks.ObstacleTops`) raises the layers over the structure when
+    the highest layer stays within ``max_alt_m``; otherwise the direct legs are kept
+    and the clearance check reports them.
     """
     tz = np.asarray(target_z_m, dtype=np.float64)
     lz = np.asarray(launch_z_m, dtype=np.float64)
@@ -102,6 +116,10 @@ def transit_layers(target_z_m: np.ndarray, launch_z_m: np.ndarray, params) -> np
         spacing = params.min_separation_m + 2.0
     base = float(tz.min()) if params.transit_alt_m is None else float((lz + params.transit_alt_m).max())
     rank = np.argsort(np.argsort(tz, kind="stable"), kind="stable")
+    n = len(tz)
+    if clear_z_m is not None and math.isfinite(clear_z_m) and clear_z_m > base:
+        if clear_z_m + (n - 1) * spacing - float(lz.min()) <= params.max_alt_m:
+            base = float(clear_z_m)
     return base + rank * spacing
 
 
@@ -116,6 +134,8 @@ def build_sortie(
     profile,
     *,
     index: int = 1,
+    obstacles=None,
+    seq_vp: np.ndarray | None = None,
 ) -> SortiePath:
     """Assemble one sortie over the viewpoints ``start:stop``.
 
@@ -135,12 +155,21 @@ def build_sortie(
     profile : VehicleProfile
     index : int
         1-based sortie number.
+    obstacles : mission.checks.ObstacleTops or None
+        If given, level transit/return legs that would cross the structure are raised
+        over it (see :func:`transit_layers`).
+    seq_vp : (n,) int or None
+        Position in the visiting order of each element of the inspection sequence, -1
+        for the planner's detour points between viewpoints (flown as 'transit'
+        waypoints without a photo). None: every element is a viewpoint.
 
     Returns
     -------
     SortiePath
     """
     ins = np.asarray(inspect_m, dtype=np.float64)[:, start:stop]
+    vp_all = np.arange(np.asarray(inspect_m).shape[1]) if seq_vp is None else np.asarray(seq_vp, dtype=np.int64)
+    vp = vp_all[start:stop]
     launch = np.asarray(launch_m, dtype=np.float64)
     n_uav, k = ins.shape[0], ins.shape[1]
     if k == 0:
@@ -156,13 +185,17 @@ def build_sortie(
     add(launch, "launch")
     add(np.column_stack([launch[:, :2], lz + params.takeoff_alt_m]), "takeoff")
     first, last = ins[:, 0], ins[:, -1]
-    layer_in = transit_layers(first[:, 2], lz, params)
-    layer_out = transit_layers(last[:, 2], lz, params)
+    clear_in = clear_out = None
+    if obstacles is not None:
+        clear_in = obstacles.clear_height(launch[:, :2], first[:, :2], params.safety_margin_m)
+        clear_out = obstacles.clear_height(last[:, :2], launch[:, :2], params.safety_margin_m)
+    layer_in = transit_layers(first[:, 2], lz, params, clear_z_m=clear_in)
+    layer_out = transit_layers(last[:, 2], lz, params, clear_z_m=clear_out)
     add(np.column_stack([launch[:, :2], layer_in]), "transit")
     add(np.column_stack([first[:, :2], layer_in]), "transit")
     n_before = len(cols)
     for j in range(k):
-        add(ins[:, j], "inspect")
+        add(ins[:, j], "inspect" if vp[j] >= 0 else "transit")
     add(np.column_stack([last[:, :2], layer_out]), "return")
     add(np.column_stack([launch[:, :2], layer_out]), "return")
     add(launch, "land")
@@ -179,8 +212,10 @@ def build_sortie(
     yaw[n_before : n_before + k] = yaw_v
     yaw[n_before + k :] = yaw_v[-1]
     pitch[n_before : n_before + k] = pitch_v
-    order_pos[n_before : n_before + k] = np.arange(start, stop)
-    photo[n_before : n_before + k] = True
+    order_pos[n_before : n_before + k] = vp
+    seq_index = np.full(m, -1, dtype=np.int64)
+    seq_index[n_before : n_before + k] = np.arange(start, stop)
+    photo[n_before : n_before + k] = vp >= 0
 
     timing = sync_from_profile(pts, profile)
     # the landing leg follows NAV_LAND's own profile, not the waypoint controller's
@@ -205,8 +240,9 @@ def build_sortie(
     # stores NAV_WAYPOINT's hold time as an integer)
     wait = np.rint(leg_t[None, :-1] - arrival[:, :-1])
     hold[:, 1:-1] = np.maximum(wait, 0.0)
-    hold[:, photo] += math.ceil(profile.hold_s)
     hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
+    waits = hold.copy()
+    hold[:, photo] += math.ceil(profile.hold_s)
     flight = arrival.sum(axis=1) + hold.sum(axis=1)
     dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     return SortiePath(
@@ -216,11 +252,13 @@ def build_sortie(
         points_m=pts,
         kinds=tuple(kinds),
         order_pos=order_pos,
+        seq_index=seq_index,
         yaw_rad=yaw,
         gimbal_pitch_deg=pitch,
         photo=photo,
         timing=timing,
         hold_s=hold,
+        wait_s=waits,
         flight_time_s=flight,
         distance_m=dist,
     )
@@ -233,10 +271,15 @@ def split_sorties(
     launch_m: np.ndarray,
     params,
     profile,
+    *,
+    obstacles=None,
+    seq_vp: np.ndarray | None = None,
 ) -> tuple[list[SortiePath], dict]:
     """Split the inspection into sorties that each fit the battery budget.
 
-    Parameters are those of :func:`build_sortie` without ``start``/``stop``.
+    Parameters are those of :func:`build_sortie` without ``start``/``stop``. Sorties
+    start and end on viewpoints; the detour points of a leg cut by a sortie break are
+    not flown (that leg is replaced by a return home and a new take-off).
 
     Returns
     -------
@@ -251,28 +294,44 @@ def split_sorties(
         'endurance' is in ``params.fail_on``.
     """
     n = np.asarray(inspect_m).shape[1]
+    vp_all = np.arange(n) if seq_vp is None else np.asarray(seq_vp, dtype=np.int64)
+    is_vp = vp_all >= 0
+    vp_idx = np.flatnonzero(is_vp)  # sorties start and end on viewpoints
     budget = profile.sortie_budget_s
-    whole = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, 0, n, params, profile, index=1)
+    kw = dict(seq_vp=vp_all)
+    whole = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, int(vp_idx[0]), int(vp_idx[-1]) + 1, params, profile,
+                         index=1, obstacles=obstacles, **kw)
     sorties: list[SortiePath] = []
     too_long: list[int] = []
+    direct: list[int] = []
     if whole.time_s <= budget:
         sorties.append(whole)
     else:
-        start = 0
-        while start < n:
-            best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=len(sorties) + 1)
+        pos = 0  # index into vp_idx of the sortie's first viewpoint
+        while pos < len(vp_idx):
+            k = len(sorties) + 1
+            obs = obstacles
+            start = int(vp_idx[pos])
+            best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=k,
+                                obstacles=obs, **kw)
+            if best.time_s > budget and obs is not None:
+                # flying over the structure does not fit the battery: fly the direct
+                # transit (the clearance check reports it) rather than give up
+                obs = None
+                best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=k, **kw)
+                direct.append(k)
             if best.time_s > budget:
                 too_long.append(best.index)
-            stop = start + 1
-            while stop < n:
-                trial = build_sortie(
-                    inspect_m, yaw_rad, pitch_deg, launch_m, start, stop + 1, params, profile, index=len(sorties) + 1
-                )
+            last = pos
+            while last + 1 < len(vp_idx):
+                stop = int(vp_idx[last + 1]) + 1
+                trial = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, stop, params, profile, index=k,
+                                     obstacles=obs, **kw)
                 if trial.time_s > budget:
                     break
-                best, stop = trial, stop + 1
+                best, last = trial, last + 1
             sorties.append(best)
-            start = stop
+            pos = last + 1
     report = {
         "budget_s": budget,
         "endurance_s": profile.endurance_s,
@@ -281,6 +340,7 @@ def split_sorties(
         "sorties": len(sorties),
         "sortie_time_s": [s.time_s for s in sorties],
         "flight_time_s_per_drone": [float(sum(s.flight_time_s[i] for s in sorties)) for i in range(whole.points_m.shape[0])],
+        "direct_transit_sorties": direct,
         "pass": not too_long,
     }
     if too_long:

@@ -34,8 +34,8 @@ standard improvements the paper's Algorithm 1 lacks:
   time limit depends on the machine's speed; one stopped otherwise depends only on the
   Generator's state.
 
-Memory: the (N, N) cost and pheromone matrices (about 64 MB for 2,000 viewpoints) and
-(N, k) lists; never an (N, N, ants) array.
+Memory: the (N, N) cost, pheromone and eta^beta matrices (about 100 MB for 2,000
+viewpoints), (ants, N) tours and (N, k) lists; never an (N, N, ants) array.
 """
 
 from __future__ import annotations

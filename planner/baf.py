@@ -4,16 +4,19 @@ Layer by layer from the bottom; each layer swept once around the structure; the
 direction alternates from one layer to the next (counter-clockwise on the bottom layer).
 Choices where the paper (and its reference) is vague, documented here:
 
-- **Layers**: the ``layers`` slice ids of the viewpoints when given; otherwise viewpoints
-  are grouped by height (a new layer starts where sorted z jumps by more than
-  ``z_gap_m``).
+- **Layers**: the ``layers`` ids of the viewpoints when given, visited in order of their
+  median height (the generator numbers roof layers after the slices; they are flown at
+  their own height), layers less than ``z_gap_m`` apart in height being one; otherwise viewpoints are grouped by height (a new layer starts
+  where sorted z jumps by more than ``z_gap_m``).
 - **Blocks**: within a layer, the ``clusters`` ids (DBSCAN, several blocks) when given;
   otherwise the whole layer is one block. Blocks of a layer are visited one after the
   other, nearest next (the block holding the viewpoint cheapest to reach from the current
   end, in F of eq. 11).
-- **Sweep**: a block's viewpoints are ordered by angle around the block's centroid (x, y);
-  the sweep starts at the viewpoint cheapest to reach from where the path is (the
-  previous layer's end, or home), goes once around and ends beside where it started.
+- **Sweep**: a block's viewpoints are ordered by angle around the block's centroid (x, y).
+  A closed ring is swept in the layer's direction, starting at the viewpoint cheapest to
+  reach from where the path is (the previous end, or home), once around, ending beside
+  where it started. An open arc (a block whose largest angular gap exceeds twice the
+  mean, e.g. one face of a structure) is flown end to end from its nearer end.
 - **First viewpoint**: with a home point, the viewpoint of the bottom layer cheapest to
   reach from home; with free ends, the bottom layer's viewpoint of smallest angle.
 """
@@ -51,6 +54,7 @@ def baf_order(
     home_m: np.ndarray | None = None,
     w1: float = 1.0,
     w2: float = 2.0,
+    z_gap_m: float = DEFAULT_Z_GAP_M,
 ) -> np.ndarray:
     """The BAF visiting order.
 
@@ -73,41 +77,63 @@ def baf_order(
     clu = np.zeros(n, dtype=np.int64) if clusters is None else np.asarray(clusters, dtype=np.int64)
     order: list[int] = []
     cur = None if home_m is None else np.asarray(home_m, dtype=np.float64)
-    # order layers by their rank (ids) from the bottom; ties in ids are one layer
-    for li, layer_id in enumerate(np.unique(lay)):
-        in_layer = np.flatnonzero(lay == layer_id)
+    # layers from the bottom by their median height; layers at the same height (within
+    # z_gap_m, e.g. roof pieces the generator numbers separately) are flown as one layer
+    # whose blocks are the (layer, cluster) pairs
+    ids = np.unique(lay)
+    med = np.array([np.median(p[lay == i, 2]) for i in ids])
+    level_of_id = dict(zip(ids.tolist(), layers_from_z(med, z_gap_m=z_gap_m).tolist()))
+    level = np.array([level_of_id[int(v)] for v in lay], dtype=np.int64)
+    block = np.unique(np.column_stack([lay, clu]), axis=0, return_inverse=True)[1].reshape(-1)
+    for li in range(int(level.max()) + 1):
+        in_layer = np.flatnonzero(level == li)
+        if len(in_layer) == 0:
+            continue
         ccw = li % 2 == 0
-        remaining = {int(c): in_layer[clu[in_layer] == c] for c in np.unique(clu[in_layer])}
+        remaining = {int(c): in_layer[block[in_layer] == c] for c in np.unique(block[in_layer])}
         while remaining:
-            # nearest next block and its entry viewpoint
+            # nearest next block (the one holding the viewpoint cheapest to reach)
             if cur is None:
                 key = min(remaining)
-                members = remaining[key]
-                c_xy = p[members, :2].mean(axis=0)
-                ang = np.arctan2(p[members, 1] - c_xy[1], p[members, 0] - c_xy[0])
-                entry = int(members[np.argmin(np.mod(ang, 2 * np.pi))])
             else:
-                best = None
-                for key_c, members_c in remaining.items():
-                    costs = pair_cost(p[members_c], cur, w1=w1, w2=w2)
-                    k = int(np.argmin(costs))
-                    if best is None or costs[k] < best[0]:
-                        best = (float(costs[k]), key_c, int(members_c[k]))
-                _, key, entry = best
-                members = remaining[key]
-            del remaining[key]
-            sweep = _sweep(p, members, entry, ccw)
+                key = min(remaining, key=lambda c: float(pair_cost(p[remaining[c]], cur, w1=w1, w2=w2).min()))
+            members = remaining.pop(key)
+            sweep = _sweep(p, members, cur, ccw, w1, w2)
             order.extend(sweep)
             cur = p[sweep[-1]]
     return np.asarray(order, dtype=np.int64)
 
 
-def _sweep(p: np.ndarray, members: np.ndarray, entry: int, ccw: bool) -> list[int]:
-    """Members sorted by angle around their centroid, rotated to start at ``entry``."""
+def _sweep(
+    p: np.ndarray, members: np.ndarray, cur: np.ndarray | None, ccw: bool, w1: float, w2: float
+) -> list[int]:
+    """One block's viewpoints in sweep order.
+
+    Sorted by angle around the block's centroid (x, y). A closed ring (no angular gap
+    larger than twice the mean) is swept in the layer's direction from the viewpoint
+    cheapest to reach from ``cur``; an open arc (a DBSCAN cluster covering one side) is
+    cut at its largest gap and flown from the end cheaper to reach from ``cur``.
+    """
+    m = len(members)
     c_xy = p[members, :2].mean(axis=0)
     ang = np.arctan2(p[members, 1] - c_xy[1], p[members, 0] - c_xy[0])
-    idx = members[np.lexsort((p[members, 2], ang))]
+    srt = np.lexsort((p[members, 2], ang))
+    idx = members[srt]
+    a_sorted = ang[srt]
+    if m >= 3:
+        gaps = np.diff(np.concatenate([a_sorted, [a_sorted[0] + 2 * np.pi]]))
+        g = int(np.argmax(gaps))
+        if gaps[g] > 2.0 * (2 * np.pi / m):  # an arc: cut after the largest gap
+            seq = np.roll(idx, -(g + 1))
+            if cur is None:
+                seq = seq if ccw else seq[::-1]
+            elif pair_cost(p[seq[-1]], cur, w1=w1, w2=w2) < pair_cost(p[seq[0]], cur, w1=w1, w2=w2):
+                seq = seq[::-1]
+            return [int(v) for v in seq]
     if not ccw:
         idx = idx[::-1]
-    start = int(np.flatnonzero(idx == entry)[0])
+    if cur is None:
+        start = int(np.argmin(np.mod(ang[srt] if ccw else ang[srt][::-1], 2 * np.pi)))
+    else:
+        start = int(np.argmin(pair_cost(p[idx], cur, w1=w1, w2=w2)))
     return [int(v) for v in np.roll(idx, -start)]

@@ -1,4 +1,4 @@
-"""2-opt and Or-opt local search on a closed tour, compiled with numba (``cache=True``).
+"""2-opt, Or-opt, 3-opt and LK-style local search on a closed tour (numba, ``cache=True``).
 
 The open path of the paper (free ends) is searched as a closed tour over ``n + 1`` nodes
 where node ``n`` is a dummy at cost 0 from every viewpoint; with a launch point, node
@@ -11,6 +11,12 @@ the closed tour gives the path. Moves:
 - **Or-opt**: move a segment of 1 to 3 nodes that starts or ends at ``a`` between two
   adjacent nodes ``x, y`` where ``x`` or ``y`` is a neighbour of one of the segment's
   ends, in either orientation; the shorter side is shifted.
+- **Segment exchange** (pure 3-opt, ``use_or3``): swap two adjacent segments of any
+  length found from neighbour lists (Or-opt without the length limit); the two shortest
+  of the three segments are moved.
+- **Lin-Kernighan-style chain** (``lk_depth`` > 0): a sequence of 2-opt moves from one
+  node, each choosing the best next edge from the neighbour list, cut back to the best
+  closing gain (Johnson & McGeoch's array form of LK; added edges are not removed again).
 - **Don't-look bits** as a FIFO queue of active nodes: a node leaves the queue when no
   improving move starts at it; the ends of every changed edge re-enter it.
 

@@ -25,6 +25,7 @@ from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.mesh import face_components, vertex_cluster_proxy
+from planner.routing import RoutingParams, build_field, build_router, formation_clearance_m, route_legs
 from planner.solve import SolveResult, SolverParams, solve
 from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
 
@@ -46,6 +47,15 @@ class PlanResult:
     timings_s : wall time of each stage.
     results : per solver name, the :class:`planner.solve.SolveResult` of every run.
     camera : the camera used.
+    leader_detours : per leg ``i -> i + 1`` of ``leader_points_m`` (n - 1 of them), a
+        (k, 3) float array of intermediate transit points (no photo) that route the leg
+        around the structure; k = 0 for a straight leg (always, with ``routing: mode:
+        straight``, the paper's).
+    routing : JSON-able summary of :func:`route_summary` (blocked legs with the paper's
+        straight legs and after routing, J straight vs routed for the same order, extra
+        length, wall time), or None if routing was not run.
+    router : the :class:`planner.routing.Router` (distance field + roadmap) for
+        :func:`planner.routing.route_segment` of take-off / return legs, or None.
     """
 
     mesh: Any
@@ -60,6 +70,9 @@ class PlanResult:
     timings_s: dict[str, float] = field(default_factory=dict)
     results: dict[str, list[SolveResult]] = field(default_factory=dict, repr=False)
     camera: Camera | None = None
+    leader_detours: tuple[np.ndarray, ...] = ()
+    routing: dict[str, Any] | None = None
+    router: Any = field(default=None, repr=False, compare=False)
 
 
 def default_home(mesh: Any, distance_m: float) -> np.ndarray:
@@ -77,8 +90,11 @@ def ray_index(mesh: Any, max_faces: int) -> tuple[SegmentIndex, float]:
     return SegmentIndex(proxy.triangles, face_components(proxy)), 1.5 * cell
 
 
-def summarize_runs(runs: list[SolveResult]) -> dict[str, Any]:
-    """JSON-able summary of several runs of one solver (mean/std of J and length)."""
+def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[str, Any]:
+    """JSON-able summary of several runs of one solver (mean/std of J and length).
+
+    J_std is the sample standard deviation (ddof 1), 0 for a single run.
+    """
     j = np.array([r.cost_j for r in runs])
     length = np.array([r.length_m for r in runs])
     best = int(np.argmin(j))
@@ -101,10 +117,107 @@ def summarize_runs(runs: list[SolveResult]) -> dict[str, Any]:
                 "stop_reason": r.stop_reason,
                 "wall_s": float(r.wall_s),
             }
-            for r_seed, r in zip(getattr(runs, "seeds", [None] * len(runs)), runs)
+            for r_seed, r in zip(seeds, runs)
         ],
     }
     return out
+
+
+def route_plan(
+    mesh: Any,
+    points_m: np.ndarray,
+    order: np.ndarray,
+    formation: Formation,
+    params: RoutingParams,
+    *,
+    w1: float,
+    w2: float,
+    home_m: np.ndarray | None = None,
+) -> tuple[tuple[np.ndarray, ...], dict[str, Any], Any]:
+    """Detours of the legs of ``points_m[order]`` and their summary (both modes).
+
+    points_m : (n, 3) float viewpoints; order : (n,) int. In ``straight`` mode the
+    detours are all empty but the summary still counts the blocked straight legs, so
+    both modes can be compared. Returns ``(detours, summary, router)``.
+    """
+    o = np.asarray(order, dtype=np.int64)
+    p = np.asarray(points_m, dtype=np.float64)
+    n_legs = max(len(o) - 1, 0)
+    empty = tuple(np.zeros((0, 3)) for _ in range(n_legs))
+    clearance = formation_clearance_m(params, formation.offsets_m)
+    t0 = time.perf_counter()
+    floor = float(p[:, 2].min())
+    if home_m is not None:
+        floor = min(floor, float(np.asarray(home_m, float)[2]))
+    field_ = build_field(mesh, clearance, voxel_m=params.voxel_m, max_voxels=params.max_voxels, floor_z_m=floor)
+    t1 = time.perf_counter()
+    router = build_router(field_, p, w1=w1, w2=w2, transit_spacing_m=params.transit_spacing_m,
+                          neighbours=params.neighbours)
+    t2 = time.perf_counter()
+    legs = route_legs(router, o, relax_below_m=params.margin_m) if params.mode == "detour" and n_legs else None
+    t3 = time.perf_counter()
+    if legs is None:  # straight: only count what the paper's legs do
+        from planner.routing import segments_clear, segments_min_distance
+
+        a, b = p[o[:-1]], p[o[1:]]
+        blocked = ~segments_clear(field_, a, b) if n_legs else np.zeros(0, bool)
+        smin = segments_min_distance(field_, a, b) if n_legs else np.zeros(0)
+        from planner.cost import pair_cost
+
+        sc = pair_cost(a, b, w1=w1, w2=w2) if n_legs else np.zeros(0)
+        legs = {"detours": empty, "blocked": blocked, "relaxed": np.zeros(n_legs, bool),
+                "unroutable": np.zeros(n_legs, bool), "leg_cost": sc, "straight_cost": sc,
+                "straight_min_m": smin, "flown_min_m": smin}
+    detours = tuple(np.asarray(d, dtype=np.float64).reshape(-1, 3) for d in legs["detours"])
+    routed = np.array([len(d) > 0 for d in detours], dtype=bool)
+    a, b = p[o[:-1]], p[o[1:]]
+    straight_len = np.linalg.norm(b - a, axis=1)
+    flown_len = np.array([
+        float(np.linalg.norm(np.diff(np.vstack([a[i], d, b[i]]), axis=0), axis=1).sum()) for i, d in enumerate(detours)
+    ]) if n_legs else np.zeros(0)
+    j_s, j_r = float(legs["straight_cost"].sum()), float(legs["leg_cost"].sum())
+    still = legs["blocked"] & ~routed
+
+    def fmin(x):
+        return None if len(x) == 0 else float(np.min(x))
+
+    summary: dict[str, Any] = {
+        "mode": params.mode,
+        "clearance_m": clearance,
+        "margin_m": float(params.margin_m),
+        "formation_reach_m": clearance - float(params.margin_m) if params.clearance_m is None else None,
+        "voxel_m": field_.voxel_m,
+        "tol_m": field_.tol_m,
+        "grid_shape": [int(x) for x in field_.dist_m.shape],
+        "transit_nodes": int(len(router.nodes_m) - router.n_fixed),
+        "roadmap_edges": int(router.graph.nnz // 2),
+        "legs": n_legs,
+        "blocked_straight": int(legs["blocked"].sum()),
+        "through_structure_straight": int((legs["straight_min_m"] < 0).sum()),
+        "detoured": int(routed.sum()),
+        "relaxed": int(legs["relaxed"].sum()),
+        "blocked_after": int(still.sum()),
+        "through_structure_after": int((legs["flown_min_m"] < 0).sum()),
+        "J_straight": j_s,
+        "J_routed": j_r,
+        "J_increase_pct": 100.0 * (j_r - j_s) / j_s if j_s > 0 else 0.0,
+        "length_straight_m": float(straight_len.sum()),
+        "length_routed_m": float(flown_len.sum()),
+        "extra_length_m": float(flown_len.sum() - straight_len.sum()),
+        "min_distance_straight_m": fmin(legs["straight_min_m"]),
+        "min_distance_flown_m": fmin(legs["flown_min_m"]),
+        "transit_points": int(sum(len(d) for d in detours)),
+        "wall_s": {"field": t1 - t0, "roadmap": t2 - t1, "legs": t3 - t2, "total": t3 - t0},
+        "blocked_legs": [
+            {"leg": int(i), "from": int(o[i]), "to": int(o[i + 1]),
+             "straight_min_m": float(legs["straight_min_m"][i]), "flown_min_m": float(legs["flown_min_m"][i]),
+             "transit_points": int(len(detours[i])), "relaxed": bool(legs["relaxed"][i]),
+             "points_m": np.round(detours[i], 3).tolist(),
+             "F_straight": float(legs["straight_cost"][i]), "F_flown": float(legs["leg_cost"][i])}
+            for i in np.flatnonzero(legs["blocked"])
+        ],
+    }
+    return detours, summary, router
 
 
 def _stage_progress(progress: Progress, stage: str) -> Callable[[int, int, float], None]:
@@ -114,10 +227,6 @@ def _stage_progress(progress: Progress, stage: str) -> Callable[[int, int, float
         progress(stage, done, total, best)
 
     return cb
-
-
-class _Runs(list):
-    seeds: list[int]
 
 
 def plan(
@@ -134,6 +243,7 @@ def plan(
     home_m: Sequence[float] | None = None,
     compare_modes: bool = True,
     progress: Progress | None = None,
+    routing: RoutingParams | None = None,
 ) -> PlanResult:
     """Plan the virtual leader's inspection path on a cleaned mesh.
 
@@ -148,6 +258,9 @@ def plan(
     compare_modes : also generate the other viewpoint mode's viewpoints and coverage, for
         ``coverage["by_mode"]``.
     progress : ``progress(stage, done, total, best)`` during solver runs.
+    routing : how the legs are flown (default ``RoutingParams()``: detours around the
+        structure); the order stays the solver's (chosen with straight-leg costs, the
+        paper's J), blocked legs are then replaced by detours (see :mod:`planner.routing`).
     """
     timings: dict[str, float] = {}
     t = time.perf_counter()
@@ -180,8 +293,7 @@ def plan(
     for name in names:
         p = dataclasses.replace(solver_params, name=name)
         run_seeds = [int(seeds[0])] if name == "baf" else [int(s) for s in seeds]
-        runs = _Runs()
-        runs.seeds = run_seeds
+        runs: list[SolveResult] = []
         t = time.perf_counter()
         for k, s in enumerate(run_seeds):
             cb = None if progress is None else _stage_progress(progress, f"{name} run {k + 1}/{len(run_seeds)}")
@@ -192,14 +304,21 @@ def plan(
                 )
             )
         timings[f"solve_{name}"] = time.perf_counter() - t
-        results[name] = list(runs)
-        summaries[name] = summarize_runs(runs)
+        results[name] = runs
+        summaries[name] = summarize_runs(runs, run_seeds)
     if "baf" in summaries:
         baf_j = summaries["baf"]["J_mean"]
         for name, s in summaries.items():
             s["improvement_vs_baf_pct"] = 100.0 * (baf_j - s["J_mean"]) / baf_j if baf_j > 0 else 0.0
     best_run = min(results[chosen], key=lambda r: r.cost_j)
     order = np.asarray(best_run.order, dtype=np.int64)
+
+    t = time.perf_counter()
+    detours, routing_summary, router = route_plan(
+        mesh, vps.positions_m, order, formation, routing or RoutingParams(),
+        w1=solver_params.w1, w2=solver_params.w2, home_m=home,
+    )
+    timings["routing"] = time.perf_counter() - t
 
     coverage = None
     if coverage_params.enabled:
@@ -243,4 +362,7 @@ def plan(
         timings_s=timings,
         results=results,
         camera=camera,
+        leader_detours=detours,
+        routing=routing_summary,
+        router=router,
     )

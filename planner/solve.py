@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from planner.cost import cost_matrix, pair_cost, path_cost, path_length_m
+from planner.cost import cost_matrix, path_cost, path_length_m
 from planner.errors import ParamError, PlannerError
 from planner.validation import check_choice, check_number, check_vector
 
@@ -293,4 +293,4 @@ def _drop_depot(tour: np.ndarray, depot: int) -> np.ndarray:
     return rolled[1:]
 
 
-__all__ = ["SOLVERS", "ENDPOINTS", "SolverParams", "SolveResult", "solve", "pair_cost"]
+__all__ = ["SOLVERS", "ENDPOINTS", "SolverParams", "SolveResult", "auto_time_limit_s", "solve"]

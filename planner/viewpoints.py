@@ -47,7 +47,17 @@ MODES = ("full", "paper")
 
 @dataclass(frozen=True)
 class ViewpointParams:
-    """Overlaps between consecutive formation footprints (fractions), DBSCAN settings, mode."""
+    """Overlaps between consecutive formation footprints (fractions), DBSCAN settings, mode.
+
+    overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 5 (0: footprints touch).
+    mode : ``full`` (default; evenly spread slices up to max z - h_f/2 plus roof
+        viewpoints) or ``paper`` (eq. 6 slices exactly, no roofs). Both keep the safety
+        filter below; ``clearance_frac: 0`` turns its distance part off.
+    dbscan_eps_m, dbscan_min_samples : DBSCAN of each slice's section points.
+    section_spacing_m : spacing of the section points along the cut.
+    clearance_frac : a viewpoint must be at least this times d from every surface.
+    roof_max_tilt_deg : faces tilted less than this from horizontal count as roofs.
+    """
 
     overlap_w: float = 0.0
     overlap_h: float = 0.0

@@ -69,7 +69,7 @@ class VehicleConfig:
     position_rate_hz: float = 10.0
     status_rate_hz: float = 2.0
     # mission protocol (vehicle-driven upload retries)
-    mission_retry_wall_s: float = 0.15
+    mission_retry_wall_s: float = 0.1
     mission_max_retries: int = 10
 
     def __post_init__(self) -> None:

@@ -4,10 +4,11 @@ Only the ``*_INT`` messages are answered (MISSION_REQUEST_INT / MISSION_ITEM_INT
 MAVSDK uses them and AUTOPILOT_VERSION advertises MAV_PROTOCOL_CAPABILITY_MISSION_INT.
 Upload (GCS sends MISSION_COUNT): the vehicle drives the transfer and its retries —
 it requests item 0, 1, ... with MISSION_REQUEST_INT and re-requests the awaited item
-after ``mission_retry_wall_s`` (0.15 s) of silence — or 2.5 round trips, if the measured
-round trip is longer, doubled for each further retry of the same item (up to x8) — up to ``mission_max_retries`` times, then
+after ``mission_retry_wall_s`` (0.1 s) of silence — or 2.5 round trips, if the measured
+round trip is longer, at most 0.45 s (no back-off: MAVSDK counts each of its own 0.5 s timeouts as a
+retry, so a vehicle that stays silent longer makes it give up sooner) — up to ``mission_max_retries`` times, then
 gives up with MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED). A duplicate item is
-ignored (the awaited one is requested again); when the last item arrives the vehicle
+ignored (the retry timer asks again for the awaited one); when the last item arrives the vehicle
 commits the new mission and sends MISSION_ACK(ACCEPTED), re-sends that ACK if the
 last item arrives again (its ACK was lost), and also repeats it twice unprompted, one
 retry interval apart (a real autopilot sends it once; see ``ACK_REPEATS``). A new MISSION_COUNT restarts the upload.
@@ -51,7 +52,7 @@ class MissionStore:
 
     def __init__(self, mav: mavlink.MAVLink, send: Callable, *,
                  home_item: Callable[[], PlanItem] | None,
-                 on_change: Callable[[int], None], retry_wall_s: float = 0.15,
+                 on_change: Callable[[int], None], retry_wall_s: float = 0.1,
                  max_retries: int = 10) -> None:
         self._mav = mav
         self._send = send
@@ -73,12 +74,15 @@ class MissionStore:
         makes MAVSDK count a retry, and it gives up after 5 for one item)."""
         if self._rtt_s is None:
             return self._retry_s
-        return max(self._retry_s, 2.5 * self._rtt_s)
+        return max(self._retry_s, min(2.5 * self._rtt_s, self.MAX_RETRY_S))
 
     #: extra copies of the final MISSION_ACK(ACCEPTED) of an upload, one per retry
     #: interval: MAVSDK 4.1 does not re-send the last item when that ACK is lost (it
     #: only counts timeouts and then fails), so a single lost ACK would fail the upload.
     ACK_REPEATS = 2
+    #: longest silence before a re-request, below MAVSDK's 0.5 s item timeout (each of
+    #: its timeouts counts as one of its 5 retries)
+    MAX_RETRY_S = 0.45
 
     # --- views -----------------------------------------------------------------
     def download_view(self, mission_type: int) -> list[PlanItem]:
@@ -184,17 +188,19 @@ class MissionStore:
         if mt != up["type"]:
             return
         if m.seq != up["next"]:
-            if m.seq < up["next"]:
-                self._request(now)  # a duplicate: ask again for what we wait for
-            return
+            return  # a duplicate (the answer to a re-request) or out of order: the timer re-asks
         if m.frame not in SUPPORTED_FRAMES:
             self._up = None
             self._ack(*up["src"], mavlink.MAV_MISSION_UNSUPPORTED_FRAME, mt)
             return
         up["items"].append(item_from_msg(m))
-        if up["retries"] == 0:  # a clean round trip: update the RTT estimate
+        # round-trip estimate from clean round trips; the first estimate may come from a
+        # re-requested item (time since the latest request: an under-estimate)
+        if up["retries"] == 0:
             rtt = now - up["last"]
             self._rtt_s = rtt if self._rtt_s is None else 0.8 * self._rtt_s + 0.2 * rtt
+        elif self._rtt_s is None:
+            self._rtt_s = now - up["last"]
         up["next"] += 1
         up["retries"] = 0
         if up["next"] < up["count"]:
@@ -220,9 +226,11 @@ class MissionStore:
             if rep["left"] <= 0:
                 self._ack_repeats = None
         up = self._up
-        # back off for each further retry of the same item (x2, up to x8): a slow link
-        # must not be flooded with duplicate requests
-        if up is None or now - up["last"] < self.retry_interval_s * 2 ** min(up["retries"], 3):
+        if up is None:
+            return
+        # no back-off: MAVSDK counts each of its own 0.5 s item timeouts as one of its 5
+        # retries, so a silent vehicle makes it give up sooner, not later
+        if now - up["last"] < self.retry_interval_s:
             return
         up["retries"] += 1
         if up["retries"] > self._max_retries:

@@ -35,7 +35,9 @@ sim.pointmass, sim.battery):
   for ``link_loss_timeout_wall_s`` (5 s wall) while flying -> RTL; battery below
   ``low_battery_percent`` (20 %) while flying -> RTL (once); geofence (max altitude
   above home, max horizontal distance from home) -> a mission start that would leave
-  it is refused (MAV_RESULT_DENIED, with a STATUSTEXT), a breach in flight -> RTL;
+  it is refused (MAV_RESULT_DENIED, with a STATUSTEXT), a breach in flight -> RTL (the
+  vehicle overshoots by its braking distance, v^2 / 2a, about 5 m at 5 m/s); an empty
+  battery -> LAND where it is;
 - RTL climbs to RTL altitude (15 m ArduCopter, 60 m PX4 by default), flies home,
   descends and lands, then disarms; LAND descends at the descent rate above 10 m and
   at the land speed below, and disarms on touchdown;
@@ -725,6 +727,9 @@ class SimVehicle:
             self._failsafe_batt_latched = True
             self._statustext("Failsafe: battery low, RTL")
             self.set_mode("RTL", reason="failsafe")
+        if self.battery.percent <= 0.0 and self.mode != "LAND":
+            self._statustext("Battery empty: LAND", M.MAV_SEVERITY_CRITICAL)
+            self.set_mode("LAND", reason="failsafe")
         if s.fence_enabled and s.fence_action:
             hx, hy, hu = self.home_enu()
             out = (self.pm.u_m - hu > s.fence_alt_max_m

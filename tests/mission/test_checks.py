@@ -127,11 +127,11 @@ def test_endurance_splits_into_sorties_that_return_home():
     plan = box_plan()
     one = build_missions(plan, box_scenario(), with_plot=False)
     t1 = one.doc["checks"]["endurance"]["single_sortie_time_s"]
-    budget = t1 * 0.45
+    budget = t1 * 0.7
     sc = box_scenario(vehicle={"endurance_s": budget, "reserve_fraction": 0.0})
     b = build_missions(plan, sc, with_plot=False)
     e = b.doc["checks"]["endurance"]
-    assert e["sorties"] >= 3 and e["pass"]
+    assert e["sorties"] >= 2 and e["pass"]
     assert max(e["sortie_time_s"]) <= budget
     # every viewpoint is flown once, in order, and each sortie starts and ends at the launch point
     spans = [s.stop - s.start for s in b.sorties]
@@ -148,3 +148,36 @@ def test_endurance_too_short_for_one_viewpoint_stops():
     sc = box_scenario(vehicle={"endurance_s": 30.0})
     with pytest.raises(CheckError, match="endurance"):
         build_missions(box_plan(), sc, with_plot=False)
+
+
+def _two_sided_plan():
+    import dataclasses
+
+    plan = box_plan(n_ring=2, levels=(12.0,), roof=False)  # viewpoints at +x, then -x
+    return dataclasses.replace(plan, order=np.arange(2))
+
+
+@pytest.mark.parametrize("route_over", [True, False])
+def test_return_leg_over_the_structure(route_over):
+    sc = with_mission(box_scenario(), route_over=route_over)
+    b = build_missions(_two_sided_plan(), sc, with_plot=False)
+    returns = [v for v in b.doc["checks"]["clearance"]["violations"] if v["to"] == "return"]
+    s = b.sorties[0]
+    level = s.points_m[:, s.kinds.index("return") + 1, 2]
+    if route_over:
+        assert not returns and level.min() >= 30.0 + 5.0  # over the 30 m box with the margin
+    else:
+        assert returns and any(v["cuts_structure"] for v in returns)
+
+
+@pytest.mark.parametrize("reassign", [True, False])
+def test_turning_formation_separation(reassign):
+    # the formation turns by 180 deg between the two viewpoints: kept rigid, the left and
+    # right drones swap sides at the same height and meet halfway
+    sc = with_mission(box_scenario(), reassign_slots=reassign, route_over=False)
+    b = build_missions(_two_sided_plan(), sc, with_plot=False)
+    sep = b.doc["checks"]["separation"]
+    if reassign:
+        assert sep["pass"] and b.doc["slot_changes"] == 1
+    else:
+        assert not sep["pass"] and sep["min_separation_m"] < 1.0

@@ -109,7 +109,8 @@ def test_aiming_in_missions_json(exported):
 def test_all_drones_arrive_together_between_viewpoints(exported):
     _, _, doc = exported
     assert doc["checks"]["sync"]["max_spread_between_viewpoints_s"] < 1e-6
-    assert doc["checks"]["sync"]["max_spread_after_hold_s"] <= 0.5 + 1e-9
+    # holds are whole seconds: each drone ends within 0.5 s of the leg time
+    assert doc["checks"]["sync"]["max_spread_after_hold_s"] <= 1.0 + 1e-9
 
 
 def test_mavsdk_accepts_every_exported_file(exported, importer):
@@ -141,7 +142,7 @@ def test_px4_dialect(tmp_path, importer):
 
 
 def test_several_sorties_are_written_per_drone(tmp_path):
-    sc = box_scenario(vehicle={"endurance_s": 120.0, "reserve_fraction": 0.0})
+    sc = box_scenario(vehicle={"endurance_s": 150.0, "reserve_fraction": 0.0})
     summary = export_missions(small_plan(), sc, tmp_path)
     k = summary["n_sorties"]
     assert k >= 2
@@ -204,3 +205,17 @@ def test_golden_plans(tmp_path, data_dir, autopilot):
             ref.write_text(got)
         assert ref.is_file(), f"{ref} missing: run with COLONY_UPDATE_GOLDEN=1 once"
         _compare(json.loads(ref.read_text()), json.loads(got), f"{ref.name}")
+
+
+def test_planner_detours_are_flown_without_photos(tmp_path):
+    plan = box_plan(n_ring=2, levels=(12.0,), roof=False)  # +x then -x: the leg crosses the box
+    detour = np.array([[0.0, -35.0, 12.0]])  # around the box's -y side
+    plan = dataclasses.replace(plan, leader_detours=(detour,))
+    export_missions(plan, box_scenario(), tmp_path)
+    doc = json.loads((tmp_path / "missions.json").read_text())
+    for d in doc["drones"]:
+        wps = d["sorties"][0]["waypoints"]
+        det = [w for w in wps if w.get("detour")]
+        assert len(det) == 1 and det[0]["kind"] == "transit" and not det[0]["photo"] and det[0]["viewpoint"] is None
+        assert sum(w["photo"] for w in wps) == 2
+    assert doc["checks"]["clearance"]["legs_cutting_structure"] == 0

@@ -2,14 +2,14 @@
 pre-flight; plus the checks and mistakes that need no vehicle.
 
 The simulator tests use real MAVSDK against the real simulator (sim.fleet) over UDP
-loopback, on ports of their own (15600+) so they do not collide with a sim-fleet on the
+loopback, on free ports found at run time (several test runs may share a machine), not the
 default 14540.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
+import re
 import math
 import time
 from dataclasses import replace
@@ -19,7 +19,7 @@ import pytest
 
 from mission.cli_fly import main as fly_main
 from mission.errors import CheckError, FlightError, PlanFileError
-from mission.fleet_flight import FleetFlight, FlightParams, load_fleet_mission
+from mission.fleet_flight import FleetFlight, FlightParams, horizontal_distance_m, load_fleet_mission
 from mission.plan_items import PlanItem
 from mission.telemetry_log import read_flight_log, validate_flight_log
 from mission.vehicles import compare_missions, from_mavsdk_item, normalize_url, to_mavsdk_item
@@ -142,17 +142,48 @@ def out_dir(tmp_path_factory) -> Path:
     return out
 
 
-def _fleet(mission, port, **kw):
+def free_base_port(n: int, *, start: int = 20000) -> int:
+    """A base port with ``n`` consecutive free UDP ports (the tests of several engineers
+    or CI jobs may run at once on one machine: fixed ports would cross their traffic)."""
+    import os
+    import random
+    import socket
+
+    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
+    for _ in range(200):
+        base = rng.randrange(start, 60000 - n)
+        socks = []
+        try:
+            for p in range(base, base + n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("0.0.0.0", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free UDP ports")
+
+
+def _fleet(mission, **kw):
     from sim.fleet import SimFleet
+
+    port = free_base_port(len(mission.drones))
 
     homes = kw.pop("homes", [d.launch for d in mission.drones])
     return SimFleet(n=len(mission.drones), autopilot=mission.autopilot, speedup=SPEEDUP, homes=homes,
                     base_port=port, seed=0, **kw)
 
 
+@pytest.mark.timeout(150)
 def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
-    mission = load_fleet_mission(out_dir)
-    with _fleet(mission, 15640, drop=0.2) as fleet:
+    full = load_fleet_mission(out_dir)
+    # one vehicle: on a lossy link the verifying download (MAVSDK-driven retries, ~0.5 s
+    # per lost exchange) takes 15-40 s for ~70 items; four would each take as long at once
+    mission = replace(full, drones=full.drones[:1])
+    with _fleet(mission, drop=0.2) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP), expect_sysids=True)
 
@@ -178,10 +209,11 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
         assert compare_missions(items, got, ignore_home=True) == []
     assert sum(s.get("dropped_up", 0) + s.get("dropped_down", 0) for s in stats) > 0 or stats == [{}] * len(stats)
     with capsys.disabled():
-        print(f"\n[faults] 4 x {len(flight.runs[0].mission.sorties[0].items)}-item uploads at 20% loss both ways: "
+        print(f"\n[faults] {len(flight.runs)} x {len(flight.runs[0].mission.sorties[0].items)}-item uploads at 20% loss both ways: "
               f"{dt:.1f} s wall, attempts {attempts}")
 
 
+@pytest.mark.timeout(120)
 def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_path, caplog):
     import io as _io
 
@@ -191,9 +223,10 @@ def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_
     log_path = tmp_path / "linkloss.mcap"
     screen = _io.StringIO()
     killed = {}
-    with _fleet(mission, 15650) as fleet:
+    with _fleet(mission) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
-                             params=FlightParams(time_scale=SPEEDUP, on_stop="return"), log_path=log_path,
+                             params=FlightParams(time_scale=SPEEDUP, on_stop="return", sortie_timeout_s=60,
+                                                 land_timeout_s=30), log_path=log_path,
                              expect_sysids=True, live=LiveView(screen))
         target = flight.runs[1]  # uav2
         kill_at = target.mission.sorties[0].waypoints[3].plan_seq
@@ -221,18 +254,22 @@ def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_
     events = [m.data for m in flog.messages["/events"]]
     stop = next(e for e in events if "uav2 (link lost) stopped" in e["message"])
     assert stop["level"] == 3  # foxglove.Log WARNING
-    t_stop = next(m.log_time_ns for m in flog.messages["/events"] if "uav2 (link lost)" in m.data["message"])
-    for d in (1, 3, 4):  # the others paused (HOLD) after the stop, then returned
-        modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_stop]
+    # the first warning about uav2 (it falls behind when its telemetry freezes, or is
+    # found lost, whichever the fleet notices first)
+    t_warn = next(m.log_time_ns for m in flog.messages["/events"]
+                  if m.data["level"] == 3 and m.data["message"].startswith("uav2"))
+    for d in (1, 3, 4):  # the others paused (HOLD) after it, then returned home
+        modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_warn]
         assert "HOLD" in modes and "RETURN_TO_LAUNCH" in modes[modes.index("HOLD"):], (d, modes)
 
 
+@pytest.mark.timeout(60)
 def test_a_vehicle_failing_preflight_stops_the_take_off(out_dir):
     mission = load_fleet_mission(out_dir)
     homes = [d.launch for d in mission.drones]
     lat, lon, alt = homes[2]
     homes[2] = (lat + 60 / 111_320.0, lon, alt)  # uav3 stands 60 m north of its launch point
-    with _fleet(mission, 15660, homes=homes) as fleet:
+    with _fleet(mission, homes=homes) as fleet:
         fleet.vehicles[1].set_battery_percent(30.0)  # uav2's battery is low
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP, check_timeout_s=2.0), expect_sysids=True)
@@ -243,9 +280,66 @@ def test_a_vehicle_failing_preflight_stops_the_take_off(out_dir):
         ups = [v.position[2] for v in fleet.vehicles]
         items = [v.mission_items for v in fleet.vehicles]
     msg = str(ei.value)
-    assert "uav2: battery 30% below 60%" in msg
-    assert "uav3: home is 60" in msg and "from the planned launch point" in msg
+    assert re.search(r"uav2: battery (29|30)% below 60%", msg), msg
+    assert re.search(r"uav3: home is (59\.9|60\.0) m from the planned launch point", msg), msg
     assert "uav1" not in msg and "uav4" not in msg
     assert not any(armed)
     assert all(it == [] for it in items)  # nothing was even uploaded
     assert max(ups) - min(ups) < 1.0
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, tmp_path):
+    mission = load_fleet_mission(out_dir)
+    log_path = tmp_path / "ctrlc.mcap"
+    questions = []
+
+    async def ask(question, choices):
+        questions.append(question)
+        if len(questions) == 1:
+            await asyncio.sleep(0.3)
+            return "resume"
+        await asyncio.Event().wait()  # the operator does not answer the second time
+
+    with _fleet(mission) as fleet:
+        flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
+                             params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=60, land_timeout_s=30,
+                                                 decision_timeout_s=60),
+                             log_path=log_path, expect_sysids=True, ask=ask)
+        wps = mission.drones[0].sorties[0].waypoints
+        first, second = wps[3].plan_seq, wps[6].plan_seq
+        state = {"n": 0}
+
+        def on_progress(v, kind, payload):
+            if kind != "progress":
+                return
+            if state["n"] == 0 and payload[0] >= first:
+                state["n"] = 1
+                flight.interrupt()  # Ctrl-C
+            elif state["n"] == 1 and payload[0] >= second:
+                state["n"] = 2
+                flight.interrupt()  # Ctrl-C: pause and ask (unanswered) ...
+                asyncio.get_running_loop().call_later(0.5, flight.interrupt)  # ... and again
+
+        flight.runs[0].vehicle.add_listener(on_progress)
+        with pytest.raises(FlightError, match="second Ctrl-C"):
+            asyncio.run(flight.run())
+        deadline = time.monotonic() + 20
+        while not all(v.landed for v in fleet.vehicles) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        landed = [v.landed for v in fleet.vehicles]
+        home_offsets_m = [horizontal_distance_m(d.launch[0], d.launch[1], *v.position[:2])
+                          for v, d in zip(fleet.vehicles, mission.drones)]
+    assert len(questions) == 2 and all("hold, return, land or resume" in q for q in questions)
+    assert all(landed) and max(home_offsets_m) < 3.0  # all came home
+    flog = read_flight_log(log_path)
+    assert validate_flight_log(flog) == []
+    msgs = [m.data["message"] for m in flog.messages["/events"]]
+    assert msgs.count("Ctrl-C: pausing the fleet") == 2
+    assert any(m.startswith("resuming the mission") for m in msgs)
+    assert any("returning all home (second Ctrl-C)" in m for m in msgs)
+    t_pause = next(m.log_time_ns for m in flog.messages["/events"] if m.data["message"] == "Ctrl-C: pausing the fleet")
+    for d in (1, 2, 3, 4):
+        modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_pause]
+        assert modes[:2] == ["HOLD", "MISSION"], (d, modes)  # paused, then resumed
+        assert "RETURN_TO_LAUNCH" in modes

@@ -4,7 +4,6 @@ checked against the geometry the flight was built from."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np

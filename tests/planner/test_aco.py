@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -91,8 +93,6 @@ def test_stagnation_stops_early():
 def test_time_limit_respected():
     pts = instance(13, 400)
     solve_mmas(instance(1, 50), rng=np.random.default_rng(0), iterations=2)  # compile outside the clock
-    import time
-
     t0 = time.perf_counter()
     out = solve_mmas(pts, rng=np.random.default_rng(0), iterations=1_000_000, time_limit_s=0.3,
                      stagnation_iterations=0)

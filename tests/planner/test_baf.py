@@ -54,3 +54,19 @@ def test_home_start_is_nearest_to_home():
     home = np.array([100.0, 0.0, 0.0])
     order = baf_order(pts, home_m=home)
     assert order[0] == int(np.argmin(np.linalg.norm(pts[:, :2] - home[:2], axis=1)))
+
+
+def test_layers_flown_by_height_not_by_id():
+    # layer id 2 (say a roof, numbered after the slices) lies between layers 0 and 1
+    pts = np.vstack([ring(6, 30, 0), ring(6, 30, 40), ring(6, 10, 20)])
+    layers = np.repeat([0, 1, 2], 6)
+    order = baf_order(pts, layers=layers)
+    assert list(layers[order]) == [0] * 6 + [2] * 6 + [1] * 6
+
+
+def test_open_arc_is_flown_end_to_end_from_the_nearer_end():
+    a = np.linspace(0, np.pi, 9)  # one side of a structure: a half ring
+    arc = np.column_stack([30 * np.cos(a), 30 * np.sin(a), np.zeros(9)])
+    home = np.array([-40.0, 0.0, 0.0])  # next to the arc's end at angle pi
+    order = baf_order(arc, home_m=home)
+    assert list(order) == list(range(8, -1, -1))

@@ -75,3 +75,16 @@ def test_turtle_tower_plan(shared_dir):
     closest, _, _ = trimesh.proximity.closest_point(mesh, vp.positions_m)
     assert np.linalg.norm(closest - vp.positions_m, axis=1).min() > 0.9 * 20.0 - 1.0
     assert r.coverage["by_mode"]["paper"]["viewpoints"] < len(r.viewpoints)
+
+
+def test_point_cloud_without_normals_plans(tmp_path, small):
+    pts, _ = trimesh.sample.sample_surface(small, 40000, seed=0)
+    pts = pts[pts[:, 2] > 0.01]  # a scan sees no floor
+    pts += np.random.default_rng(0).normal(0.0, 0.03, pts.shape)
+    path = tmp_path / "scan.ply"
+    trimesh.PointCloud(pts).export(path)
+    cloud = load_model(ModelSpec(path=str(path)))
+    r = _plan(cloud, dataclasses.replace(FAST_ACO, name="baf", runs=1))
+    mesh_plan = _plan(small, dataclasses.replace(FAST_ACO, name="baf", runs=1))
+    assert abs(len(r.viewpoints) - len(mesh_plan.viewpoints)) <= 0.3 * len(mesh_plan.viewpoints)
+    assert r.coverage["vertical"] > 0.8

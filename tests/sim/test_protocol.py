@@ -65,21 +65,27 @@ async def test_upload_100_items_under_20_percent_loss(autopilot, base_port, reco
         v = fleet.vehicles[0]
         items = long_mission(v.home, autopilot, 100)
         async with connect(fleet.connection_url(0), timeout_s=15) as d:
+            # MAVSDK 4.1 gives up on its own when one item is lost 4 times in a row (it
+            # counts every repeated request as a retry, 5 at most): ~0.2**4 per item, so
+            # about 1 upload in 7 of 100 items at 20 % loss. The flight code retries.
             t0 = time.monotonic()
-            for attempt in range(1, 4):
+            for attempt in range(1, 5):
+                ta = time.monotonic()
                 try:
                     await d.mission.upload_mission(items)
                     break
-                except MissionRawError as e:  # MAVSDK itself may give up on a bad streak
-                    log.warning("upload attempt %d failed: %s", attempt, e)
+                except MissionRawError as e:
+                    log.warning("upload attempt %d failed after %.1f s: %s", attempt,
+                                time.monotonic() - ta, e._result if hasattr(e, "_result") else "")
             else:
-                pytest.fail("upload failed 3 times under 20% loss")
+                pytest.fail("upload failed 4 times under 20% loss")
             dt = time.monotonic() - t0
+            record_property("last_attempt_s", round(time.monotonic() - ta, 2))
             record_property("upload_100_items_20pct_loss_s", round(dt, 2))
             log.info("%s: 100 items under 20%% loss both ways uploaded in %.2f s (%d attempt(s),"
                      " link %s)", autopilot, dt, attempt, v.link_stats)
-            print(f"\n{autopilot}: 100-item upload at 20% loss both ways: {dt:.2f} s, "
-                  f"{attempt} attempt(s), {v.link_stats}")
+            print(f"\n{autopilot}: 100-item upload at 20% loss both ways: {dt:.2f} s in "
+                  f"{attempt} attempt(s) (last {time.monotonic() - ta:.2f} s), {v.link_stats}")
             held = v.mission_items
             assert len(held) == 100
             assert all(same_item(a, b) for a, b in zip(items, held))

@@ -166,7 +166,7 @@ def test_vehicle_gives_up_a_silent_upload_and_keeps_its_mission():
     try:
         gcs.collect(0.2, set())
         gcs.send(gcs.mav.mission_count_encode(1, 1, 5, 0))
-        acks = gcs.collect(1.6, {"MISSION_ACK"})  # 0.05 s x (1 + 2 + 4 + 8 + 8) of silence
+        acks = gcs.collect(0.8, {"MISSION_ACK"})  # 5 x 0.05 s of silence
         assert [a.type for a in acks] == [mavlink.MAV_MISSION_OPERATION_CANCELLED]
         assert v.mission_items == []
     finally:

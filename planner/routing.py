@@ -1,0 +1,700 @@
+"""Obstacle-aware legs: a distance field of the structure and detours around it.
+
+The paper joins consecutive viewpoints with straight legs; a straight leg between two
+faces of a building can cut through it (or graze it). ``routing: mode: detour`` (the
+default) keeps the solver's order but replaces every blocked leg by the cheapest clear
+polyline through a roadmap; ``mode: straight`` is the paper's, faithful: no detours.
+
+Method (choices where the paper says nothing)
+---------------------------------------------
+1. **Distance field** (:func:`build_field`). The surface is sampled densely and
+   deterministically (every vertex, every edge at ``voxel_m / 2``, and about
+   ``4 area / voxel_m**2`` low-discrepancy points inside each face), the samples mark
+   the voxels of a grid that covers the model plus a pad, and
+   ``scipy.ndimage.distance_transform_edt`` gives the distance of every voxel centre to
+   the nearest marked voxel. Voxels enclosed by the structure (not reached by a
+   6-connected flood fill of the free space from the grid's sides and top; the surface
+   is dilated by one voxel first so that the fill cannot leak through sampling gaps) get
+   distance -1: the inside of a building is blocked even far from its walls. The bottom
+   of the grid is the ground (the lowest point of the model or of the viewpoints): the
+   fill does not start there, so a building without a floor is closed by the ground,
+   and everything below it is blocked. Open meshes and disjoint parts need nothing
+   special. The voxel is ``clearance / 12`` clipped to [0.25, 2] m, enlarged so that the
+   grid stays under ``max_voxels``.
+   Lookups are trilinear. The field under-estimates nothing by more than about one
+   voxel, so tests compare with ``clearance_m + tol_m`` (``tol_m = 1.5 voxel_m``).
+2. **Clear segment** (:func:`segments_clear`): every point of the segment has field
+   distance >= ``required`` = ``min(clearance_m + tol_m, d(a) - voxel_m / 2,
+   d(b) - voxel_m / 2)``. A leg may thus never come closer to the structure than its
+   nearer end (viewpoints are at ``clearance_frac * d`` >= 18 m by default, a little
+   less than the formation clearance of ~19 m), nor than the clearance. All segments
+   are marched together by sphere tracing (step ``max(d - required, voxel_m / 2)``), so
+   a leg far from the structure costs a few lookups.
+3. **Clearance of the whole formation**: the default clearance is the mission's safety
+   margin (5 m) plus the largest follower offset from the leader (|Delta_i|, 14.1 m for
+   the paper's 2 x 2). Each follower flies straight between its own waypoints
+   (leader point + an offset of norm <= |Delta|_max), so by convexity every follower
+   stays within |Delta|_max of the leader's leg at all times: a leader leg clear by
+   margin + |Delta|_max keeps every follower clear by the margin.
+4. **Roadmap** (:func:`build_router`): nodes are the viewpoints plus transit nodes, a
+   cubic lattice (spacing ``transit_spacing_m``, default half the clearance, at least
+   2 voxels) kept where the field distance is in ``[required + g/4, required + 5g/4]``:
+   a shell around the structure that also covers the top. Edges join each node to its
+   ``neighbours`` nearest nodes when the segment is clear; the weight is the paper's F
+   (``w1 |dxy| + w2 |dz|``), so J stays the objective.
+5. **Detours** (:func:`route_legs`): for each blocked leg, Dijkstra
+   (``scipy.sparse.csgraph.dijkstra``) on the roadmap, then greedy shortcutting (F is a
+   norm, so a shortcut never costs more). A leg with no route stays straight and is
+   counted as ``unroutable``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.ndimage as ndi
+import scipy.sparse
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from planner.cost import pair_cost
+from planner.errors import PlannerError
+from planner.validation import check_choice, check_number
+
+ROUTING_MODES = ("detour", "straight")
+
+
+@dataclass(frozen=True)
+class RoutingParams:
+    """Scenario section ``routing:``: how consecutive viewpoints are joined.
+
+    mode : 'detour' (default: blocked legs go around the structure) | 'straight' (the
+        paper's straight legs, faithful).
+    margin_m : least distance between any drone and the structure along the legs.
+    clearance_m : least distance between the *leader's* legs and the structure; None:
+        ``margin_m`` + the largest follower offset |Delta_i| (clears the whole
+        formation, see the module docstring).
+    voxel_m : distance-field voxel; None: ``clearance / 12`` clipped to [0.25, 2] m.
+    max_voxels : the voxel is enlarged until the grid has at most this many voxels.
+    transit_spacing_m : lattice spacing of the transit nodes; None: clearance / 2.
+    neighbours : roadmap edges per node (k nearest).
+    """
+
+    mode: str = "detour"
+    margin_m: float = 5.0
+    clearance_m: float | None = None
+    voxel_m: float | None = None
+    max_voxels: int = 12_000_000
+    transit_spacing_m: float | None = None
+    neighbours: int = 16
+
+    def __post_init__(self) -> None:
+        check_choice("mode", self.mode, ROUTING_MODES)
+        check_number("margin_m", self.margin_m, lo=0, hi=1000)
+        if self.clearance_m is not None:
+            check_number("clearance_m", self.clearance_m, lo=0, hi=1000, lo_open=True)
+        if self.voxel_m is not None:
+            check_number("voxel_m", self.voxel_m, lo=0.05, hi=50)
+        check_number("max_voxels", self.max_voxels, lo=1000, hi=500_000_000, integer=True)
+        if self.transit_spacing_m is not None:
+            check_number("transit_spacing_m", self.transit_spacing_m, lo=0.1, hi=1000)
+        check_number("neighbours", self.neighbours, lo=2, hi=100, integer=True)
+
+
+def formation_clearance_m(params: RoutingParams, offsets_m: np.ndarray | None) -> float:
+    """The leader's clearance: ``params.clearance_m`` or margin + max |Delta_i|."""
+    if params.clearance_m is not None:
+        return float(params.clearance_m)
+    reach = 0.0 if offsets_m is None or len(offsets_m) == 0 else float(np.linalg.norm(offsets_m, axis=1).max())
+    return float(params.margin_m) + reach
+
+
+# --------------------------------------------------------------------------- distance field
+@dataclass(frozen=True)
+class DistanceField:
+    """Distance to the structure on a voxel grid (see the module docstring).
+
+    origin_m : (3,) float, centre of voxel (0, 0, 0); voxel_m : voxel edge.
+    dist_m : (nx, ny, nz) float32, distance of each voxel centre to the surface;
+        -1 inside the structure.
+    bounds_m : (2, 3) float, the model's bounding box (lower bound of the distance
+        outside the grid).
+    clearance_m : the leader's clearance; tol_m : 1.5 voxel, the field's error bound.
+    """
+
+    origin_m: np.ndarray
+    voxel_m: float
+    dist_m: np.ndarray
+    bounds_m: np.ndarray
+    clearance_m: float
+    tol_m: float
+
+    @property
+    def floor_z_m(self) -> float:
+        return float(self.origin_m[2])
+
+    @property
+    def required_m(self) -> float:
+        """The field distance a leg must keep (clearance + tolerance)."""
+        return self.clearance_m + self.tol_m
+
+
+def _r2_points(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per triangle ``counts[i]`` (u, v) points of the R2 sequence folded into the unit triangle.
+
+    Returns the triangle index of each point and u, v.
+    """
+    tri = np.repeat(np.arange(len(counts)), counts)
+    start = np.cumsum(counts) - counts
+    j = np.arange(len(tri)) - np.repeat(start, counts) + 0.5
+    g = 1.32471795724474602596  # plastic number
+    u = (0.5 + j / g) % 1.0
+    v = (0.5 + j / (g * g)) % 1.0
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    return tri, u, v
+
+
+def surface_samples(mesh: Any, spacing_m: float, *, max_points: int = 30_000_000) -> np.ndarray:
+    """Deterministic dense samples of the surface: vertices, edges, face interiors.
+
+    Returns
+    -------
+    (m, 3) float
+    """
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    tri = verts[faces]
+    edges = np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    e0, e1 = verts[edges[:, 0]], verts[edges[:, 1]]
+    elen = np.linalg.norm(e1 - e0, axis=1)
+    ecount = np.maximum(np.ceil(elen / spacing_m).astype(np.int64) - 1, 0)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    fcount = np.ceil(area / spacing_m**2).astype(np.int64)
+    fcount[area < 0.25 * spacing_m**2] = 1 if len(area) else 0
+    total = len(verts) + int(ecount.sum()) + int(fcount.sum())
+    if total > max_points:
+        raise PlannerError(
+            f"the distance field needs {total:,} surface samples at {spacing_m:.2f} m "
+            f"(limit {max_points:,}): raise routing.voxel_m"
+        )
+    ei = np.repeat(np.arange(len(edges)), ecount)
+    start = np.cumsum(ecount) - ecount
+    k = np.arange(len(ei)) - np.repeat(start, ecount) + 1
+    t = k / (ecount[ei] + 1.0)
+    pe = e0[ei] + t[:, None] * (e1[ei] - e0[ei])
+    fi, u, v = _r2_points(fcount)
+    pf = tri[fi, 0] + u[:, None] * (tri[fi, 1] - tri[fi, 0]) + v[:, None] * (tri[fi, 2] - tri[fi, 0])
+    return np.vstack([verts, pe, pf])
+
+
+def build_field(
+    mesh: Any,
+    clearance_m: float,
+    *,
+    voxel_m: float | None = None,
+    max_voxels: int = 12_000_000,
+    floor_z_m: float | None = None,
+    pad_m: float | None = None,
+) -> DistanceField:
+    """Voxel distance field of ``mesh`` (see the module docstring).
+
+    mesh : trimesh.Trimesh (planning frame, metres); clearance_m : the leader's clearance.
+    floor_z_m : the ground (default: the model's lowest z); nothing below it is free.
+    pad_m : free space kept around the model (default: room for the transit shell,
+        ``2 clearance + 6 voxels``; beyond it the distance is the one to the bounding box).
+    """
+    check_number("clearance_m", clearance_m, lo=0, lo_open=True)
+    bounds = np.asarray(mesh.bounds, dtype=np.float64)
+    if len(mesh.faces) == 0 or not np.all(np.isfinite(bounds)):
+        raise PlannerError("the distance field needs a mesh with faces")
+    v = float(np.clip(clearance_m / 12.0, 0.25, 2.0)) if voxel_m is None else float(voxel_m)
+    floor = bounds[0, 2] if floor_z_m is None else min(float(floor_z_m), bounds[0, 2])
+    for _ in range(60):
+        pad = 2.0 * clearance_m + 6 * v if pad_m is None else float(pad_m) + 2 * v
+        lo = np.array([bounds[0, 0] - pad, bounds[0, 1] - pad, floor])
+        hi = bounds[1] + pad
+        shape = np.ceil((hi - lo) / v).astype(np.int64) + 1
+        if int(np.prod(shape)) <= max_voxels:
+            break
+        v *= 1.15
+    samples = surface_samples(mesh, 0.5 * v)
+    idx = np.rint((samples - lo) / v).astype(np.int64)
+    idx = np.clip(idx, 0, shape - 1)
+    occ = np.zeros(tuple(shape), dtype=bool)
+    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    dist = ndi.distance_transform_edt(~occ, sampling=v).astype(np.float32)
+    # inside: free voxels that the flood fill from the sides and the top does not reach
+    wall = ndi.binary_dilation(occ)
+    free = ~wall
+    labels, _ = ndi.label(free)
+    seeds = np.unique(np.concatenate([
+        labels[0].ravel(), labels[-1].ravel(), labels[:, 0].ravel(), labels[:, -1].ravel(),
+        labels[:, :, -1].ravel(),
+    ]))
+    seeds = seeds[seeds > 0]
+    inside = free & ~np.isin(labels, seeds)
+    dist[inside] = -1.0
+    return DistanceField(origin_m=lo, voxel_m=v, dist_m=dist, bounds_m=bounds,
+                         clearance_m=float(clearance_m), tol_m=1.5 * v)
+
+
+def field_distance(field: DistanceField, points_m: np.ndarray) -> np.ndarray:
+    """Distance to the structure at ``points_m`` ((m, 3) float) -> (m,) float.
+
+    Trilinear inside the grid; outside it, the distance to the model's bounding box (a
+    lower bound); -1 inside the structure or below the ground.
+    """
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    shape = np.array(field.dist_m.shape)
+    q = (p - field.origin_m) / field.voxel_m
+    in_grid = np.all((q >= 0) & (q <= shape - 1), axis=1)
+    out = np.empty(len(p))
+    if in_grid.any():
+        qi = q[in_grid]
+        i0 = np.minimum(np.floor(qi).astype(np.int64), shape - 2)
+        f = qi - i0
+        d = field.dist_m
+        x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
+        fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
+        c00 = d[x0, y0, z0] * (1 - fx) + d[x0 + 1, y0, z0] * fx
+        c10 = d[x0, y0 + 1, z0] * (1 - fx) + d[x0 + 1, y0 + 1, z0] * fx
+        c01 = d[x0, y0, z0 + 1] * (1 - fx) + d[x0 + 1, y0, z0 + 1] * fx
+        c11 = d[x0, y0 + 1, z0 + 1] * (1 - fx) + d[x0 + 1, y0 + 1, z0 + 1] * fx
+        val = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+        # any inside corner -> inside (no interpolation across the wall)
+        mn = np.minimum.reduce([d[x0 + a, y0 + b, z0 + c] for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        out[in_grid] = np.where(mn < 0, -1.0, val)
+    if (~in_grid).any():
+        po = p[~in_grid]
+        gap = np.maximum(np.maximum(field.bounds_m[0] - po, po - field.bounds_m[1]), 0.0)
+        out[~in_grid] = np.linalg.norm(gap, axis=1)
+    out[p[:, 2] < field.floor_z_m - 1e-9] = -1.0
+    return out
+
+
+def leg_required_m(field: DistanceField, da: np.ndarray, db: np.ndarray) -> np.ndarray:
+    """Field distance a leg between ends at field distances ``da``, ``db`` must keep."""
+    half = 0.5 * field.voxel_m
+    return np.minimum(field.required_m, np.minimum(da, db) - half)
+
+
+def segments_clear(
+    field: DistanceField,
+    a_m: np.ndarray,
+    b_m: np.ndarray,
+    *,
+    required_m: np.ndarray | float | None = None,
+    chunk: int = 200_000,
+) -> np.ndarray:
+    """Whether each segment ``a_m[i] -> b_m[i]`` keeps its required field distance.
+
+    a_m, b_m : (m, 3) float. required_m : (m,) or scalar; default
+    :func:`leg_required_m` of the ends. Sphere tracing of all segments together.
+
+    Returns
+    -------
+    (m,) bool
+    """
+    a = np.asarray(a_m, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(b_m, dtype=np.float64).reshape(-1, 3)
+    m = len(a)
+    if m == 0:
+        return np.zeros(0, dtype=bool)
+    if m > chunk:
+        req_all = None if required_m is None else np.broadcast_to(np.asarray(required_m, float), (m,))
+        return np.concatenate([
+            segments_clear(field, a[s:s + chunk], b[s:s + chunk],
+                           required_m=None if req_all is None else req_all[s:s + chunk], chunk=chunk)
+            for s in range(0, m, chunk)
+        ])
+    if required_m is None:
+        req = leg_required_m(field, field_distance(field, a), field_distance(field, b))
+    else:
+        req = np.broadcast_to(np.asarray(required_m, dtype=np.float64), (m,)).copy()
+    # a leg must at least stay out of the structure
+    req = np.maximum(req, 0.0)
+    seg = b - a
+    length = np.linalg.norm(seg, axis=1)
+    u = np.divide(seg, length[:, None], out=np.zeros_like(seg), where=length[:, None] > 0)
+    hmin = 0.5 * field.voxel_m
+    clear = np.ones(m, dtype=bool)
+    t = np.zeros(m)
+    active = np.arange(m)
+    while len(active):
+        p = a[active] + t[active, None] * u[active]
+        d = field_distance(field, p)
+        bad = d < req[active]
+        clear[active[bad]] = False
+        step = np.maximum(d - req[active], hmin)
+        t[active] += step
+        keep = ~bad & (t[active] < length[active])
+        done_ok = ~bad & ~keep
+        # check the end point itself
+        if done_ok.any():
+            e = active[done_ok]
+            clear[e] &= field_distance(field, b[e]) >= req[e]
+        active = active[keep]
+    return clear
+
+
+# --------------------------------------------------------------------------- roadmap
+@dataclass(frozen=True)
+class Router:
+    """A roadmap around the structure.
+
+    field : the distance field. nodes_m : (k, 3) float, the first ``n_fixed`` are the
+    viewpoints (in the order given to :func:`build_router`), then the transit nodes.
+    graph : (k, k) scipy.sparse CSR, symmetric, edge weight F (eq. 11) of each clear edge.
+    pairs : (e, 2) int, every candidate edge (k nearest neighbours); pair_clear : (e,)
+        bool, the clear ones (in ``graph``); pair_min_m : (e,) float, the least field
+        distance along each blocked one (inf for clear ones; for the relaxed fallback).
+    w1, w2 : the weights of F.
+    """
+
+    field: DistanceField
+    nodes_m: np.ndarray
+    n_fixed: int
+    graph: Any
+    w1: float
+    w2: float
+    neighbours: int
+    pairs: np.ndarray
+    pair_min_m: np.ndarray
+    pair_clear: np.ndarray
+
+
+def segments_min_distance(field: DistanceField, a_m: np.ndarray, b_m: np.ndarray, *,
+                          chunk_points: int = 2_000_000) -> np.ndarray:
+    """Least field distance along each segment (samples every half voxel): (m,) float."""
+    a = np.asarray(a_m, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(b_m, dtype=np.float64).reshape(-1, 3)
+    m = len(a)
+    out = np.full(m, np.inf)
+    if m == 0:
+        return out
+    counts = np.ceil(np.linalg.norm(b - a, axis=1) / (0.5 * field.voxel_m)).astype(np.int64) + 1
+    s = 0
+    while s < m:
+        e = s + 1
+        tot = counts[s]
+        while e < m and tot + counts[e] <= chunk_points:
+            tot += counts[e]
+            e += 1
+        c = counts[s:e]
+        seg = np.repeat(np.arange(e - s), c)
+        start = np.cumsum(c) - c
+        k = np.arange(len(seg)) - np.repeat(start, c)
+        t = k / np.maximum(c[seg] - 1, 1)
+        pts = a[s:e][seg] + t[:, None] * (b[s:e][seg] - a[s:e][seg])
+        d = field_distance(field, pts)
+        mins = np.full(e - s, np.inf)
+        np.minimum.at(mins, seg, d)
+        out[s:e] = mins
+        s = e
+    return out
+
+
+def transit_nodes(field: DistanceField, spacing_m: float) -> np.ndarray:
+    """A lattice of transit nodes in a shell at ~required + [g/4, 5g/4] around the structure."""
+    lo = field.origin_m
+    hi = field.origin_m + (np.array(field.dist_m.shape) - 1) * field.voxel_m
+    axes = [np.arange(lo[k] + 0.5 * spacing_m, hi[k], spacing_m) for k in range(3)]
+    if any(len(ax) == 0 for ax in axes):
+        return np.zeros((0, 3))
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    d = field_distance(field, g)
+    req = field.required_m
+    keep = (d >= req + 0.25 * spacing_m) & (d <= req + 1.25 * spacing_m)
+    return g[keep]
+
+
+def _edges_csr(nodes: np.ndarray, i: np.ndarray, j: np.ndarray, w1: float, w2: float, k: int):
+    w = pair_cost(nodes[i], nodes[j], w1=w1, w2=w2)
+    w = np.maximum(w, 1e-9)  # explicit zeros would vanish from the sparse matrix
+    g = scipy.sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                                shape=(k, k)).tocsr()
+    g.sum_duplicates()
+    return g
+
+
+def _knn_pairs(nodes: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    kk = min(k + 1, len(nodes))
+    _, nb = cKDTree(nodes).query(nodes, k=kk)
+    nb = np.asarray(nb).reshape(len(nodes), kk)
+    i = np.repeat(np.arange(len(nodes)), kk - 1)
+    j = nb[:, 1:].ravel()
+    ok = j < len(nodes)
+    i, j = i[ok], j[ok]
+    pairs = np.unique(np.sort(np.column_stack([i, j]), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return pairs[:, 0], pairs[:, 1]
+
+
+def build_router(
+    field: DistanceField,
+    points_m: np.ndarray,
+    *,
+    w1: float = 1.0,
+    w2: float = 2.0,
+    transit_spacing_m: float | None = None,
+    neighbours: int = 16,
+) -> Router:
+    """Roadmap of the viewpoints ``points_m`` ((n, 3) float) plus transit nodes."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    g = max(0.5 * field.clearance_m, 2.0 * field.voxel_m) if transit_spacing_m is None else float(transit_spacing_m)
+    tn = transit_nodes(field, g)
+    nodes = np.vstack([p, tn])
+    k = len(nodes)
+    if k < 2:
+        return Router(field, nodes, len(p), scipy.sparse.csr_matrix((k, k)), w1, w2, neighbours,
+                      np.zeros((0, 2), np.int64), np.zeros(0), np.zeros(0, bool))
+    i, j = _knn_pairs(nodes, neighbours)
+    ok = segments_clear(field, nodes[i], nodes[j])
+    mins = np.full(len(i), np.inf)  # only the blocked candidates matter (relaxed fallback)
+    mins[~ok] = segments_min_distance(field, nodes[i[~ok]], nodes[j[~ok]])
+    return Router(field, nodes, len(p), _edges_csr(nodes, i[ok], j[ok], w1, w2, k), w1, w2, neighbours,
+                  np.column_stack([i, j]), mins, ok)
+
+
+def _path(pred: np.ndarray, src: int, dst: int) -> list[int]:
+    out = [dst]
+    while out[-1] != src:
+        nxt = int(pred[out[-1]])
+        if nxt < 0:
+            return []
+        out.append(nxt)
+    return out[::-1]
+
+
+def _shortcut(field: DistanceField, pts: np.ndarray, floor_m: float | None = None) -> np.ndarray:
+    """Greedy string pulling: from each kept point, jump to the farthest clear later point.
+
+    ``floor_m`` lowers the required distance (relaxed routes) to at most this value.
+    """
+    keep = [0]
+    i = 0
+    n = len(pts)
+    while i < n - 1:
+        cand = np.arange(n - 1, i, -1)
+        req = leg_required_m(field, field_distance(field, pts[[i]]).repeat(len(cand)),
+                             field_distance(field, pts[cand]))
+        if floor_m is not None:
+            req = np.minimum(req, floor_m)
+        ok = segments_clear(field, np.repeat(pts[[i]], len(cand), axis=0), pts[cand], required_m=req)
+        j = int(cand[np.argmax(ok)]) if ok.any() else i + 1
+        keep.append(j)
+        i = j
+    return pts[keep]
+
+
+def _route(router: Router, graph: Any, nodes: np.ndarray, src: int, dst: int,
+           floor_m: float | None = None) -> np.ndarray | None:
+    """Intermediate points ((k, 3) float) of the cheapest clear route src -> dst, None if none."""
+    dist, pred = dijkstra(graph, directed=False, indices=src, return_predecessors=True)
+    if not np.isfinite(dist[dst]):
+        return None
+    path = _path(pred, src, dst)
+    if not path:
+        return None
+    pts = _shortcut(router.field, nodes[path], floor_m)
+    return pts[1:-1].copy()
+
+
+def _relaxed_graph(router: Router, src: int, dst: int, above_m: float) -> tuple[Any, float] | None:
+    """The roadmap plus the candidate edges keeping >= tau, for the largest tau > ``above_m``
+    that joins ``src`` and ``dst`` (the widest detour); None if no tau does."""
+    from scipy.sparse.csgraph import connected_components
+
+    extra = ~router.pair_clear & (router.pair_min_m > max(above_m, 0.0))
+    taus = np.unique(router.pair_min_m[extra])[::-1]  # descending
+    if len(taus) == 0:
+        return None
+    k = len(router.nodes_m)
+    pairs, mins = router.pairs, router.pair_min_m
+
+    def graph_for(tau: float):
+        sel = extra & (mins >= tau)
+        g = _edges_csr(router.nodes_m, pairs[sel, 0], pairs[sel, 1], router.w1, router.w2, k)
+        return (router.graph + g).tocsr()
+
+    def joined(tau: float) -> bool:
+        lab = connected_components(graph_for(tau), directed=False)[1]
+        return bool(lab[src] == lab[dst])
+
+    if not joined(float(taus[-1])):
+        return None
+    lo, hi = 0, len(taus) - 1  # find the first (largest) tau that joins
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if joined(float(taus[mid])):
+            hi = mid
+        else:
+            lo = mid + 1
+    tau = float(taus[lo])
+    return graph_for(tau), tau
+
+
+def _poly_cost(poly: np.ndarray, w1: float, w2: float) -> float:
+    return float(pair_cost(poly[:-1], poly[1:], w1=w1, w2=w2).sum())
+
+
+def route_legs(router: Router, order: np.ndarray, *, relax_below_m: float = 5.0) -> dict[str, Any]:
+    """Detours of the legs ``order[i] -> order[i+1]`` of the viewpoints of ``router``.
+
+    A blocked leg goes along the cheapest clear roadmap route; if there is none (e.g. a
+    viewpoint in a pocket narrower than the clearance), along the cheapest of the widest
+    routes (largest least distance tau), but only for a straight leg that comes closer
+    than ``relax_below_m`` (the safety margin: the leader itself would break it) and if
+    it keeps ``tol_m`` more: counted in ``relaxed``; else the leg stays straight
+    (``unroutable``: a roadmap detour for a leg that only grazes the formation clearance
+    can cost ten times the leg).
+
+    Returns a dict: ``detours`` (tuple of (k, 3) float per leg, k = 0 for straight legs),
+    ``blocked``, ``relaxed``, ``unroutable`` ((n-1,) bool), ``leg_cost`` ((n-1,) float:
+    F of the leg as flown), ``straight_cost`` ((n-1,) float), ``straight_min_m`` and
+    ``flown_min_m`` ((n-1,) float: least field distance of the straight and of the flown
+    leg; -1 means through the structure).
+    """
+    o = np.asarray(order, dtype=np.int64)
+    p = router.nodes_m[: router.n_fixed]
+    f = router.field
+    a, b = p[o[:-1]], p[o[1:]]
+    straight = pair_cost(a, b, w1=router.w1, w2=router.w2)
+    blocked = ~segments_clear(f, a, b)
+    straight_min = segments_min_distance(f, a, b)
+    flown_min = straight_min.copy()
+    detours: list[np.ndarray] = [np.zeros((0, 3)) for _ in range(len(a))]
+    unroutable = np.zeros(len(a), dtype=bool)
+    relaxed = np.zeros(len(a), dtype=bool)
+    cost = straight.copy()
+    legs = np.flatnonzero(blocked)
+    srcs = np.unique(o[legs])
+    if len(srcs):
+        dist_all, pred_all = dijkstra(router.graph, directed=False, indices=srcs, return_predecessors=True)
+    for leg in legs:
+        src, dst = int(o[leg]), int(o[leg + 1])
+        row = int(np.searchsorted(srcs, src))
+        pts = None
+        if np.isfinite(dist_all[row, dst]):
+            path = _path(pred_all[row], src, dst)
+            if path:
+                pts = _shortcut(f, router.nodes_m[path])[1:-1].copy()
+        if pts is None and straight_min[leg] < relax_below_m:
+            rg = _relaxed_graph(router, src, dst, float(straight_min[leg]))
+            if rg is not None:
+                pts = _route(router, rg[0], router.nodes_m, src, dst, floor_m=rg[1])
+                relaxed[leg] = pts is not None
+        if pts is None:
+            unroutable[leg] = True
+            continue
+        poly = np.vstack([a[leg], pts, b[leg]])
+        m = float(segments_min_distance(f, poly[:-1], poly[1:]).min())
+        if relaxed[leg] and m < straight_min[leg] + f.tol_m:  # not worth it: keep the paper's
+            unroutable[leg] = True
+            relaxed[leg] = False
+            continue
+        detours[leg] = pts
+        flown_min[leg] = m
+        cost[leg] = _poly_cost(poly, router.w1, router.w2)
+    return {"detours": tuple(detours), "blocked": blocked, "relaxed": relaxed, "unroutable": unroutable,
+            "leg_cost": cost, "straight_cost": straight, "straight_min_m": straight_min,
+            "flown_min_m": flown_min}
+
+
+def route_segment(router: Router, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+    """Intermediate points ((k, 3) float) of a clear route from ``a_m`` to ``b_m``.
+
+    For legs that are not between viewpoints (take-off, transit to the first viewpoint,
+    return). k = 0 if the straight segment is clear or if no route exists (check with
+    :func:`segments_clear`).
+    """
+    a = np.asarray(a_m, dtype=np.float64).reshape(1, 3)
+    b = np.asarray(b_m, dtype=np.float64).reshape(1, 3)
+    f = router.field
+    if segments_clear(f, a, b)[0]:
+        return np.zeros((0, 3))
+    nodes = np.vstack([router.nodes_m, a, b])
+    k = len(nodes)
+    ia, ib = k - 2, k - 1
+    kk = min(router.neighbours * 2, len(router.nodes_m))
+    _, nb = cKDTree(router.nodes_m).query(np.vstack([a, b]), k=kk)
+    nb = np.asarray(nb).reshape(2, kk)
+    i = np.concatenate([np.full(kk, ia), np.full(kk, ib)])
+    j = nb.ravel()
+    ok = segments_clear(f, nodes[i], nodes[j])
+    extra = _edges_csr(nodes, i[ok], j[ok], router.w1, router.w2, k)
+    g = scipy.sparse.block_diag([router.graph, scipy.sparse.csr_matrix((2, 2))]).tocsr() + extra
+    pts = _route(router, g, nodes, ia, ib)
+    return np.zeros((0, 3)) if pts is None else pts
+
+
+def flown_path(points_m: np.ndarray, detours: tuple[np.ndarray, ...] | list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The leader's path as flown: viewpoints with the detour points inserted.
+
+    points_m : (n, 3) float in visiting order; detours : n - 1 arrays (k_i, 3).
+
+    Returns
+    -------
+    path : (n + sum k_i, 3) float; is_viewpoint : (n + sum k_i,) bool (False for transit points).
+    """
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    if len(detours) not in (0, max(len(p) - 1, 0)):
+        raise PlannerError(f"{len(detours)} detours for {len(p)} points (need {max(len(p) - 1, 0)})")
+    parts, flags = [], []
+    for i in range(len(p)):
+        parts.append(p[i:i + 1])
+        flags.append(np.ones(1, bool))
+        if i < len(detours) and len(detours[i]):
+            d = np.asarray(detours[i], dtype=np.float64).reshape(-1, 3)
+            parts.append(d)
+            flags.append(np.zeros(len(d), bool))
+    if not parts:
+        return np.zeros((0, 3)), np.zeros(0, bool)
+    return np.vstack(parts), np.concatenate(flags)
+
+
+def blocked_matrix(field: DistanceField, points_m: np.ndarray) -> np.ndarray:
+    """(n, n) bool: the straight leg between viewpoints i and j is blocked (symmetric)."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    n = len(p)
+    i, j = np.triu_indices(n, 1)
+    d = field_distance(field, p)
+    ok = segments_clear(field, p[i], p[j], required_m=leg_required_m(field, d[i], d[j]))
+    out = np.zeros((n, n), dtype=bool)
+    out[i[~ok], j[~ok]] = True
+    return out | out.T
+
+
+def routed_cost_matrix(router: Router, *, blocked: np.ndarray | None = None) -> np.ndarray:
+    """(n, n) float: F of the straight leg where it is clear, else of the roadmap route.
+
+    For solvers that take a cost matrix (the objective stays the paper's J, counted along
+    the legs as flown). Unroutable pairs get F * 10 + the largest finite cost. Route costs
+    are Dijkstra's on the roadmap (before shortcutting, so an upper bound of the flown
+    detour's F).
+    """
+    from planner.cost import cost_matrix
+
+    p = router.nodes_m[: router.n_fixed]
+    n = len(p)
+    f = cost_matrix(p, w1=router.w1, w2=router.w2)
+    if blocked is None:
+        blocked = blocked_matrix(router.field, p)
+    rows = np.flatnonzero(blocked.any(axis=1))
+    if len(rows):
+        dist = dijkstra(router.graph, directed=False, indices=rows)[:, :n]
+        sub = np.where(blocked[rows], dist, f[rows])
+        big = 10.0 * f[rows] + (np.nanmax(f) if n else 0.0)
+        f[rows] = np.where(np.isfinite(sub), sub, big)
+    return f
+
+
+__all__ = [
+    "ROUTING_MODES", "RoutingParams", "DistanceField", "Router", "formation_clearance_m", "build_field",
+    "field_distance", "segments_clear", "build_router", "route_legs", "route_segment", "blocked_matrix",
+    "routed_cost_matrix", "surface_samples", "segments_min_distance", "flown_path",
+]

@@ -1,0 +1,235 @@
+"""Obstacle-aware legs: distance field, clear segments, detours, the pipeline's two modes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from mission.errors import ScenarioError
+from mission.scenario import scenario_from_dict
+from planner.cost import cost_matrix, pair_cost
+from planner.coverage import CoverageParams
+from planner.errors import ParamError
+from planner.formation import Camera, FormationSpec, make_formation
+from planner.model_io import ModelSpec, load_model
+from planner.pipeline import plan
+from planner.routing import (
+    RoutingParams,
+    blocked_matrix,
+    build_field,
+    build_router,
+    field_distance,
+    formation_clearance_m,
+    route_legs,
+    route_segment,
+    routed_cost_matrix,
+    segments_clear,
+)
+from planner.solve import SolverParams
+from planner.viewpoints import ViewpointParams
+
+CLEAR_M = 5.0
+A = np.array([-30.0, 0.0, 10.0])
+B = np.array([30.0, 0.0, 10.0])
+
+
+def _box(centre=(0.0, 0.0, 10.0), extents=(10.0, 10.0, 20.0)) -> trimesh.Trimesh:
+    return trimesh.creation.box(extents=extents, transform=trimesh.transformations.translation_matrix(centre))
+
+
+def _true_min_distance(mesh: trimesh.Trimesh, poly: np.ndarray, step_m: float = 0.2) -> float:
+    """Least exact distance from the polyline to the mesh (dense samples, trimesh)."""
+    pts = []
+    for p, q in zip(poly[:-1], poly[1:]):
+        k = max(int(np.ceil(np.linalg.norm(q - p) / step_m)), 1)
+        pts.append(p + np.linspace(0.0, 1.0, k + 1)[:, None] * (q - p))
+    pts = np.vstack(pts)
+    _, dist, _ = trimesh.proximity.closest_point(mesh, pts)
+    inside = mesh.contains(pts) if mesh.is_watertight else np.zeros(len(pts), bool)
+    return float(np.where(inside, -dist, dist).min())
+
+
+def _router(mesh, points, *, floor_z_m=0.0):
+    field = build_field(mesh, CLEAR_M, voxel_m=0.5, floor_z_m=floor_z_m)
+    return build_router(field, np.asarray(points, float), transit_spacing_m=2.5)
+
+
+def _detour(router, i=0, j=1):
+    out = route_legs(router, np.array([i, j]))
+    return out, np.vstack([router.nodes_m[i], out["detours"][0], router.nodes_m[j]])
+
+
+# --------------------------------------------------------------------------- the field
+def test_field_distance_matches_trimesh_outside_and_blocks_inside():
+    mesh = _box()
+    field = build_field(mesh, CLEAR_M, voxel_m=0.5, floor_z_m=0.0)
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([-20, -20, 0.5], [20, 20, 35], size=(400, 3))
+    d = field_distance(field, pts)
+    _, exact, _ = trimesh.proximity.closest_point(mesh, pts)
+    inside = mesh.contains(pts)
+    assert inside.any() and (~inside).any()
+    assert np.all(d[inside] < field.tol_m)  # never a clear place for any clearance > tol_m
+    deep = inside & (exact > field.tol_m)
+    assert deep.any()
+    np.testing.assert_array_equal(d[deep], -1.0)
+    err = d[~inside] - exact[~inside]
+    assert np.all(err <= field.tol_m) and np.all(err >= -field.tol_m)
+    assert field_distance(field, np.array([[0.0, 0.0, -1.0]]))[0] == -1.0  # below the ground
+
+
+def test_open_bottom_building_is_closed_by_the_ground():
+    mesh = _box(centre=(0.0, 0.0, 10.0))
+    keep = mesh.face_normals[:, 2] > -0.5  # no floor: an open mesh
+    open_mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[keep], process=False)
+    assert not open_mesh.is_watertight
+    field = build_field(open_mesh, CLEAR_M, voxel_m=0.5, floor_z_m=0.0)
+    assert field_distance(field, np.array([[0.0, 0.0, 10.0]]))[0] == -1.0
+    router = _router(open_mesh, [A, B])
+    out, poly = _detour(router)
+    assert out["blocked"][0] and len(out["detours"][0]) > 0
+    assert _true_min_distance(open_mesh, poly) >= CLEAR_M
+
+
+# --------------------------------------------------------------------------- detours
+def test_box_between_viewpoints_is_routed_around_with_clearance():
+    mesh = _box()
+    router = _router(mesh, [A, B])
+    assert not segments_clear(router.field, A[None], B[None])[0]
+    out, poly = _detour(router)
+    assert out["blocked"][0] and not out["unroutable"][0]
+    assert len(out["detours"][0]) >= 1
+    assert _true_min_distance(mesh, np.vstack([A, B])) < 0  # the paper's leg goes through
+    assert _true_min_distance(mesh, poly) >= CLEAR_M  # the detour clears it (exact check)
+    f = pair_cost(poly[:-1], poly[1:]).sum()
+    assert out["leg_cost"][0] == pytest.approx(f)
+    assert out["leg_cost"][0] > out["straight_cost"][0]
+
+
+def test_unobstructed_leg_is_unchanged():
+    mesh = _box()
+    a, b = np.array([-30.0, -30.0, 10.0]), np.array([30.0, -30.0, 12.0])
+    router = _router(mesh, [a, b])
+    out, poly = _detour(router)
+    assert not out["blocked"][0] and len(out["detours"][0]) == 0
+    assert out["leg_cost"][0] == out["straight_cost"][0]
+    assert len(route_segment(router, a, b)) == 0
+
+
+def test_disjoint_parts_are_all_avoided():
+    parts = trimesh.util.concatenate([_box(centre=(-12.0, 0.0, 10.0)), _box(centre=(12.0, 0.0, 10.0))])
+    a, b = np.array([-45.0, 0.0, 10.0]), np.array([45.0, 0.0, 10.0])
+    router = _router(parts, [a, b])
+    out, poly = _detour(router)
+    assert out["blocked"][0]
+    assert _true_min_distance(parts, poly) >= CLEAR_M
+    # both boxes are closed volumes in the field
+    d = field_distance(router.field, np.array([[-12.0, 0.0, 10.0], [12.0, 0.0, 10.0], [0.0, 0.0, 10.0]]))
+    assert d[0] == -1.0 and d[1] == -1.0 and d[2] > 0
+
+
+def test_route_segment_for_take_off_legs():
+    mesh = _box()
+    router = _router(mesh, [A, B])
+    home = np.array([30.0, 0.0, 0.0])
+    pts = route_segment(router, home, A)
+    assert pts.shape[1] == 3 and len(pts) >= 1
+    assert _true_min_distance(mesh, np.vstack([home, pts, A])) >= min(CLEAR_M, 0.5)  # leaves the ground
+
+
+def test_routing_is_deterministic():
+    mesh = _box()
+    pts = [A, B, np.array([0.0, 30.0, 25.0])]
+    o = np.array([0, 1, 2])
+    r1, r2 = route_legs(_router(mesh, pts), o), route_legs(_router(mesh, pts), o)
+    for d1, d2 in zip(r1["detours"], r2["detours"]):
+        np.testing.assert_array_equal(d1, d2)
+
+
+def test_routed_cost_matrix_is_F_where_clear_and_more_where_blocked():
+    mesh = _box()
+    pts = np.array([A, B, [0.0, 30.0, 10.0], [0.0, -30.0, 10.0]])
+    router = _router(mesh, pts)
+    blocked = blocked_matrix(router.field, pts)
+    assert blocked[0, 1] and blocked[1, 0] and not blocked[0, 2]
+    m = routed_cost_matrix(router, blocked=blocked)
+    f = cost_matrix(pts)
+    np.testing.assert_allclose(m, m.T)
+    np.testing.assert_allclose(m[~blocked], f[~blocked])
+    assert np.all(m[blocked] > f[blocked])
+
+
+def test_formation_clearance_covers_the_followers():
+    form = make_formation(Camera(), FormationSpec())
+    c = formation_clearance_m(RoutingParams(), form.offsets_m)
+    assert c == pytest.approx(5.0 + np.linalg.norm(form.offsets_m, axis=1).max())
+    assert formation_clearance_m(RoutingParams(clearance_m=7.0), form.offsets_m) == 7.0
+
+
+# --------------------------------------------------------------------------- parameters
+@pytest.mark.parametrize(
+    "kw, field",
+    [({"mode": "curvy"}, "mode"), ({"margin_m": -1}, "margin_m"), ({"clearance_m": 0}, "clearance_m"),
+     ({"voxel_m": 0.0}, "voxel_m"), ({"neighbours": 1}, "neighbours"), ({"max_voxels": 10}, "max_voxels")],
+    ids=["mode", "margin", "clearance", "voxel", "neighbours", "max_voxels"],
+)
+def test_invalid_params(kw, field):
+    with pytest.raises(ParamError) as e:
+        RoutingParams(**kw)
+    assert e.value.field == field
+
+
+def test_scenario_routing_section():
+    s = scenario_from_dict({"model": {"procedural": "small_tower"}, "routing": {"mode": "straight"}}, source="x.yaml")
+    assert s.routing.mode == "straight"
+    with pytest.raises(ScenarioError, match=r"x.yaml: routing.voxel_m"):
+        scenario_from_dict({"model": {"procedural": "small_tower"}, "routing": {"voxel_m": -2}}, source="x.yaml")
+
+
+# --------------------------------------------------------------------------- the pipeline
+@pytest.fixture(scope="module")
+def small_plans():
+    mesh = load_model(ModelSpec(procedural="small_tower"))
+    solver = SolverParams(name="aco", time_limit_s=0.3, aco_iterations=50)
+    kw = dict(rng=None, compare_modes=False)
+
+    def run(mode):
+        return plan(mesh, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), solver,
+                    **{**kw, "rng": np.random.default_rng(0)}, routing=RoutingParams(mode=mode))
+
+    return mesh, run("straight"), run("detour")
+
+
+def test_straight_mode_is_the_papers(small_plans):
+    _, straight, _ = small_plans
+    n = len(straight.leader_points_m)
+    assert len(straight.leader_detours) == n - 1
+    assert all(len(d) == 0 for d in straight.leader_detours)
+    r = straight.routing
+    assert r["mode"] == "straight" and r["detoured"] == 0
+    assert r["blocked_straight"] > 0  # the paper's straight legs graze the L-shaped building
+    assert r["J_routed"] == pytest.approx(r["J_straight"])
+    assert r["J_straight"] == pytest.approx(straight.results["aco"][0].cost_j)
+
+
+def test_detour_mode_same_order_higher_J_clear_legs(small_plans):
+    mesh, straight, detour = small_plans
+    np.testing.assert_array_equal(straight.order, detour.order)
+    r = detour.routing
+    assert r["blocked_straight"] == straight.routing["blocked_straight"]
+    assert r["detoured"] > 0 and r["blocked_after"] < r["blocked_straight"]
+    assert r["J_routed"] >= r["J_straight"]
+    assert r["min_distance_flown_m"] > r["min_distance_straight_m"]
+    lead = detour.leader_points_m
+    # exact check of every detoured leg: never closer than the clearance or than its own ends
+    ends_d = trimesh.proximity.closest_point(mesh, lead)[1]
+    for i, d in enumerate(detour.leader_detours):
+        if len(d) == 0:
+            continue
+        poly = np.vstack([lead[i], d, lead[i + 1]])
+        need = min(r["clearance_m"], ends_d[i], ends_d[i + 1]) - detour.router.field.voxel_m
+        assert _true_min_distance(mesh, poly) >= need, i
+        assert _true_min_distance(mesh, poly) > _true_min_distance(mesh, lead[i:i + 2])
