@@ -127,6 +127,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.sim:
         urls = args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(n)]
         return run(urls)
+    if args.autopilot and args.autopilot != mission.autopilot:
+        print(f"fly-mission: --autopilot {args.autopilot}: {args.out}/missions.json was exported for "
+              f"{mission.autopilot} (plan again with vehicle.autopilot: {args.autopilot})", file=sys.stderr)
+        return 2
     try:
         from sim.fleet import SimFleet
     except ImportError as e:

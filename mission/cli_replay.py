@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report, extra = analyse_flight(args.log, plan_dir=args.plan, reach_tol_m=args.reach_tol)
         if args.plot is not None:
-            plot_flight(extra["tracks"], extra["planned"], args.plot)
+            plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"))
     except MissionError as e:
         print(f"replay-flight: {args.log}: {e}", file=sys.stderr)
         return 2

@@ -7,10 +7,16 @@ returns a JSON-able summary that goes into report.json under ``missions``.
 Pipeline (everything is computed and checked in memory first; files are written only
 when nothing stopped, each one atomically):
 
-1. :func:`mission.formation_paths.follower_waypoints`: each drone's viewpoints (eq. 4);
+1. :func:`mission.formation_paths.follower_waypoints`: the formation's slots at each
+   viewpoint (eq. 4); the planner's detour points (``PlanResult.leader_detours``) are
+   inserted between viewpoints as transit waypoints without photo, flown in the frame
+   of the viewpoint they leave;
 2. :func:`mission.gimbal.aim_along`: heading and gimbal pitch at each viewpoint;
-3. launch points (:func:`launch_points`) and :func:`mission.sorties.split_sorties`:
-   take-off, transit, inspection, return, landing, synchronised speeds, sorties;
+3. launch points (:func:`launch_points`), slot assignment
+   (:func:`mission.formation_paths.assign_slots`, so legs do not cross when the
+   formation turns) and :func:`mission.sorties.split_sorties`: take-off, transit layers
+   (raised over the structure when ``mission.route_over``), inspection, return,
+   landing, synchronised speeds, sorties;
 4. :mod:`mission.checks`: clearance, separation, altitude, geofence;
 5. :func:`mission.dialects.sortie_items`: the items in the autopilot's dialect;
 6. files: ``uav{i}.plan`` and ``uav{i}.waypoints`` (``uav{i}_s{k}.*`` with several

@@ -447,7 +447,16 @@ def analyse_flight(
             log.warning("clearance not computed: %s", e)
     events = [m.data.get("message", "") for m in flog.messages.get("/events", [])]
     report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events)
-    return report, {"tracks": tracks, "planned": planned}
+    structure_enu = None
+    if model_src is not None:
+        try:
+            from mission.geodetic import GeoOrigin, model_to_enu
+
+            go = GeoOrigin(lat_deg=origin[0], lon_deg=origin[1], alt_amsl_m=origin[2], heading_deg=origin[3])
+            structure_enu = model_to_enu(np.asarray(_load_structure(model_src).vertices), go)
+        except Exception:  # noqa: BLE001 - only the plot uses it
+            structure_enu = None
+    return report, {"tracks": tracks, "planned": planned, "structure_enu": structure_enu}
 
 
 def format_report(rep: FlightReport) -> str:
@@ -472,9 +481,11 @@ def format_report(rep: FlightReport) -> str:
     return "\n".join(lines)
 
 
-def plot_flight(tracks: dict[int, dict[str, np.ndarray]], planned: list, path: Path) -> None:
+def plot_flight(tracks: dict[int, dict[str, np.ndarray]], planned: list, path: Path,
+                *, structure_enu: np.ndarray | None = None) -> None:
     """Flown paths (solid) over planned ones (dashed): top view and side view (PNG),
-    written atomically."""
+    written atomically. ``structure_enu`` : (n, 3) float, the model's vertices in ENU,
+    drawn as its outline (convex hull) when given."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -482,6 +493,16 @@ def plot_flight(tracks: dict[int, dict[str, np.ndarray]], planned: list, path: P
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 6))
     cmap = plt.get_cmap("tab10")
+    if structure_enu is not None and len(structure_enu) >= 3:
+        from scipy.spatial import ConvexHull, QhullError
+
+        for ax, (i, j) in ((ax1, (0, 1)), (ax2, (0, 2))):
+            pts = structure_enu[:, [i, j]]
+            try:
+                hull = pts[ConvexHull(pts).vertices]
+                ax.fill(hull[:, 0], hull[:, 1], color="0.8", zorder=0, label="structure" if ax is ax1 else None)
+            except QhullError:
+                pass
     for p in planned:
         c = cmap((p.drone_id - 1) % 10)
         for s in p.sorties:

@@ -40,7 +40,6 @@ viewpoints), (ants, N) tours and (N, k) lists; never an (N, N, ants) array.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Callable
 

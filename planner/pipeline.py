@@ -25,7 +25,10 @@ from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.mesh import face_components, vertex_cluster_proxy
-from planner.routing import RoutingParams, build_field, build_router, formation_clearance_m, route_legs
+from planner.cost import pair_cost
+from planner.routing import (
+    RoutingParams, build_field, build_router, formation_clearance_m, route_legs, segments_clear, segments_min_distance,
+)
 from planner.solve import SolveResult, SolverParams, solve
 from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
 
@@ -157,13 +160,9 @@ def route_plan(
     legs = route_legs(router, o, relax_below_m=params.margin_m) if params.mode == "detour" and n_legs else None
     t3 = time.perf_counter()
     if legs is None:  # straight: only count what the paper's legs do
-        from planner.routing import segments_clear, segments_min_distance
-
         a, b = p[o[:-1]], p[o[1:]]
         blocked = ~segments_clear(field_, a, b) if n_legs else np.zeros(0, bool)
         smin = segments_min_distance(field_, a, b) if n_legs else np.zeros(0)
-        from planner.cost import pair_cost
-
         sc = pair_cost(a, b, w1=w1, w2=w2) if n_legs else np.zeros(0)
         legs = {"detours": empty, "blocked": blocked, "relaxed": np.zeros(n_legs, bool),
                 "unroutable": np.zeros(n_legs, bool), "leg_cost": sc, "straight_cost": sc,

@@ -16,13 +16,14 @@ Method (choices where the paper says nothing)
    6-connected flood fill of the free space from the grid's sides and top; the surface
    is dilated by one voxel first so that the fill cannot leak through sampling gaps) get
    distance -1: the inside of a building is blocked even far from its walls. The bottom
-   of the grid is the ground (the lowest point of the model or of the viewpoints): the
+   of the grid is the ground (the lowest point of the model, viewpoints or home): the
    fill does not start there, so a building without a floor is closed by the ground,
    and everything below it is blocked. Open meshes and disjoint parts need nothing
    special. The voxel is ``clearance / 12`` clipped to [0.25, 2] m, enlarged so that the
    grid stays under ``max_voxels``.
-   Lookups are trilinear. The field under-estimates nothing by more than about one
-   voxel, so tests compare with ``clearance_m + tol_m`` (``tol_m = 1.5 voxel_m``).
+   Lookups are trilinear. The field is within about one voxel of the exact distance,
+   so segments are held to ``clearance_m + tol_m`` (``tol_m = 1.5 voxel_m``) and the
+   tests check the exact distance (trimesh) against ``clearance_m``.
 2. **Clear segment** (:func:`segments_clear`): every point of the segment has field
    distance >= ``required`` = ``min(clearance_m + tol_m, d(a) - voxel_m / 2,
    d(b) - voxel_m / 2)``. A leg may thus never come closer to the structure than its
@@ -35,7 +36,11 @@ Method (choices where the paper says nothing)
    the paper's 2 x 2). Each follower flies straight between its own waypoints
    (leader point + an offset of norm <= |Delta|_max), so by convexity every follower
    stays within |Delta|_max of the leader's leg at all times: a leader leg clear by
-   margin + |Delta|_max keeps every follower clear by the margin.
+   margin + |Delta|_max keeps every follower clear by the margin. This bound is
+   conservative (a formation parallel to a wall is as far from it as its leader), and it
+   does not hold where rule 2 relaxes the clearance to a viewpoint's own distance: at
+   viewpoints closer than the clearance (concave corners, pockets) followers can come
+   nearer than the margin, as they already do at the viewpoint itself.
 4. **Roadmap** (:func:`build_router`): nodes are the viewpoints plus transit nodes, a
    cubic lattice (spacing ``transit_spacing_m``, default half the clearance, at least
    2 voxels) kept where the field distance is in ``[required + g/4, required + 5g/4]``:
@@ -44,13 +49,20 @@ Method (choices where the paper says nothing)
    (``w1 |dxy| + w2 |dz|``), so J stays the objective.
 5. **Detours** (:func:`route_legs`): for each blocked leg, Dijkstra
    (``scipy.sparse.csgraph.dijkstra``) on the roadmap, then greedy shortcutting (F is a
-   norm, so a shortcut never costs more). A leg with no route stays straight and is
-   counted as ``unroutable``.
+   norm, so a shortcut never costs more) and a few rounds of pulling each remaining
+   point towards the chord of its neighbours while its segments stay clear (the lattice
+   points are not where the cheapest detour turns). A leg with no clear route (a
+   viewpoint in a pocket narrower than the clearance) takes the widest route (largest
+   least distance) if its straight leg breaks the margin and the route gains at least
+   ``tol_m`` (``relaxed``); otherwise it stays straight (``unroutable``). Both are
+   reported.
+6. The solver's order is kept (it minimised the paper's J with straight-leg costs);
+   :func:`routed_cost_matrix` gives the matrix a solver would need to order the
+   viewpoints by the cost of the legs as flown.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -491,6 +503,47 @@ def _shortcut(field: DistanceField, pts: np.ndarray, floor_m: float | None = Non
     return pts[keep]
 
 
+def _smooth(field: DistanceField, poly: np.ndarray, w1: float, w2: float, floor_m: float | None = None,
+            *, rounds: int = 6) -> np.ndarray:
+    """Pull each intermediate point towards the chord of its neighbours while both of its
+    segments stay clear and F does not grow (the roadmap's points lie on a lattice)."""
+    p = poly.copy()
+    lams = np.array([1.0, 0.5, 0.25, 0.125])
+    # the relaxation of leg_required_m holds at the two ends (viewpoints) only: a moved
+    # point must keep the full clearance
+    end_allow = field_distance(field, p[[0, -1]]) - 0.5 * field.voxel_m
+    full = field.required_m
+
+    def allow(i: int) -> float:
+        return float(end_allow[0]) if i == 0 else float(end_allow[1]) if i == len(p) - 1 else full
+    for _ in range(rounds):
+        moved = False
+        for i in range(1, len(p) - 1):
+            a, b, c = p[i - 1], p[i], p[i + 1]
+            ac = c - a
+            t = np.clip(np.dot(b - a, ac) / max(np.dot(ac, ac), 1e-12), 0.0, 1.0)
+            target = a + t * ac
+            cand = b + lams[:, None] * (target - b)
+            base = pair_cost(a, b, w1=w1, w2=w2) + pair_cost(b, c, w1=w1, w2=w2)
+            gain = base - pair_cost(a, cand, w1=w1, w2=w2) - pair_cost(cand, c, w1=w1, w2=w2)
+            if not np.any(gain > 1e-6):
+                continue
+            k = len(cand)
+            ends = np.vstack([np.repeat(a[None], k, 0), cand])
+            others = np.vstack([cand, np.repeat(c[None], k, 0)])
+            req = np.concatenate([np.full(k, min(full, allow(i - 1))), np.full(k, min(full, allow(i + 1)))])
+            if floor_m is not None:
+                req = np.minimum(req, floor_m)
+            ok = segments_clear(field, ends, others, required_m=req)
+            ok = ok[:k] & ok[k:] & (gain > 1e-6)
+            if ok.any():
+                p[i] = cand[int(np.argmax(ok))]
+                moved = True
+        if not moved:
+            break
+    return p
+
+
 def _route(router: Router, graph: Any, nodes: np.ndarray, src: int, dst: int,
            floor_m: float | None = None) -> np.ndarray | None:
     """Intermediate points ((k, 3) float) of the cheapest clear route src -> dst, None if none."""
@@ -500,7 +553,7 @@ def _route(router: Router, graph: Any, nodes: np.ndarray, src: int, dst: int,
     path = _path(pred, src, dst)
     if not path:
         return None
-    pts = _shortcut(router.field, nodes[path], floor_m)
+    pts = _smooth(router.field, _shortcut(router.field, nodes[path], floor_m), router.w1, router.w2, floor_m)
     return pts[1:-1].copy()
 
 
@@ -582,7 +635,7 @@ def route_legs(router: Router, order: np.ndarray, *, relax_below_m: float = 5.0)
         if np.isfinite(dist_all[row, dst]):
             path = _path(pred_all[row], src, dst)
             if path:
-                pts = _shortcut(f, router.nodes_m[path])[1:-1].copy()
+                pts = _smooth(f, _shortcut(f, router.nodes_m[path]), router.w1, router.w2)[1:-1].copy()
         if pts is None and straight_min[leg] < relax_below_m:
             rg = _relaxed_graph(router, src, dst, float(straight_min[leg]))
             if rg is not None:

@@ -96,7 +96,8 @@ class Link:
                 self._gcs = addr
                 self.received += 1
                 if self.latency_s > 0:
-                    heapq.heappush(self._queue, (now + self.latency_s, next(self._count), "up", data))
+                    heapq.heappush(self._queue,
+                                   (now + self.latency_s, next(self._count), "up", data))
                     continue
             out.append(data)
         out.extend(self._due(now, "up"))

@@ -2,16 +2,19 @@
 
 Only the ``*_INT`` messages are answered (MISSION_REQUEST_INT / MISSION_ITEM_INT), as
 MAVSDK uses them and AUTOPILOT_VERSION advertises MAV_PROTOCOL_CAPABILITY_MISSION_INT.
-Upload (GCS sends MISSION_COUNT): the vehicle drives the transfer and its retries —
-it requests item 0, 1, ... with MISSION_REQUEST_INT and re-requests the awaited item
-after ``mission_retry_wall_s`` (0.1 s) of silence — or 2.5 round trips, if the measured
-round trip is longer, at most 0.45 s (no back-off: MAVSDK counts each of its own 0.5 s timeouts as a
-retry, so a vehicle that stays silent longer makes it give up sooner) — up to ``mission_max_retries`` times, then
-gives up with MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED). A duplicate item is
-ignored (the retry timer asks again for the awaited one); when the last item arrives the vehicle
-commits the new mission and sends MISSION_ACK(ACCEPTED), re-sends that ACK if the
-last item arrives again (its ACK was lost), and also repeats it twice unprompted, one
-retry interval apart (a real autopilot sends it once; see ``ACK_REPEATS``). A new MISSION_COUNT restarts the upload.
+Upload (GCS sends MISSION_COUNT): the vehicle drives the transfer and its retries.
+It requests item 0, 1, ... with MISSION_REQUEST_INT and re-requests the awaited item
+after a silence of ``mission_retry_wall_s`` (0.1 s), or of 2.5 measured round trips
+when that is longer, at most 0.45 s, up to ``mission_max_retries`` (10) times, then
+gives up with MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED). There is no back-off on
+purpose: MAVSDK 4.1 counts each of its own 0.5 s item timeouts, and each repeated
+request for one item, as one of its 5 retries per item, so a vehicle that waits longer
+makes it give up sooner. A duplicate item (the answer to a re-request) is ignored. When
+the last item arrives the vehicle commits the new mission and sends
+MISSION_ACK(ACCEPTED); it re-sends that ACK whenever the last item arrives again, and
+also repeats it twice unprompted, one retry interval apart (a real autopilot sends it
+once, but MAVSDK 4.1 does not re-send the last item when the ACK is lost: see
+``ACK_REPEATS``). A new MISSION_COUNT restarts the upload.
 Download (GCS sends MISSION_REQUEST_LIST): MISSION_COUNT, then one MISSION_ITEM_INT per
 MISSION_REQUEST_INT; the ground station drives the retries. Mission, fence and rally
 lists are kept separately (MAV_MISSION_TYPE 0, 1, 2).

@@ -8,8 +8,10 @@ behind, it never makes steps longer), and sends the telemetry that is due.
 
 Clocks. Telemetry timestamps (``time_boot_ms``, ``time_usec``) are simulated time.
 Everything the ground station's software times in wall-clock seconds is kept in wall
-time: HEARTBEAT at 1 Hz, telemetry streams (10 Hz position/attitude, 2 Hz status, 1 Hz
-battery and MISSION_CURRENT, plus MISSION_CURRENT on every change), mission-protocol
+time: HEARTBEAT at 1 Hz, telemetry streams (position/attitude at 10 Hz, or
+``speedup`` Hz beyond speedup 10, at most 50 Hz; 2 Hz status; 1 Hz battery and
+MISSION_CURRENT, plus MISSION_CURRENT on every change; SET_MESSAGE_INTERVAL rates are
+taken as wall-clock rates, at most 50 Hz), mission-protocol
 retries, the link-loss failsafe timeout and the auto-disarm delay. With a speedup of
 20 the vehicle flies 20 simulated seconds per wall second but still heartbeats once a
 wall second, so MAVSDK keeps the link.
@@ -97,7 +99,8 @@ KNOWN_STREAMS = {  # message id -> default wall rate key
 
 def _q_from_euler(roll_deg: float, pitch_deg: float, yaw_deg: float) -> list[float]:
     r, p, y = (math.radians(a) / 2 for a in (roll_deg, pitch_deg, yaw_deg))
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+    cy, sy = math.cos(y), math.sin(y)
     return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
@@ -189,7 +192,11 @@ class SimVehicle:
         self._last_gcs_hb: float | None = None
         self._armed_idle_since: float | None = None
         self._cmd_cache: dict[int, tuple[int, float]] = {}
-        self._rates = {"pos": cfg.position_rate_hz, "status": cfg.status_rate_hz, "batt": 1.0,
+        # position and attitude speed up with the time warp (up to 50 Hz wall) so that a
+        # fast simulation still gives a usable track: 10 Hz up to speedup 10, 50 Hz at 50
+        pos_hz = min(50.0, max(cfg.position_rate_hz,
+                               cfg.position_rate_hz * cfg.speedup / 10.0))
+        self._rates = {"pos": pos_hz, "status": cfg.status_rate_hz, "batt": 1.0,
                        "home": 0.5, "mission": 1.0}
         self._msg_rates: dict[int, float] = {}
         self._next_send: dict[str, float] = {}
@@ -634,13 +641,15 @@ class SimVehicle:
             target = (xy[0], xy[1], -10.0)
             if math.hypot(xy[0] - self.pm.e_m, xy[1] - self.pm.n_m) > 1.0:
                 target = (xy[0], xy[1], self.pm.u_m)  # reposition first
-            descent = s.descent_rate_m_s if self.pm.u_m - self._home_up() > 10.0 else s.land_speed_m_s
+            high = self.pm.u_m - self._home_up() > 10.0
+            descent = s.descent_rate_m_s if high else s.land_speed_m_s
         elif kind == "rtl":
             hx, hy, hu = self.home_enu()
             rtl_u = hu + s.rtl_alt_m
             if g["phase"] == "climb":
                 target = (self.pm.e_m, self.pm.n_m, max(rtl_u, self.pm.u_m))
-                if self.pm.u_m >= rtl_u - 0.3 or math.hypot(hx - self.pm.e_m, hy - self.pm.n_m) < 2.0:
+                near = math.hypot(hx - self.pm.e_m, hy - self.pm.n_m) < 2.0
+                if self.pm.u_m >= rtl_u - 0.3 or near:
                     g["phase"] = "return"
                     g["alt"] = max(rtl_u, self.pm.u_m) if self.pm.u_m > rtl_u else rtl_u
             if g["phase"] == "return":
@@ -659,10 +668,11 @@ class SimVehicle:
         yaw_rate = self._yaw_rate_override or s.yaw_rate_deg_s
         if kind == "takeoff":
             speed = 0.0
+        wind = (self.config.wind_e_m_s, self.config.wind_n_m_s) if airborne else (0.0, 0.0)
         airspeed = self.pm.step(
             dt, target, speed_m_s=speed, climb_m_s=climb, descent_m_s=descent,
             accel_m_s2=s.accel_m_s2, max_speed_m_s=s.max_speed_m_s,
-            wind_en_m_s=(self.config.wind_e_m_s, self.config.wind_n_m_s) if airborne else (0.0, 0.0),
+            wind_en_m_s=wind,
             heading_target_deg=heading_target, yaw_rate_deg_s=yaw_rate, airborne=airborne)
         self.gimbal.step(dt, self.pm.heading_deg)
         self.battery.step(dt, airborne=airborne, armed=self.armed, airspeed_m_s=airspeed)
@@ -723,7 +733,8 @@ class SimVehicle:
         if not (self.armed and not self.pm.landed):
             return
         if (s.battery_failsafe and not self._failsafe_batt_latched
-                and self.battery.percent < s.low_battery_percent and self.mode not in ("RTL", "LAND")):
+                and self.battery.percent < s.low_battery_percent
+                and self.mode not in ("RTL", "LAND")):
             self._failsafe_batt_latched = True
             self._statustext("Failsafe: battery low, RTL")
             self.set_mode("RTL", reason="failsafe")
@@ -1025,7 +1036,8 @@ class SimVehicle:
             self._send_home()
         if self._due("gimbal", self._rate(285), now):
             self._send_gimbal()
-        if self._next_send.pop("mission_now", None) is not None or self._due("mis", self._rate(42), now):
+        if self._next_send.pop("mission_now", None) is not None \
+                or self._due("mis", self._rate(42), now):
             self._send_mission_current()
 
     def _landed_state(self) -> int:
@@ -1086,8 +1098,9 @@ class SimVehicle:
             0, 0, self._boot_ms(), flags, q, 0.0, 0.0, 0.0, 0,
             math.radians(self.pm.heading_deg), 0.0, 1))
         if self.personality.name == "ardupilot":
-            self._send(self._mav.mount_status_encode(0, 0, int(gb.pitch_deg * 100), 0,
-                                                     int(gb.yaw_deg * 100), M.MAV_MOUNT_MODE_MAVLINK_TARGETING))
+            self._send(self._mav.mount_status_encode(
+                0, 0, int(gb.pitch_deg * 100), 0, int(gb.yaw_deg * 100),
+                M.MAV_MOUNT_MODE_MAVLINK_TARGETING))
 
     def _send_mission_current(self) -> None:
         ex = self.executor

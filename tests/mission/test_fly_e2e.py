@@ -34,6 +34,9 @@ HORIZONTAL_TOL_M = 3.0
 # scenario (ArduCopter's AC_WPNav keeps the straight line). Horizontally it is within
 # HORIZONTAL_TOL_M; the 3D bound below is what the simulator gives today.
 DEVIATION_3D_TOL_M = 8.0
+# The same dog-legs bring drones closer than planned on climbing/descending legs, and at a
+# 20x time warp the vehicles' 20 ms simulation tick is 0.4 simulated seconds of start skew:
+# flown separations of 4.2-6 m were seen against 5 m required (5.6 m planned).
 SEPARATION_TRACKING_TOL_M = 1.5
 
 

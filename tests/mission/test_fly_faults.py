@@ -116,8 +116,9 @@ def test_load_fleet_mission_errors_name_the_file(tmp_path, what):
 
 @pytest.mark.parametrize(
     "argv",
-    [["{missing}"], ["{out}", "--connect", "udpin://0.0.0.0:1"], ["{out}", "--min-battery", "150"]],
-    ids=["missing-out", "wrong-url-count", "bad-battery"],
+    [["{missing}"], ["{out}", "--connect", "udpin://0.0.0.0:1"], ["{out}", "--min-battery", "150"],
+     ["{out}", "--sim", "--autopilot", "px4"], ["{out}", "--sim", "--connect", "1", "--connect", "2"]],
+    ids=["missing-out", "wrong-url-count", "bad-battery", "autopilot-mismatch", "sim-and-connect"],
 )
 def test_fly_cli_user_mistakes_exit_2(tmp_path, capsys, argv):
     write_synthetic_flight(tmp_path / "out")
@@ -131,6 +132,7 @@ def test_fly_cli_user_mistakes_exit_2(tmp_path, capsys, argv):
 # Against the simulator
 # ---------------------------------------------------------------------------------
 SPEEDUP = 20.0
+N_LOSSY_ITEMS = 40
 
 
 @pytest.fixture(scope="module")
@@ -180,9 +182,12 @@ def _fleet(mission, **kw):
 @pytest.mark.timeout(150)
 def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
     full = load_fleet_mission(out_dir)
-    # one vehicle: on a lossy link the verifying download (MAVSDK-driven retries, ~0.5 s
-    # per lost exchange) takes 15-40 s for ~70 items; four would each take as long at once
-    mission = replace(full, drones=full.drones[:1])
+    # Two vehicles, the first 40 items of the real sortie: on a lossy link the verifying
+    # download (MAVSDK-driven, ~0.5 s per lost exchange) of the whole 80-item sortie takes
+    # 30-110 s, too long for the suite; the simulator's own tests upload 100+ items.
+    drones = tuple(replace(d, sorties=(replace(d.sorties[0], items=d.sorties[0].items[:N_LOSSY_ITEMS]),))
+                   for d in full.drones[:2])
+    mission = replace(full, drones=drones)
     with _fleet(mission, drop=0.2) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP), expect_sysids=True)
@@ -205,7 +210,7 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
         stats = [v.link_stats for v in fleet.vehicles]
     for r, got in zip(flight.runs, held):
         items = list(r.mission.sorties[0].items)
-        assert len(items) > 50
+        assert len(items) == N_LOSSY_ITEMS
         assert compare_missions(items, got, ignore_home=True) == []
     assert sum(s.get("dropped_up", 0) + s.get("dropped_down", 0) for s in stats) > 0 or stats == [{}] * len(stats)
     with capsys.disabled():
@@ -343,3 +348,52 @@ def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, t
         modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_pause]
         assert modes[:2] == ["HOLD", "MISSION"], (d, modes)  # paused, then resumed
         assert "RETURN_TO_LAUNCH" in modes
+
+
+@pytest.mark.timeout(90)
+def test_two_sorties_with_a_battery_swap_between(tmp_path):
+    import json
+
+    import numpy as np
+    from test_replay import SHIFT, WPS, _missions_doc, _plan_doc
+
+    from mission.replay import analyse_flight
+
+    out = tmp_path / "out"
+    out.mkdir()
+    launches = {1: np.zeros(3), 2: SHIFT}
+    wps = {1: WPS, 2: WPS + SHIFT}
+    doc = _missions_doc([(d, launches[d], wps[d], {0, 2}) for d in (1, 2)])
+    for d, drone in zip((1, 2), doc["drones"]):
+        s2 = json.loads(json.dumps(drone["sorties"][0]))
+        s2.update(index=2, plan_file=f"uav{d}_s2.plan")
+        drone["sorties"].append(s2)
+        for name in (f"uav{d}.plan", f"uav{d}_s2.plan"):
+            (out / name).write_text(json.dumps(_plan_doc(launches[d], wps[d], {0, 2})))
+    (out / "missions.json").write_text(json.dumps(doc))
+    mission = load_fleet_mission(out)
+    log_path = tmp_path / "sorties.mcap"
+    swaps = []
+    with _fleet(mission) as fleet:
+        def swap(drone_id):
+            swaps.append((drone_id, fleet.vehicles[drone_id - 1].battery_percent))
+            fleet.vehicles[drone_id - 1].reset_battery()
+
+        flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
+                             params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=60, land_timeout_s=30),
+                             log_path=log_path, expect_sysids=True, battery_swap=swap)
+        asyncio.run(flight.run())
+        photos = [len(v.photos) for v in fleet.vehicles]
+    assert flight.outcome == "completed"
+    assert [d for d, _ in swaps] == [1, 2] and all(b < 100.0 for _, b in swaps)
+    assert photos == [4, 4]  # 2 photos per sortie
+    rep, _ = analyse_flight(log_path)
+    for r in rep.drones:
+        assert (r.waypoints_reached, r.waypoints_planned, r.photos_taken, r.photos_planned) == (6, 6, 4, 4)
+    flog = read_flight_log(log_path)
+    assert validate_flight_log(flog) == []
+    assert {m.data["sortie"] for m in flog.drone(1, "mission")} == {1, 2}
+    for d in (1, 2):  # the logged battery jumps back up between the sorties
+        pct = [m.data["remaining_percent"] for m in flog.drone(d, "battery")]
+        assert max(b - a for a, b in zip(pct[:-1], pct[1:])) > 2.0
+    assert {"uav1.plan", "uav1_s2.plan", "uav2_s2.plan"} <= set(flog.attachments)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import trimesh
@@ -233,3 +231,23 @@ def test_detour_mode_same_order_higher_J_clear_legs(small_plans):
         need = min(r["clearance_m"], ends_d[i], ends_d[i + 1]) - detour.router.field.voxel_m
         assert _true_min_distance(mesh, poly) >= need, i
         assert _true_min_distance(mesh, poly) > _true_min_distance(mesh, lead[i:i + 2])
+
+
+def test_summary_table_shows_both_modes(small_plans):
+    from mission.cli_plan import summary_table
+
+    _, straight, detour = small_plans
+    s = summary_table(detour, chosen="aco")
+    assert "straight (paper)" in s and "legs routed" in s
+    assert f"{detour.routing['blocked_straight']} blocked" in s
+    assert "legs flown straight" in summary_table(straight, chosen="aco")
+
+
+def test_flown_path_inserts_transit_points(small_plans):
+    from planner.routing import flown_path
+
+    _, _, detour = small_plans
+    path, is_vp = flown_path(detour.leader_points_m, detour.leader_detours)
+    assert is_vp.sum() == len(detour.leader_points_m)
+    assert (~is_vp).sum() == detour.routing["transit_points"] > 0
+    np.testing.assert_array_equal(path[is_vp], detour.leader_points_m)

@@ -1,6 +1,7 @@
-"""Helpers (not fixtures) for the simulator tests: real MAVSDK against the real simulator over loopback.
+"""Helpers (not fixtures) for the simulator tests: real MAVSDK against the real
+simulator over loopback.
 
-Every test takes its own UDP base port from ``free_ports`` (two tests never share a
+Every test takes its own UDP base port from ``next_base_port`` (two tests never share a
 port, and a port still held by another process is skipped). MAVSDK's own log lines are
 routed into Python logging (``mavsdk.log_subscribe``) instead of stdout.
 """
@@ -8,7 +9,6 @@ routed into Python logging (``mavsdk.log_subscribe``) instead of stdout.
 from __future__ import annotations
 
 import asyncio
-import concurrent.futures
 import contextlib
 import itertools
 import logging
@@ -17,7 +17,6 @@ import os
 import socket
 
 import mavsdk
-import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync

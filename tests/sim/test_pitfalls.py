@@ -4,11 +4,9 @@ ways around them that the flight code relies on."""
 from __future__ import annotations
 
 import asyncio
-import time
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
-from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 
 from sim.fleet import SimFleet
 from sim.vehicle import SimVehicle

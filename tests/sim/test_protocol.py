@@ -40,8 +40,9 @@ async def test_connect_identity_and_telemetry(autopilot, base_port):
 
 
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
-async def test_upload_download_120_items_identical(autopilot, base_port):
-    with SimFleet(n=1, autopilot=autopilot, speedup=10.0, base_port=base_port) as fleet:
+async def test_upload_download_120_items_identical_then_fly_them(autopilot, base_port,
+                                                                  record_property):
+    with SimFleet(n=1, autopilot=autopilot, speedup=150.0, base_port=base_port) as fleet:
         v = fleet.vehicles[0]
         items = long_mission(v.home, autopilot, 120)
         async with connect(fleet.connection_url(0)) as d:
@@ -53,6 +54,22 @@ async def test_upload_download_120_items_identical(autopilot, base_port):
             assert len(back) == len(items)
             bad = [a.seq for a, b in zip(items, back) if not same_item(a, b)]
             assert bad == []
+            # fly all of it: progress must reach the end and MAVSDK must call it finished
+            await d.action.arm()
+            await d.action.takeoff()
+            await d.mission.start_mission()
+            t0, s0 = time.monotonic(), v.sim_time_s
+            while time.monotonic() - t0 < 40:
+                if await d.mission.is_mission_finished() and not v.armed:
+                    break
+                await asyncio.sleep(0.2)
+            else:
+                pytest.fail(f"120-item mission not finished: item {v.mission_current}")
+            wall, sim = time.monotonic() - t0, v.sim_time_s - s0
+            record_property("flight_120_items", f"{sim:.0f} s sim in {wall:.1f} s wall")
+            log.info("%s: 120-item mission flown: %.0f s sim in %.1f s wall", autopilot, sim, wall)
+            progress = await d.mission.mission_progress()
+            assert progress.current == progress.total == 120
             await d.mission.clear_mission()
             back = await d.mission.download_mission()
             assert len(back) == (1 if autopilot == "ardupilot" else 0)  # ArduPilot keeps home
@@ -65,9 +82,9 @@ async def test_upload_100_items_under_20_percent_loss(autopilot, base_port, reco
         v = fleet.vehicles[0]
         items = long_mission(v.home, autopilot, 100)
         async with connect(fleet.connection_url(0), timeout_s=15) as d:
-            # MAVSDK 4.1 gives up on its own when one item is lost 4 times in a row (it
-            # counts every repeated request as a retry, 5 at most): ~0.2**4 per item, so
-            # about 1 upload in 7 of 100 items at 20 % loss. The flight code retries.
+            # MAVSDK 4.1 gives up on its own when it has seen 5 requests or 0.5-s silences
+            # for one item (so, roughly, when one item is lost 4 times in a row): measured,
+            # 16 of 20 uploads of 100 items succeed at 20 % loss. The flight code retries.
             t0 = time.monotonic()
             for attempt in range(1, 5):
                 ta = time.monotonic()
