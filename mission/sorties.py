@@ -16,6 +16,32 @@ return      up or down from the last viewpoint to the drone's return layer, then
 land        NAV_LAND onto the own launch point
 ==========  =====================================================================
 
+Transit around the structure (``mission.route_over``, the default)
+-------------------------------------------------------------------
+With the planner's router (``PlanResult.router``, see :class:`TransitRouter`) the
+direct legs above are kept when every drone's leg is clear of the structure by
+``safety_margin_m`` (checked on the router's distance field); otherwise the approach
+(resp. the return) is flown *in formation* around the structure::
+
+    launch -> takeoff -> own layer above launch -> own layer above/below its form-up
+    slot -> form-up slot F_i = s + o_i -> q_1 + o_i ... q_k + o_i -> first viewpoint
+
+where ``s`` is the virtual leader above the launch points' centre at the first
+viewpoint's height, ``q_1..q_k`` are the intermediate points of
+:func:`planner.routing.route_segment` from ``s`` to the first viewpoint (the return is
+the mirror image from the last viewpoint), and ``o_i`` is the drone's slot offset at
+that viewpoint. Every drone gets the same k points, so "same index, same moment" holds;
+on the routed part all drones fly the same translation of the leader's legs at the same
+speed (the formation is rigid), so the separation is the formation's and, the router's
+clearance being ``margin + max |o_i|``, every drone keeps the margin by convexity
+(except near the viewpoint itself, where the router relaxes to the viewpoint's own
+distance). The form-up is done above the launch points, away from the structure,
+with the same layer rule as the direct transit (a vertical move onto the form-up slot,
+so no drone descends under an overhang onto a viewpoint). A leg the router cannot
+clear (no route) keeps the direct legs, and the clearance check reports it.
+Without a router (hand-made plans) ``route_over`` raises the level legs over the
+structure (:class:`mission.checks.ObstacleTops`), within ``max_alt_m``.
+
 A mission longer than the battery allows (``VehicleProfile.sortie_budget_s``) is split
 into consecutive sorties, greedily: each sortie takes as many viewpoints as fit with
 its own take-off, transit, return and landing. All drones split at the same viewpoint
@@ -24,13 +50,17 @@ its own take-off, transit, return and landing. All drones split at the same view
 
 from __future__ import annotations
 
+import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from mission.errors import CheckError
 from mission.sync import LegTiming, sync_from_profile
+
+log = logging.getLogger(__name__)
 
 #: Below this height ArduCopter's NAV_LAND descends at LAND_SPEED (LAND_ALT_LOW, 10 m).
 LAND_ALT_LOW_M = 10.0
@@ -54,6 +84,9 @@ class SortiePath:
     hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
     wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
+    routed_in, routed_out : the approach / return was flown in formation around the
+        structure (see the module docstring).
+    unroutable : 'in' and/or 'out' when the direct legs are blocked and no route exists.
     """
 
     index: int
@@ -71,6 +104,9 @@ class SortiePath:
     wait_s: np.ndarray
     flight_time_s: np.ndarray
     distance_m: np.ndarray
+    routed_in: bool = False
+    routed_out: bool = False
+    unroutable: tuple[str, ...] = ()
 
     @property
     def time_s(self) -> float:
@@ -121,6 +157,66 @@ def transit_layers(
         if clear_z_m + (n - 1) * spacing - float(lz.min()) <= params.max_alt_m:
             base = float(clear_z_m)
     return base + rank * spacing
+
+
+class TransitRouter:
+    """Clear-leg tests and routes for the take-off / return legs (planner's router).
+
+    Parameters
+    ----------
+    router : planner.routing.Router
+        ``PlanResult.router``: its distance field and roadmap (clearance sized for the
+        whole formation).
+    margin_m : float
+        The mission's safety margin: a drone's direct leg is clear when its field
+        distance stays >= ``margin_m + field.tol_m`` (the field's error bound).
+
+    Results are cached: :func:`split_sorties` rebuilds the same take-off and return for
+    many trial sorties.
+    """
+
+    def __init__(self, router: Any, margin_m: float):
+        self.router = router
+        self.margin_m = float(margin_m)
+        self._clear: dict[bytes, bool] = {}
+        self._route: dict[bytes, np.ndarray | None] = {}
+        self.route_calls = 0
+
+    @staticmethod
+    def _key(*arrays: np.ndarray) -> bytes:
+        return b"".join(np.round(np.asarray(a, dtype=np.float64), 3).tobytes() for a in arrays)
+
+    def legs_clear(self, path_m: np.ndarray) -> bool:
+        """Do all legs of every drone's polyline ``path_m`` ((n_uav, p, 3)) keep the margin?"""
+        from planner.routing import segments_clear
+
+        p = np.asarray(path_m, dtype=np.float64)
+        key = self._key(p)
+        if key not in self._clear:
+            a, b = p[:, :-1].reshape(-1, 3), p[:, 1:].reshape(-1, 3)
+            f = self.router.field
+            self._clear[key] = bool(segments_clear(f, a, b, required_m=self.margin_m + f.tol_m).all())
+        return self._clear[key]
+
+    def route(self, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray | None:
+        """Intermediate points ((k, 3) float) of the leader's clear route a -> b; None if none.
+
+        k = 0: the straight leader leg is clear (at the formation's clearance).
+        """
+        from planner.routing import route_segment, segments_clear
+
+        key = self._key(a_m, b_m)
+        if key not in self._route:
+            a = np.asarray(a_m, dtype=np.float64).reshape(1, 3)
+            b = np.asarray(b_m, dtype=np.float64).reshape(1, 3)
+            self.route_calls += 1
+            pts = np.asarray(route_segment(self.router, a[0], b[0]), dtype=np.float64).reshape(-1, 3)
+            if len(pts) == 0 and not segments_clear(self.router.field, a, b)[0]:
+                self._route[key] = None  # blocked and no route
+            else:
+                self._route[key] = pts
+        r = self._route[key]
+        return None if r is None else r.copy()
 
 
 def build_sortie(
