@@ -13,6 +13,9 @@ The best-known value is LKH's (elkai) on the same cost matrix (free ends: a dumm
 cost 0 from every viewpoint; home: the home point as a node), rounded to millimetres of
 cost for LKH's integer weights and re-scored with the exact J. Nothing is hard-coded.
 
+``aco`` runs with its defaults: no clock, it stops on stagnation or on its work budget
+(deterministic; the note column gives the iterations and stop reasons).
+
 ``aco-paper`` (100 ants) runs its 500 iterations only where that is feasible in the
 benchmark's time; on larger cases its iteration count is reduced (shown in the table).
 Peak memory of ``aco`` on 2,000 points is measured in a fresh subprocess (VmHWM).
@@ -31,9 +34,15 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
 SHARED = REPO.parent / "shared"
-sys.path.insert(0, str(REPO))
+# ``python bench/planner.py`` puts bench/ first on sys.path, where this very file would be
+# found as ``planner``: drop this folder (and '' if it is the current one) before
+# importing the package, and make the repository importable from anywhere.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
 
 from planner.aco import depot_cost_matrix  # noqa: E402
 from planner.cost import matlab_path_cost, path_cost  # noqa: E402

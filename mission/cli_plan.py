@@ -51,12 +51,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class _Bar:
-    """tqdm progress bar fed by the pipeline's progress callback."""
+    """tqdm progress bar fed by the pipeline's progress callback.
 
-    def __init__(self) -> None:
+    ``total`` is the solver's iteration cap, but ``aco`` usually stops earlier (on
+    stagnation or its work budget): the pipeline then calls once more with
+    ``done == total == iterations run``, and the bar is completed and closed.
+    """
+
+    def __init__(self, *, file: Any = None, disable: bool | None = None) -> None:
+        """file : stream (default sys.stderr); disable : tqdm's (None: off unless a TTY)."""
         from tqdm import tqdm
 
         self._tqdm = tqdm
+        self._file = file
+        self._disable = disable
         self.bar = None
         self.stage = None
 
@@ -64,12 +72,18 @@ class _Bar:
         if stage != self.stage:
             self.close()
             self.stage = stage
-            self.bar = self._tqdm(total=total, desc=stage, unit="it", leave=False, file=sys.stderr,
-                                  disable=None, mininterval=0.25)
+            self.bar = self._tqdm(total=total, desc=stage, unit="it", leave=False,
+                                  file=self._file if self._file is not None else sys.stderr,
+                                  disable=self._disable, mininterval=0.25)
+        if self.bar is None:  # a stage that already finished reports again
+            return
         if self.bar.total != total:
             self.bar.total = total
         self.bar.set_postfix(best=f"{best:.1f}", refresh=False)
         self.bar.update(done - self.bar.n)
+        if done >= total:  # the run is over (early stop or last iteration)
+            self.bar.refresh()
+            self.close()
 
     def close(self) -> None:
         if self.bar is not None:
@@ -124,15 +138,28 @@ def _m(x: float | None) -> str:
 
 
 def summary_table(result: PlanResult, *, chosen: str) -> str:
-    """A Table-I-like summary: solver, runs, J mean, std, improvement vs BAF, length."""
-    lines = [f"{'solver':<10} {'runs':>4} {'J mean':>12} {'J std':>10} {'vs BAF %':>9} {'length m':>10}"]
+    """A Table-I-like summary: solver, runs, J mean, std, improvement vs BAF, length, and
+    the objective each solver minimised (mean, std) when it is not the paper's J."""
+    obj = {s.get("objective", "J") for s in result.solver_runs.values()}
+    extra = obj != {"J"}
+    lines = [f"{'solver':<10} {'runs':>4} {'J mean':>12} {'J std':>10} {'vs BAF %':>9} {'length m':>10}"
+             + (f"  {'minimised':<18} {'mean':>12} {'std':>10} {'vs BAF %':>9}" if extra else "")]
     for name, s in result.solver_runs.items():
         imp = s.get("improvement_vs_baf_pct")
         mark = "*" if name == chosen else " "
-        lines.append(
+        line = (
             f"{name + mark:<10} {s['runs']:>4} {s['J_mean']:>12.1f} {s['J_std']:>10.1f} "
             f"{'' if imp is None else f'{imp:.1f}':>9} {s['length_m_mean']:>10.1f}"
         )
+        if extra:
+            oimp = s.get("improvement_vs_baf_objective_pct")
+            line += (f"  {s.get('objective', 'J'):<18} {s.get('objective_mean', s['J_mean']):>12.1f} "
+                     f"{s.get('objective_std', s['J_std']):>10.1f} {'' if oimp is None else f'{oimp:.1f}':>9}")
+        lines.append(line)
+    if extra:
+        lines.append("(J: the paper's eq. 10 on straight legs, as in Table I; 'minimised': the objective of the "
+                     "search, J_routed = legs as flown around the structure (roadmap estimate), "
+                     "_with_home = with both home legs)")
     vp = result.viewpoints
     f = result.formation
     lines.append(f"viewpoints: {len(vp)}   formation footprint: {f.w_f_m:.2f} m x {f.h_f_m:.2f} m")

@@ -14,9 +14,15 @@ when nothing stopped, each one atomically):
 2. :func:`mission.gimbal.aim_along`: heading and gimbal pitch at each viewpoint;
 3. launch points (:func:`launch_points`), slot assignment
    (:func:`mission.formation_paths.assign_slots`, so legs do not cross when the
-   formation turns) and :func:`mission.sorties.split_sorties`: take-off, transit layers
-   (raised over the structure when ``mission.route_over``), inspection, return,
-   landing, synchronised speeds, sorties;
+   formation turns) and :func:`mission.sorties.split_sorties`: take-off, transit layers,
+   inspection, return, landing, synchronised speeds, sorties. ``mission.route_over``
+   (default true) keeps the take-off / return legs clear of the structure: with the
+   planner's router (``PlanResult.router``) the direct legs are kept where every drone
+   clears ``safety_margin_m`` and otherwise the formation flies the leader's
+   :func:`planner.routing.route_segment` route plus each drone's offset
+   (:class:`mission.sorties.TransitRouter`); without a router (hand-made plans) the
+   level legs are raised over the structure as before. ``route_over: false``: direct
+   legs, only checked;
 4. :mod:`mission.checks`: clearance, separation, altitude, geofence;
 5. :func:`mission.dialects.sortie_items`: the items in the autopilot's dialect;
 6. files: ``uav{i}.plan`` and ``uav{i}.waypoints`` (``uav{i}_s{k}.*`` with several
@@ -26,8 +32,10 @@ Operator stops (:class:`mission.errors.CheckError`, nothing written): the checks
 in ``mission.fail_on`` — by default altitude (above ``max_alt_m`` or below
 ``min_alt_m``), the operator's geofence, and a single viewpoint that does not fit the
 battery. Clearance and separation failures are reported (each failing leg is listed in
-``missions.json`` and logged as a warning): the paper's straight legs can cut through a
-building and a later issue routes around them; add them to ``fail_on`` to stop.
+``missions.json`` with its ``phase``: approach, inspection or return, and logged as a
+warning); add them to ``fail_on`` to stop. The heading flown at each viewpoint is the
+formation frame's (:func:`planner.formation.formation_frames`, the one the coverage
+estimate uses), the gimbal pitch :func:`mission.gimbal.aim_along`'s.
 """
 
 from __future__ import annotations
@@ -48,7 +56,7 @@ from mission.formation_paths import apply_slots, assign_slots, follower_waypoint
 from mission.geodetic import model_to_geodetic
 from mission.gimbal import aim_along
 from mission.plan_file import dumps_plan, write_atomic
-from mission.sorties import SortiePath, split_sorties
+from mission.sorties import SortiePath, TransitRouter, split_sorties
 from mission.waypoints_file import dumps_waypoints
 
 log = logging.getLogger(__name__)
@@ -228,7 +236,10 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
     # frame of the viewpoint it comes from and turns on the last leg into the next one
     seq_lead, seq_frame, seq_vp = _inspection_sequence(lead, getattr(plan, "leader_detours", ()) or ())
     slots_m = seq_lead[None, :, :] + np.einsum("kab,ib->ika", fw.frames[seq_frame], offsets)
-    seq_yaw, seq_pitch = aim.yaw_rad[seq_frame], aim.gimbal_pitch_deg[seq_frame]
+    # the vehicle heading is the formation frame's (planner.formation.formation_headings:
+    # over a roof the previous heading snapped to the roof tiles' axis), so that camera
+    # footprints are those the coverage estimate assumed
+    seq_yaw, seq_pitch = fw.yaw_rad[seq_frame], aim.gimbal_pitch_deg[seq_frame]
     launch = launch_points(home, slots_m[:, 0], centre, mp, n_uav)
     if mp.reassign_slots:
         slot = assign_slots(slots_m)
@@ -238,9 +249,14 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         inspect_m = slots_m
     rng = np.random.default_rng(int(getattr(scenario.solver, "seed", 0)))
     surf = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
-    obstacles = ObstacleTops(surf.points, mp.safety_margin_m) if mp.route_over else None
+    # route_over: around the structure with the planner's router when the plan has one,
+    # else over it (level legs raised, the behaviour without a router)
+    router = getattr(plan, "router", None)
+    transit = TransitRouter(router, mp.safety_margin_m) if mp.route_over and router is not None else None
+    obstacles = ObstacleTops(surf.points, mp.safety_margin_m) if mp.route_over and transit is None else None
     sorties, endurance = split_sorties(
-        inspect_m, seq_yaw, seq_pitch, launch, mp, prof, obstacles=obstacles, seq_vp=seq_vp
+        inspect_m, seq_yaw, seq_pitch, launch, mp, prof, obstacles=obstacles, seq_vp=seq_vp,
+        transit=transit, leader_m=seq_lead,
     )
     if len(sorties) > 1:
         log.warning("endurance: the mission needs %d sorties (budget %.0f s each)", len(sorties), endurance["budget_s"])
@@ -288,6 +304,8 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
     geofence["polygon_latlon"] = [[_r(a, 8), _r(b, 8)] for a, b in zip(fence_lat, fence_lon)]
     geofence["polygon_xy_m"] = [[_r(a), _r(b)] for a, b in fence_xy]
 
+    for s_, run in zip(sorties, clear_runs):
+        _add_phases(run["violations"], s_.kinds)
     clearance = _merge_clearance(clear_runs, mp.safety_margin_m)
     separation = _merge_separation(sep_runs, mp.min_separation_m)
     sync = _sync_report(sorties)
@@ -429,6 +447,9 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         "distance_m": [_r(sum(sd["distance_m"] for sd in d["sorties"]), 1) for d in drones_doc],
         "min_clearance_m": clearance["min_clearance_m"],
         "clearance_violations": len(clearance["violations"]),
+        "clearance_violations_by_phase": clearance["violations_by_phase"],
+        "transit": endurance.get("transit"),
+        "viewpoint_followers": getattr(getattr(plan, "viewpoints", None), "follower_report", None),
         "min_separation_m": separation["min_separation_m"],
         "separation_violations": len(separation["violations"]),
         "highest_rel_alt_m": altitude["highest_rel_alt_m"],
@@ -463,6 +484,14 @@ def _inspection_sequence(lead: np.ndarray, detours) -> tuple[np.ndarray, np.ndar
     return np.asarray(pts), np.asarray(frame), np.asarray(vp)
 
 
+def _add_phases(violations: list[dict], kinds: tuple[str, ...]) -> None:
+    """Label each clearance violation with its flight phase: 'approach' (before the first
+    viewpoint), 'inspection' (between viewpoints, detours included) or 'return'."""
+    ins = [i for i, k in enumerate(kinds) if k == "inspect"]
+    for v in violations:
+        v["phase"] = "approach" if v["leg"] < ins[0] else "return" if v["leg"] >= ins[-1] else "inspection"
+
+
 def _merge_clearance(runs: list[dict], margin: float) -> dict:
     mins = [r["min_clearance_m"] for r in runs if r["min_clearance_m"] is not None]
     per: dict[str, float | None] = {}
@@ -477,6 +506,7 @@ def _merge_clearance(runs: list[dict], margin: float) -> dict:
         "per_drone_min_m": per,
         "violations": viol,
         "legs_cutting_structure": sum(1 for v in viol if v["cuts_structure"]),
+        "violations_by_phase": {p: sum(1 for v in viol if v.get("phase") == p) for p in ("approach", "inspection", "return")},
         "legs_checked": sum(r["legs_checked"] for r in runs),
         "pass": not viol,
     }

@@ -565,6 +565,17 @@ class FleetFlight:
             raise CheckError("; ".join(f"{r.name}: {e}" for r, e in bad))
         for r in self.runs:
             r.vehicle.add_listener(self._on_telemetry)
+        # 10 Hz of flight time (at most 50 Hz of wall time): the log and replay see every
+        # turn also under a time warp
+        rate = min(50.0, 10.0 * self.params.time_scale)
+
+        async def ask_rate(r: DroneRun) -> None:
+            try:
+                await r.vehicle.set_position_rate(rate)
+            except FlightError as e:
+                log.info("%s: %s (keeping its default position rate)", r.name, e)
+
+        await asyncio.gather(*(ask_rate(r) for r in self.runs))
 
     def preflight_problems(self, run: DroneRun) -> list[str]:
         """The pre-flight checks of one vehicle: what fails (empty: ready)."""
@@ -1005,9 +1016,10 @@ class FleetFlight:
             await self.preflight()
             n = max(len(d.sorties) for d in self.mission.drones)
             for k in range(1, n + 1):
+                if k > 1:
+                    await self._swap_batteries(k - 1)
+                    await self.preflight()  # the fresh batteries, nothing left armed
                 await self.fly_sortie(k)
-                if k < n:
-                    await self._swap_batteries(k)
             self.outcome = "completed"
             self.event("INFO", f"all {n} sortie(s) flown")
         finally:

@@ -1,12 +1,13 @@
 """From the virtual leader's path to every follower's waypoints (paper eq. 4).
 
 At viewpoint k the formation faces the surface: its heading psi_k is the horizontal
-direction of the look vector (a look straight down keeps the previous heading). The
+direction of the look vector (a look straight down keeps the previous heading, snapped
+to the roof tiles' axis, see :func:`planner.formation.formation_headings`). The
 planner gives each follower's offset Delta_i from the leader in the leader's body frame
 (x forward along the look direction, y left, z up; paper eqs. 3-4, Delta_j = Delta_i +
 delta_ij). Follower i is at
 
-    p_ik = leader_k + R_k @ Delta_i,    R_k = Rz(psi_k) @ Ry(theta_k)
+    p_ik = leader_k + R_k @ Delta_i,    R_k = Rz(psi_k) @ Ry(-theta_k)
 
 where theta_k is the look vector's elevation. For a vertical wall theta = 0 and this is
 exactly the paper's offset rotated into the heading. For a sloped or horizontal surface
@@ -15,6 +16,10 @@ stays parallel to the surface: every drone keeps the working distance d and the
 footprints keep their overlaps (over a roof the formation's "height" axis lies along
 the heading). ``tilt=False`` keeps the offsets' z vertical, as the paper's figures do
 for walls only.
+
+The frames are :func:`planner.formation.formation_frames`, the same function the
+planner's coverage estimate and viewpoint clearance use, so the layout that is
+estimated is the layout that is flown (with ``mission.formation_tilt`` at its default).
 """
 
 from __future__ import annotations
@@ -23,32 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission.gimbal import headings_from_look, look_pitch_deg
-
-
-def body_frames(yaw_rad: np.ndarray, pitch_deg: np.ndarray) -> np.ndarray:
-    """Rotation matrices from the formation body frame to the planning frame.
-
-    Parameters
-    ----------
-    yaw_rad : (n,) float
-        Heading, counter-clockwise from +x.
-    pitch_deg : (n,) float
-        Elevation of the forward axis (0 horizontal, -90 straight down).
-
-    Returns
-    -------
-    (n, 3, 3) float
-        Columns are the body x (forward), y (left) and z (up) axes.
-    """
-    psi = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
-    th = np.radians(np.asarray(pitch_deg, dtype=np.float64).reshape(-1))
-    c, s = np.cos(psi), np.sin(psi)
-    ct, st = np.cos(th), np.sin(th)
-    fwd = np.stack([ct * c, ct * s, st], axis=-1)
-    left = np.stack([-s, c, np.zeros_like(c)], axis=-1)
-    up = np.stack([-st * c, -st * s, ct], axis=-1)
-    return np.stack([fwd, left, up], axis=-1)
+from planner.formation import body_frames, formation_frames
 
 
 @dataclass(frozen=True)
@@ -99,12 +79,10 @@ def follower_waypoints(
     off = np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
     if len(lead) != len(look):
         raise ValueError(f"leader points and look vectors differ in length: {len(lead)} != {len(look)}")
-    yaw = headings_from_look(look, initial_yaw_rad=initial_yaw_rad)
-    pitch = look_pitch_deg(look)
-    frames = body_frames(yaw, pitch if tilt else np.zeros_like(pitch))
+    ff = formation_frames(look, tilt=tilt, initial_yaw_rad=initial_yaw_rad)
     # p[i, k] = lead[k] + frames[k] @ off[i]
-    pts = lead[None, :, :] + np.einsum("kab,ib->ika", frames, off)
-    return FormationWaypoints(points_m=pts, yaw_rad=yaw, pitch_deg=pitch, frames=frames)
+    pts = lead[None, :, :] + np.einsum("kab,ib->ika", ff.frames, off)
+    return FormationWaypoints(points_m=pts, yaw_rad=ff.yaw_rad, pitch_deg=ff.pitch_deg, frames=ff.frames)
 
 
 def assign_slots(slots_m: np.ndarray, start_m: np.ndarray | None = None) -> np.ndarray:

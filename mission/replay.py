@@ -8,10 +8,14 @@ folder (``--plan OUT``) — and measures per drone:
 * flight time (in the air, from the ``in_air`` state; log time base, so simulated
   seconds for a simulated flight) and distance flown (3D, in the air);
 * waypoints reached of planned: a waypoint is reached when the flown track (the
-  polyline through the position samples) passes within ``reach_tol_m`` of it;
+  polyline through the position samples) passes within ``reach_tol_m`` of it, or, where
+  a gap in the samples (a chord longer than ``2 reach_tol_m``) hides it, when the
+  autopilot's mission progress went past it and the chord passes within half its
+  length (counted in ``waypoints_by_progress``);
 * photos taken of planned (camera-trigger items in the plans), and the largest gimbal
   error at a photo: the k-th photo is matched to the k-th planned photo waypoint of
-  ``missions.json``;
+  ``missions.json`` (yaw is not compared for photos looking within 5 deg of straight
+  down, where it is undefined);
 * the largest deviation from the planned path: the distance of every position sample
   flown in MISSION mode from the planned polyline (launch point at take-off altitude,
   then the waypoints, per sortie);
@@ -79,6 +83,7 @@ class DroneReport:
     battery_used_percent: float | None
     min_clearance_m: float | None
     missed_waypoints: list[int] = field(default_factory=list)
+    waypoints_by_progress: int = 0
 
 
 @dataclass
@@ -237,6 +242,22 @@ def point_polyline_distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[:, None, :] - proj, axis=2).min(1)
 
 
+def _nearest_segment(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point (m, 3): its distance to a polyline (n, 3) and the length of the
+    polyline segment nearest to it. Returns ((m,) float, (m,) float)."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    poly = np.asarray(poly, float).reshape(-1, 3)
+    if len(poly) == 1:
+        return np.linalg.norm(points - poly[0], axis=1), np.zeros(len(points))
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    L2 = np.maximum((ab * ab).sum(1), 1e-12)
+    t = np.clip(((points[:, None, :] - a[None]) * ab[None]).sum(2) / L2[None], 0.0, 1.0)
+    d = np.linalg.norm(points[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=2)
+    i = d.argmin(1)
+    return d[np.arange(len(points)), i], np.sqrt(L2[i])
+
+
 def _step_series(msgs, key) -> tuple[np.ndarray, list]:
     return np.array([m.log_time_ns for m in msgs], dtype=np.int64), [m.data.get(key) for m in msgs]
 
@@ -340,16 +361,27 @@ def analyse_flight(
 
         p = pmap.get(d)
         wp_planned = sum(len(s.enu) for s in p.sorties) if p else 0
-        reached, missed = 0, []
+        reached, missed, by_progress = 0, [], 0
         flown_air = enu[in_air] if len(enu) else enu
         k = 0
         if p:
             for s in p.sorties:
                 if len(s.enu):
-                    dd = point_polyline_distance(s.enu, flown_air) if len(flown_air) else np.full(len(s.enu), np.inf)
+                    if len(flown_air):
+                        dd, seg = _nearest_segment(s.enu, flown_air)
+                    else:
+                        dd, seg = np.full(len(s.enu), np.inf), np.zeros(len(s.enu))
+                    # the highest item the autopilot reported flying in this sortie
+                    done = max((c for c, q in zip(cur, srt) if q == s.index), default=-1) if len(pt) else -1
                     for j, x in enumerate(dd):
                         if x <= reach_tol_m:
                             reached += 1
+                        elif (s.seqs and done > s.seqs[j] and seg[j] > 2 * reach_tol_m
+                              and x <= seg[j] / 2):
+                            # a gap in the position samples: geometry cannot tell; the
+                            # autopilot went past it, and the gap's chord passes near it
+                            reached += 1
+                            by_progress += 1
                         else:
                             missed.append(k + j)
                 k += len(s.enu)
@@ -384,7 +416,8 @@ def analyse_flight(
                 gp, gy = ph.data.get("gimbal_pitch_deg"), ph.data.get("gimbal_yaw_deg")
                 if gp is not None and math.isfinite(pp):
                     errs.append(abs(gp - pp))
-                if gy is not None and math.isfinite(py):
+                # looking (nearly) straight down, yaw is undefined: not compared
+                if gy is not None and math.isfinite(py) and not (math.isfinite(pp) and abs(pp) >= 85.0):
                     errs.append(abs((gy - py + 180.0) % 360.0 - 180.0))
             gerr = float(max(errs)) if errs else None
         # battery
@@ -395,7 +428,7 @@ def analyse_flight(
             drone_id=d, flight_time_s=flight_ns / 1e9, distance_flown_m=dist, waypoints_reached=reached,
             waypoints_planned=wp_planned, photos_taken=len(photos), photos_planned=photos_planned,
             max_gimbal_error_deg=gerr, max_deviation_m=max_dev, battery_used_percent=used, min_clearance_m=None,
-            missed_waypoints=missed,
+            missed_waypoints=missed, waypoints_by_progress=by_progress,
         ))
 
     # separation

@@ -218,6 +218,54 @@ class TransitRouter:
         r = self._route[key]
         return None if r is None else r.copy()
 
+    def route_near(self, free_m: np.ndarray, vp_m: np.ndarray, offsets_m: np.ndarray | None = None, *,
+                   candidates: int = 96) -> np.ndarray | None:
+        """Points from ``free_m`` to a roadmap node next to ``vp_m`` when no clear route
+        reaches ``vp_m`` itself (a viewpoint in a pocket narrower than the clearance).
+
+        The node c is the one of the ``candidates`` nearest to ``vp_m`` whose last legs
+        ``c + o_i -> vp_m + o_i`` (``offsets_m`` (n_uav, 3), each drone's offset; none:
+        the leader's only) keep the largest least field distance, among those a route
+        from ``free_m`` reaches; the returned points end on it, so only the last leg is
+        relaxed. None if none.
+        """
+        from scipy.spatial import cKDTree
+
+        from planner.routing import segments_min_distance
+
+        o = np.zeros((1, 3)) if offsets_m is None else np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
+        key = self._key(free_m, vp_m, o, np.array([candidates]))
+        if key in self._route:
+            r = self._route[key]
+            return None if r is None else r.copy()
+        nodes = self.router.nodes_m
+        if not hasattr(self, "_tree"):
+            self._tree = cKDTree(nodes)
+        vp = np.asarray(vp_m, dtype=np.float64).reshape(3)
+        k = min(candidates, len(nodes))
+        dist, idx = self._tree.query(vp, k=k)
+        idx = np.atleast_1d(idx)[np.atleast_1d(dist) > 1e-6]
+        out = None
+        if len(idx):
+            c = nodes[idx]
+            a = (c[:, None, :] + o[None]).reshape(-1, 3)
+            b = np.broadcast_to(vp[None, None, :] + o[None], (len(c), len(o), 3)).reshape(-1, 3)
+            mins = segments_min_distance(self.router.field, a, b).reshape(len(c), len(o)).min(axis=1)
+            for j in np.argsort(-mins, kind="stable")[:8]:
+                q = self.route(free_m, c[j])
+                if q is not None:
+                    out = np.vstack([q, c[j][None]])
+                    break
+        self._route[key] = out
+        return None if out is None else out.copy()
+
+    def min_distance(self, path_m: np.ndarray) -> float:
+        """Least field distance along every drone's polyline ``path_m`` ((n_uav, p, 3))."""
+        from planner.routing import segments_min_distance
+
+        p = np.asarray(path_m, dtype=np.float64)
+        return float(segments_min_distance(self.router.field, p[:, :-1].reshape(-1, 3), p[:, 1:].reshape(-1, 3)).min())
+
 
 def build_sortie(
     inspect_m: np.ndarray,
@@ -232,6 +280,8 @@ def build_sortie(
     index: int = 1,
     obstacles=None,
     seq_vp: np.ndarray | None = None,
+    transit: "TransitRouter | None" = None,
+    leader_m: np.ndarray | None = None,
 ) -> SortiePath:
     """Assemble one sortie over the viewpoints ``start:stop``.
 
@@ -258,6 +308,12 @@ def build_sortie(
         Position in the visiting order of each element of the inspection sequence, -1
         for the planner's detour points between viewpoints (flown as 'transit'
         waypoints without a photo). None: every element is a viewpoint.
+    transit : TransitRouter or None
+        Route the take-off / return legs around the structure where the direct ones are
+        blocked (see the module docstring); takes precedence over ``obstacles``.
+    leader_m : (n, 3) float or None
+        The virtual leader along the inspection sequence (the routed legs are the
+        leader's plus each drone's offset); None: the mean of the drones' waypoints.
 
     Returns
     -------
@@ -279,21 +335,23 @@ def build_sortie(
         kinds.append(kind)
 
     add(launch, "launch")
-    add(np.column_stack([launch[:, :2], lz + params.takeoff_alt_m]), "takeoff")
+    takeoff = np.column_stack([launch[:, :2], lz + params.takeoff_alt_m])
+    add(takeoff, "takeoff")
     first, last = ins[:, 0], ins[:, -1]
-    clear_in = clear_out = None
-    if obstacles is not None:
-        clear_in = obstacles.clear_height(launch[:, :2], first[:, :2], params.safety_margin_m)
-        clear_out = obstacles.clear_height(last[:, :2], launch[:, :2], params.safety_margin_m)
-    layer_in = transit_layers(first[:, 2], lz, params, clear_z_m=clear_in)
-    layer_out = transit_layers(last[:, 2], lz, params, clear_z_m=clear_out)
-    add(np.column_stack([launch[:, :2], layer_in]), "transit")
-    add(np.column_stack([first[:, :2], layer_in]), "transit")
+    if leader_m is None:
+        lead_first, lead_last = first.mean(axis=0), last.mean(axis=0)
+    else:
+        lead = np.asarray(leader_m, dtype=np.float64).reshape(-1, 3)
+        lead_first, lead_last = lead[start], lead[stop - 1]
+    pts_in, routed_in, bad_in = _transit_legs(first, lead_first, launch, takeoff, params, obstacles, transit, inbound=True)
+    pts_out, routed_out, bad_out = _transit_legs(last, lead_last, launch, takeoff, params, obstacles, transit, inbound=False)
+    for q in pts_in:
+        add(q, "transit")
     n_before = len(cols)
     for j in range(k):
         add(ins[:, j], "inspect" if vp[j] >= 0 else "transit")
-    add(np.column_stack([last[:, :2], layer_out]), "return")
-    add(np.column_stack([launch[:, :2], layer_out]), "return")
+    for q in pts_out:
+        add(q, "return")
     add(launch, "land")
     pts = np.stack(cols, axis=1)
     m = pts.shape[1]
@@ -357,7 +415,74 @@ def build_sortie(
         wait_s=waits,
         flight_time_s=flight,
         distance_m=dist,
+        routed_in=routed_in,
+        routed_out=routed_out,
+        unroutable=tuple(w for w, bad in (("in", bad_in), ("out", bad_out)) if bad),
     )
+
+
+def _transit_legs(
+    slot_m: np.ndarray,
+    lead_m: np.ndarray,
+    launch: np.ndarray,
+    takeoff: np.ndarray,
+    params,
+    obstacles,
+    transit: "TransitRouter | None",
+    *,
+    inbound: bool,
+) -> tuple[list[np.ndarray], bool, bool]:
+    """The waypoints between take-off and the first slot (``inbound``) or between the
+    last slot and the landing, each (n_uav, 3); see the module docstring.
+
+    slot_m : (n_uav, 3) float, every drone's first (last) inspection waypoint.
+    lead_m : (3,) float, the virtual leader there.
+
+    Returns ``(points, routed, unroutable)``.
+    """
+    lz = launch[:, 2]
+    lxy = launch[:, :2]
+
+    def direct(clear_z: float | None) -> list[np.ndarray]:
+        layer = transit_layers(slot_m[:, 2], lz, params, clear_z_m=clear_z)
+        a, b = np.column_stack([lxy, layer]), np.column_stack([slot_m[:, :2], layer])
+        return [a, b] if inbound else [b, a]
+
+    if transit is None:
+        clear_z = None
+        if obstacles is not None:
+            a, b = (lxy, slot_m[:, :2]) if inbound else (slot_m[:, :2], lxy)
+            clear_z = obstacles.clear_height(a, b, params.safety_margin_m)
+        return direct(clear_z), False, False
+    pts = direct(None)
+    # every drone's polyline from take-off to its first slot (last slot to above launch)
+    poly = np.stack([takeoff, *pts, slot_m] if inbound else [slot_m, *pts], axis=1)
+    if transit.legs_clear(poly):
+        return pts, False, False
+    s = np.array([lxy[:, 0].mean(), lxy[:, 1].mean(), float(lead_m[2])])  # leader above the launch row
+    o = slot_m - np.asarray(lead_m, dtype=np.float64)[None, :]  # each drone's slot offset
+    form = s[None, :] + o  # form-up (break-up) slots above the launch row
+    layer = transit_layers(form[:, 2], lz, params)
+    a, b = np.column_stack([lxy, layer]), np.column_stack([form[:, :2], layer])
+
+    def legs(q: np.ndarray) -> list[np.ndarray]:
+        route = [qj[None, :] + o for qj in q]
+        return [a, b, form, *route] if inbound else [*route, form, b, a]
+
+    q = transit.route(s, lead_m) if inbound else transit.route(lead_m, s)
+    if q is not None:
+        return legs(q), True, False
+    # no clear route reaches the viewpoint: route next to it, and keep whichever of that
+    # and the direct legs stays farther from the structure (the check reports the rest)
+    q = transit.route_near(s, lead_m, o)
+    if q is None:
+        return pts, False, True
+    q = q if inbound else q[::-1]
+    near = legs(q)
+    p_near = np.stack([*near, slot_m] if inbound else [slot_m, *near], axis=1)
+    if transit.min_distance(p_near) > transit.min_distance(poly):
+        return near, True, True
+    return pts, False, True
 
 
 def split_sorties(
@@ -370,6 +495,8 @@ def split_sorties(
     *,
     obstacles=None,
     seq_vp: np.ndarray | None = None,
+    transit: TransitRouter | None = None,
+    leader_m: np.ndarray | None = None,
 ) -> tuple[list[SortiePath], dict]:
     """Split the inspection into sorties that each fit the battery budget.
 
@@ -394,9 +521,9 @@ def split_sorties(
     is_vp = vp_all >= 0
     vp_idx = np.flatnonzero(is_vp)  # sorties start and end on viewpoints
     budget = profile.sortie_budget_s
-    kw = dict(seq_vp=vp_all)
+    kw = dict(seq_vp=vp_all, leader_m=leader_m)
     whole = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, int(vp_idx[0]), int(vp_idx[-1]) + 1, params, profile,
-                         index=1, obstacles=obstacles, **kw)
+                         index=1, obstacles=obstacles, transit=transit, **kw)
     sorties: list[SortiePath] = []
     too_long: list[int] = []
     direct: list[int] = []
@@ -406,14 +533,14 @@ def split_sorties(
         pos = 0  # index into vp_idx of the sortie's first viewpoint
         while pos < len(vp_idx):
             k = len(sorties) + 1
-            obs = obstacles
+            obs, tr = obstacles, transit
             start = int(vp_idx[pos])
             best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=k,
-                                obstacles=obs, **kw)
-            if best.time_s > budget and obs is not None:
-                # flying over the structure does not fit the battery: fly the direct
-                # transit (the clearance check reports it) rather than give up
-                obs = None
+                                obstacles=obs, transit=tr, **kw)
+            if best.time_s > budget and (obs is not None or tr is not None):
+                # flying over / around the structure does not fit the battery: fly the
+                # direct transit (the clearance check reports it) rather than give up
+                obs = tr = None
                 best = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, start + 1, params, profile, index=k, **kw)
                 direct.append(k)
             if best.time_s > budget:
@@ -422,7 +549,7 @@ def split_sorties(
             while last + 1 < len(vp_idx):
                 stop = int(vp_idx[last + 1]) + 1
                 trial = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, start, stop, params, profile, index=k,
-                                     obstacles=obs, **kw)
+                                     obstacles=obs, transit=tr, **kw)
                 if trial.time_s > budget:
                     break
                 best, last = trial, last + 1
@@ -439,6 +566,16 @@ def split_sorties(
         "direct_transit_sorties": direct,
         "pass": not too_long,
     }
+    if transit is not None or obstacles is not None:
+        report["transit"] = {
+            "method": "formation route around the structure (planner router)" if transit is not None
+            else "level legs raised over the structure (ObstacleTops)",
+            "routed_approaches": [s.index for s in sorties if s.routed_in],
+            "routed_returns": [s.index for s in sorties if s.routed_out],
+            "unroutable": [{"sortie": s.index, "legs": list(s.unroutable)} for s in sorties if s.unroutable],
+        }
+        if transit is not None:
+            report["transit"]["route_calls"] = transit.route_calls
     if too_long:
         msg = (
             f"endurance: sortie {too_long[0]} with a single viewpoint needs "
@@ -452,4 +589,4 @@ def split_sorties(
     return sorties, report
 
 
-__all__ = ["LAND_ALT_LOW_M", "SortiePath", "land_time_s", "build_sortie", "split_sorties"]
+__all__ = ["LAND_ALT_LOW_M", "SortiePath", "TransitRouter", "land_time_s", "transit_layers", "build_sortie", "split_sorties"]

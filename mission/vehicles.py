@@ -466,6 +466,17 @@ class Vehicle:
         if not f:
             return
         st = self.state
+        # The camera's attitude at the shot: CAMERA_IMAGE_CAPTURED.q (earth frame, NED);
+        # the gimbal status stream is too slow for it at a high time warp. Its yaw is the
+        # camera's bearing: relative to the nose it is bearing - vehicle heading; looking
+        # (nearly) straight down the yaw is undefined and the gimbal status gives it.
+        pitch, yaw = st.gimbal_pitch_deg, st.gimbal_yaw_deg
+        q = f.get("q")
+        if q and len(q) == 4 and all(v is not None and math.isfinite(float(v)) for v in q) and any(q):
+            _, qp, qy = _quat_to_euler_deg(*(float(v) for v in q))
+            pitch = qp
+            if abs(qp) < 85.0 and math.isfinite(st.yaw_deg):
+                yaw = _wrap180(qy - st.yaw_deg)
         photo = Photo(
             index=int(f.get("image_index", len(self.photos))),
             lat_deg=float(f.get("lat", 0)) / 1e7,
@@ -473,8 +484,8 @@ class Vehicle:
             alt_amsl_m=float(f.get("alt", 0)) / 1e3,
             rel_alt_m=float(f.get("relative_alt", 0)) / 1e3,
             success=int(f.get("capture_result", 1)) == 1,
-            gimbal_pitch_deg=st.gimbal_pitch_deg,
-            gimbal_yaw_deg=st.gimbal_yaw_deg,
+            gimbal_pitch_deg=pitch,
+            gimbal_yaw_deg=yaw,
         )
         if any(p.index == photo.index for p in self.photos[-8:]):
             return  # a repeated message
@@ -566,6 +577,10 @@ class Vehicle:
 
     async def disarm(self) -> None:
         await self._call("disarm", self._action.disarm)
+
+    async def set_position_rate(self, rate_hz: float) -> None:
+        """Ask for GLOBAL_POSITION_INT at ``rate_hz`` (SET_MESSAGE_INTERVAL)."""
+        await self._call("set position rate", lambda: self._telemetry.set_rate_position(float(rate_hz)))
 
     async def set_takeoff_altitude(self, alt_m: float) -> None:
         await self._call("set takeoff altitude", lambda: self._action.set_takeoff_altitude(float(alt_m)))

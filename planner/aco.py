@@ -29,10 +29,17 @@ standard improvements the paper's Algorithm 1 lacks:
   iteration: the iteration best, or the best-so-far every ``u`` iterations (``u`` from 25
   down to 1 as the search ages, ACOTSP's schedule); pheromone is reset to ``tau_max``
   after ``restart_after`` iterations without improvement.
-- **Stopping**: at most ``iterations``, a wall-time limit, or ``stagnation_iterations``
-  without improvement, whichever first (:mod:`planner.stopping`). A search stopped by the
-  time limit depends on the machine's speed; one stopped otherwise depends only on the
-  Generator's state.
+- **Stopping** (deterministic by default): ``stagnation_iterations`` without improvement,
+  a work budget (:func:`work_budget_iterations`: a number of iterations that depends only
+  on ``n`` and the parameters, scaled by ``effort``), or at most ``iterations``, whichever
+  first (:mod:`planner.stopping`). So the same Generator state gives the same path on any
+  machine and under any load. A wall-time limit (``time_limit_s``) is an explicit opt-in:
+  a search it stops depends on the machine's speed and load, so it is reported
+  (``stop_reason == 'time_limit'``) and logged as a warning.
+- **Cost matrix** (``cost_m``): by default F of eq. (11) between the viewpoints; a caller
+  may give its own (n, n) symmetric matrix instead (e.g. the cost of the legs as flown
+  around the structure, :func:`planner.routing.routed_cost_matrix`). The depot's edges
+  stay F of eq. (11) (home legs) or 0 (dummy).
 
 Memory: the (N, N) cost, pheromone and eta^beta matrices (about 100 MB for 2,000
 viewpoints), (ants, N) tours and (N, k) lists; never an (N, N, ants) array.
@@ -40,6 +47,8 @@ viewpoints), (ants, N) tours and (N, k) lists; never an (N, N, ants) array.
 
 from __future__ import annotations
 
+import logging
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -48,7 +57,16 @@ import numpy as np
 
 from planner.cost import cost_matrix
 from planner.local_search import local_search, neighbour_lists, tour_cost
-from planner.stopping import FirstOf, MaxIterations, MaxRuntime, NoImprovement
+from planner.stopping import FirstOf, MaxIterations, MaxRuntime, NoImprovement, WorkBudget
+
+log = logging.getLogger(__name__)
+
+#: Work budget of whole-path iterations (up to ``window_threshold`` nodes), in nodes
+#: placed by the ants: ``FULL_NODE_BUDGET / (ants * (n + 1))`` iterations.
+FULL_NODE_BUDGET = 1.8e6
+#: Work budget of window iterations (large sets), in nodes rebuilt per node of the set:
+#: ``WINDOW_NODES_PER_NODE * (n + 1) / (ants * window)`` iterations.
+WINDOW_NODES_PER_NODE = 280.0
 
 
 @dataclass(frozen=True)
@@ -62,8 +80,15 @@ class AcoOutput:
     stop_reason: str
 
 
-def depot_cost_matrix(points_m: np.ndarray, home_m: np.ndarray | None, *, w1: float, w2: float) -> np.ndarray:
-    """(n + 1, n + 1) F of eq. (11) with node n = home, or a dummy at cost 0 if ``home_m`` is None."""
+def depot_cost_matrix(
+    points_m: np.ndarray, home_m: np.ndarray | None, *, w1: float, w2: float, cost_m: np.ndarray | None = None
+) -> np.ndarray:
+    """(n + 1, n + 1) F of eq. (11) with node n = home, or a dummy at cost 0 if ``home_m`` is None.
+
+    cost_m : (n, n) float or None
+        If given, it replaces F between the viewpoints (the depot's edges stay F of
+        eq. (11) to the home point, or 0 for the dummy).
+    """
     p = np.asarray(points_m, dtype=np.float64)
     if home_m is None:
         q = np.vstack([p, p[:1]])
@@ -72,7 +97,38 @@ def depot_cost_matrix(points_m: np.ndarray, home_m: np.ndarray | None, *, w1: fl
         c[:, -1] = 0.0
     else:
         c = cost_matrix(np.vstack([p, np.asarray(home_m, dtype=np.float64)[None, :]]), w1=w1, w2=w2)
+    if cost_m is not None:
+        n = len(p)
+        c[:n, :n] = cost_m
     return c
+
+
+def uses_window(n: int, *, window: int = 50, window_threshold: int | None = 700) -> bool:
+    """Whether ``n`` viewpoints are searched by window construction (see the module docstring)."""
+    return window_threshold is not None and n + 1 > window_threshold and window > 0 and n >= 3
+
+
+def work_budget_iterations(
+    n: int, *, ants: int = 5, window: int = 50, window_threshold: int | None = 700, effort: float = 1.0
+) -> int:
+    """The default iteration budget of ``aco`` for ``n`` viewpoints: a function of ``n`` and
+    the parameters only, never of the clock (so a run is reproducible).
+
+    Whole-path iterations place ``ants * (n + 1)`` nodes each: the budget is
+    ``effort * FULL_NODE_BUDGET / (ants * (n + 1))`` iterations (741 for 485 viewpoints,
+    599 for 600). Window iterations (more than ``window_threshold`` nodes) rebuild
+    ``ants * window`` nodes each: ``effort * WINDOW_NODES_PER_NODE * (n + 1) / (ants *
+    window)`` iterations (1,122 for 1,000 viewpoints, 2,242 for 2,000). At least 50.
+    Calibrated on this project's 2-core machine (bench/planner.py) so that, with the
+    default parameters, a run stays within about 2 s up to 600 viewpoints and 10 s for
+    2,000; most runs below ~500 viewpoints stop earlier, on stagnation.
+    """
+    big_n = n + 1
+    if uses_window(n, window=window, window_threshold=window_threshold):
+        its = effort * WINDOW_NODES_PER_NODE * big_n / (ants * min(window, big_n - 2))
+    else:
+        its = effort * FULL_NODE_BUDGET / (ants * big_n)
+    return max(50, int(math.ceil(its)))
 
 
 @numba.njit(cache=True)
@@ -344,7 +400,8 @@ def solve_mmas(
     rho: float = 0.2,
     candidates: int = 12,
     ls_ants: int = 2,
-    time_limit_s: float = 2.0,
+    time_limit_s: float | None = None,
+    effort: float | None = 1.0,
     stagnation_iterations: int = 200,
     restart_after: int | None = None,
     max_segment: int = 3,
@@ -355,6 +412,7 @@ def solve_mmas(
     window: int = 50,
     window_threshold: int | None = 700,
     progress: Callable[[int, int, float], None] | None = None,
+    cost_m: np.ndarray | None = None,
 ) -> AcoOutput:
     """Run the MAX-MIN Ant System on the viewpoints (see the module docstring).
 
@@ -362,24 +420,43 @@ def solve_mmas(
     ----------
     points_m : (n, 3) float
     home_m : (3,) float or None (free ends)
+    iterations : hard cap on the iterations.
+    time_limit_s : wall-time limit (None: none, the default; opt-in, not reproducible).
+    effort : multiplier of :func:`work_budget_iterations` (None: no work budget).
+    stagnation_iterations : stop after this many iterations without improvement (0: off).
+    progress : ``progress(iteration, total, best)`` once per iteration; ``total`` is the
+        iteration cap in force (``min(iterations, work budget)``).
+    cost_m : (n, n) float or None, the edge costs between viewpoints to minimise
+        (default F of eq. 11), symmetric.
 
     Returns
     -------
     AcoOutput whose ``order`` is the viewpoint order (depot removed) and ``cost`` the
-    minimised objective: J (free) or J with both home legs (home).
+    minimised objective: J (free) or J with both home legs (home), on ``cost_m`` if given.
     """
     # the time limit counts the set-up (matrices, lists, first local search) too
+    timer = MaxRuntime(time_limit_s) if time_limit_s is not None else None
     p = np.asarray(points_m, dtype=np.float64)
     n = len(p)
-    windowed = window_threshold is not None and n + 1 > window_threshold and window > 0
-    rules = [MaxIterations(iterations), MaxRuntime(time_limit_s)]
+    windowed = uses_window(n, window=window, window_threshold=window_threshold)
+    rules: list = []
     if stagnation_iterations:
         # a window iteration rebuilds ants * window nodes, not ants * N: count stagnation in
         # the same number of rebuilt nodes
         scale = max(1, (n + 1) // (ants * min(window, n - 1))) if windowed else 1
         rules.append(NoImprovement(stagnation_iterations * scale))
+    total = iterations
+    if effort is not None:
+        budget = work_budget_iterations(n, ants=ants, window=window, window_threshold=window_threshold,
+                                        effort=effort)
+        if budget < iterations:
+            rules.append(WorkBudget(budget))
+            total = budget
+    rules.append(MaxIterations(iterations))
+    if timer is not None:
+        rules.append(timer)
     stop = FirstOf(*rules)
-    cost = depot_cost_matrix(p, home_m, w1=w1, w2=w2)
+    cost = depot_cost_matrix(p, home_m, w1=w1, w2=w2, cost_m=cost_m)
     big_n = n + 1
     depot = n
     k = max(1, min(candidates, n - 1))
@@ -406,7 +483,7 @@ def solve_mmas(
 
 
     tours = np.empty((ants, big_n), dtype=np.int64)
-    use_window = window_threshold is not None and big_n > window_threshold and window > 0
+    use_window = windowed
     window = min(window, big_n - 2)
     if restart_after is None:
         if use_window:
@@ -467,9 +544,13 @@ def solve_mmas(
             since_restart = 0
         history.append(best_cost)
         if progress is not None:
-            progress(it, iterations, best_cost)
+            progress(it, total, best_cost)
         if stop(best_cost):
             break
+    if stop.reason == "time_limit":
+        log.warning(
+            "aco stopped by its time limit (%.3g s) after %d iterations: the path depends on the "
+            "machine's speed and load, not only on the seed (not reproducible)", time_limit_s, it)
     k0 = int(np.flatnonzero(best == depot)[0])
     order = np.roll(best, -k0)[1:]
     return AcoOutput(order.astype(np.int64), best_cost, np.asarray(history), it, stop.reason)

@@ -5,10 +5,12 @@ measures it:
 
 1. Sample the surface uniformly by area (``samples`` points, the given
    ``numpy.random.Generator``), each with its face normal.
-2. Place every follower at every viewpoint (leader + offset turned to the heading of the
-   look vector, :func:`planner.formation.follower_positions`); its camera looks along the
-   leader's look vector, with the vertical field of view alpha and the horizontal beta
-   (the angles of eq. 1).
+2. Place every follower at every viewpoint in the layout the mission flies (leader +
+   offset in :func:`planner.formation.formation_frames`: turned to the heading of the
+   look vector and tilted with it, so over a roof the formation lies flat at d); its
+   camera looks along the leader's look vector, with the vertical field of view alpha
+   (along the frame's up axis) and the horizontal beta (along its left axis), the
+   angles of eq. 1.
 3. A sample is covered when for some camera it is in front of it, inside both angles,
    at most ``max_range_factor * d`` away, facing the camera (incidence below
    ``max_incidence_deg``) and the segment camera -> sample hits no triangle (ray cast
@@ -34,7 +36,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from planner.formation import Camera, Formation, follower_positions, heading_frame
+from planner.formation import Camera, Formation, formation_frames
 from planner.validation import check_number
 
 #: |n_z| below this: a vertical (wall) surface.
@@ -239,21 +241,16 @@ def sample_surface(mesh: Any, n: int, rng: np.random.Generator) -> tuple[np.ndar
     return pts, mesh.face_normals[face], face
 
 
-def camera_axes(look: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def camera_axes(look: np.ndarray, *, initial_yaw_rad: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Forward, left and up unit vectors of cameras looking along ``look`` ((n, 3) each).
 
-    Up is world z made orthogonal to the look; for a look straight down it is the body
-    x axis (heading 0, :func:`planner.formation.heading_frame`).
+    The axes of the formation frame (:func:`planner.formation.formation_frames`, tilted):
+    forward is the look, up is world z made orthogonal to it, and for a look straight
+    down up is the heading (the previous one snapped to 0 or pi,
+    :func:`planner.formation.formation_headings`), as on the flown gimbal.
     """
-    f = np.asarray(look, float)
-    f = f / np.linalg.norm(f, axis=1, keepdims=True)
-    up = np.tile([0.0, 0.0, 1.0], (len(f), 1))
-    steep = np.abs(f[:, 2]) > 0.99
-    up[steep] = heading_frame(f[steep])[:, :, 0]
-    up = up - np.einsum("ij,ij->i", up, f)[:, None] * f
-    up /= np.linalg.norm(up, axis=1, keepdims=True)
-    left = np.cross(up, f)
-    return f, left, up
+    R = formation_frames(look, tilt=True, initial_yaw_rad=initial_yaw_rad).frames
+    return R[:, :, 0], R[:, :, 1], R[:, :, 2]
 
 
 def estimate_coverage(
@@ -294,10 +291,13 @@ def estimate_coverage(
     if len(leader_m):
         if index is None:
             index = SegmentIndex(mesh.triangles)
-        cams = follower_positions(leader_m, look, formation).reshape(-1, 3)
-        cam_look = np.repeat(look, formation.n_uav, axis=0)
+        # the flown layout: the mission's frames (tilted with the camera, roofs at the
+        # snapped previous heading), every follower's camera along the leader's look
+        frames = formation_frames(look, tilt=True).frames
+        cams = (leader_m[:, None, :] + np.einsum("nij,kj->nki", frames, formation.offsets_m)).reshape(-1, 3)
+        axes = np.repeat(frames, formation.n_uav, axis=0)
         n_cam = len(cams)
-        f, left, up = camera_axes(cam_look)
+        f, left, up = axes[:, :, 0], axes[:, :, 1], axes[:, :, 2]
         tan_a = math.tan(math.radians(camera.alpha_deg) / 2)
         tan_b = math.tan(math.radians(camera.beta_deg) / 2)
         cos_inc = math.cos(math.radians(params.max_incidence_deg))

@@ -18,6 +18,12 @@ Conventions
   direction, y to the left, z up. Followers are numbered row-major starting at the
   top-left one as seen from behind the cameras (row 0 is the top row, column 0 the
   left-most, i.e. largest y).
+* One formation frame for planning and flying (:func:`formation_frames`): heading =
+  the look's horizontal direction (a roof keeps the previous heading snapped to 0 or
+  pi, the roof tiles' axis, :func:`formation_headings`), and the formation plane tilted
+  with the look's elevation (``tilt``, the mission's default ``formation_tilt``: over a
+  roof it lies flat at d). The coverage estimate, the viewpoints' follower clearance
+  and the per-drone missions all place followers with it.
 
 The paper's setup (alpha 49.4 deg, beta 63 deg, d 20 m, 2 x 2) states w_f = 48 m and
 h_f = 34 m without the overlaps. Solving eq. 4 for them gives overlap_w = 0.04178 and
@@ -135,38 +141,133 @@ def make_formation(camera: Camera, spec: FormationSpec) -> Formation:
     )
 
 
-def heading_frame(look: np.ndarray) -> np.ndarray:
-    """Rotation matrices from the body frame to the planning frame for each look vector.
+#: A look whose horizontal part is shorter than this (relative) is "straight down/up".
+VERTICAL_EPS = 1e-6
 
-    look : (n, 3) float, unit look vectors. The body x axis is the horizontal part of
-    the look (heading), z stays up. A look straight down (roof viewpoints) has no
-    heading: it uses heading 0 (body x = planning +x).
+
+def formation_headings(look: np.ndarray, *, initial_yaw_rad: float | None = None) -> np.ndarray:
+    """The formation's heading at each viewpoint (radians, CCW from +x).
+
+    look : (n, 3) float, look vectors in flying order (need not be unit).
+    initial_yaw_rad : the "previous" heading of the first viewpoint; None: the first
+        non-vertical look's heading (0 if every look is vertical).
+
+    A horizontal (or sloped) look faces its horizontal direction. A look straight down
+    (a roof) or up has no heading of its own: it keeps the previous heading *snapped to
+    the roof tiles' axis*, i.e. to whichever of 0 and pi is nearer (a turn of at most
+    90 degrees, ties to 0). The roof viewpoints are tiled along the planning x and y
+    axes with the formation's width w_f across y (:mod:`planner.viewpoints`), so only
+    these two headings cover the tiles; and since every centred grid is symmetric under
+    a half turn, both give the same camera footprints, so the coverage estimate does
+    not depend on the order the roofs are flown in. (Keeping the previous heading
+    unsnapped would leave gaps of w_f - h_f between roof tiles after a north or south
+    wall.)
 
     Returns
     -------
-    (n, 3, 3) float, columns are body x, y, z in planning coordinates.
+    (n,) float
     """
-    look = np.atleast_2d(np.asarray(look, dtype=float))
-    fx = look[:, :2].copy()
-    norm = np.linalg.norm(fx, axis=1)
-    flat = norm < 1e-6
-    fx[flat] = (1.0, 0.0)
-    fx[~flat] /= norm[~flat, None]
-    R = np.zeros((len(look), 3, 3))
-    R[:, 0, 0], R[:, 1, 0] = fx[:, 0], fx[:, 1]
-    R[:, 0, 1], R[:, 1, 1] = -fx[:, 1], fx[:, 0]  # left = z x forward
-    R[:, 2, 2] = 1.0
-    return R
+    v = np.asarray(look, dtype=np.float64).reshape(-1, 3)
+    horiz = np.hypot(v[:, 0], v[:, 1])
+    ok = horiz > VERTICAL_EPS * np.maximum(np.linalg.norm(v, axis=1), 1e-300)
+    yaw = np.arctan2(v[:, 1], v[:, 0])
+    if initial_yaw_rad is None:
+        first = np.flatnonzero(ok)
+        initial_yaw_rad = float(yaw[first[0]]) if len(first) else 0.0
+    out = np.empty(len(v))
+    prev = float(initial_yaw_rad)
+    for i in range(len(v)):
+        if ok[i]:
+            prev = float(yaw[i])
+            out[i] = prev
+        else:
+            out[i] = 0.0 if math.cos(prev) >= -1e-12 else math.pi
+    return out
 
 
-def follower_positions(leader_m: np.ndarray, look: np.ndarray, formation: Formation) -> np.ndarray:
+def look_elevation_deg(look: np.ndarray) -> np.ndarray:
+    """Elevation of each look vector above the horizon: (n, 3) -> (n,) degrees in [-90, 90]."""
+    v = np.asarray(look, dtype=np.float64).reshape(-1, 3)
+    return np.degrees(np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1])))
+
+
+def body_frames(yaw_rad: np.ndarray, pitch_deg: np.ndarray) -> np.ndarray:
+    """Rotation matrices from the formation body frame to the planning frame.
+
+    yaw_rad : (n,) float, heading, CCW from +x. pitch_deg : (n,) float, elevation of the
+    forward axis (0 horizontal, -90 straight down): ``R = Rz(yaw) @ Ry(-pitch)``.
+
+    Returns
+    -------
+    (n, 3, 3) float, columns are the body x (forward), y (left) and z (up) axes.
+    """
+    psi = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+    th = np.radians(np.asarray(pitch_deg, dtype=np.float64).reshape(-1))
+    c, s = np.cos(psi), np.sin(psi)
+    ct, st = np.cos(th), np.sin(th)
+    fwd = np.stack([ct * c, ct * s, st], axis=-1)
+    left = np.stack([-s, c, np.zeros_like(c)], axis=-1)
+    up = np.stack([-st * c, -st * s, ct], axis=-1)
+    return np.stack([fwd, left, up], axis=-1)
+
+
+@dataclass(frozen=True)
+class FormationFrames:
+    """The formation's orientation at each viewpoint (the one layout planned and flown).
+
+    yaw_rad : (n,) float, heading (:func:`formation_headings`).
+    pitch_deg : (n,) float, the look vectors' elevation (the wanted gimbal pitch).
+    frames : (n, 3, 3) float, body-to-planning rotations applied to the offsets; with
+        ``tilt`` the body x axis is the look vector itself, so the cameras' image axes
+        are the body y (left) and z (up) axes.
+    """
+
+    yaw_rad: np.ndarray
+    pitch_deg: np.ndarray
+    frames: np.ndarray
+
+
+def formation_frames(look: np.ndarray, *, tilt: bool = True, initial_yaw_rad: float | None = None) -> FormationFrames:
+    """Orientation of the formation at each viewpoint; shared by coverage and missions.
+
+    look : (n, 3) float, look vectors in flying order.
+    tilt : tilt the formation plane with the look's elevation (``R = Rz(yaw) Ry(-pitch)``):
+        over a sloped or horizontal surface the formation stays parallel to it, every
+        drone at the working distance d and the footprints keep their overlaps (over a
+        roof the offsets' "up" axis lies along the heading). False: the offsets' z stays
+        vertical (the paper's figures, walls only); the same for vertical walls.
+    initial_yaw_rad : see :func:`formation_headings`.
+    """
+    yaw = formation_headings(look, initial_yaw_rad=initial_yaw_rad)
+    pitch = look_elevation_deg(look)
+    return FormationFrames(yaw_rad=yaw, pitch_deg=pitch,
+                           frames=body_frames(yaw, pitch if tilt else np.zeros_like(pitch)))
+
+
+def heading_frame(look: np.ndarray) -> np.ndarray:
+    """The untilted frames of :func:`formation_frames` (body z stays up).
+
+    look : (n, 3) float. Returns (n, 3, 3) float, columns body x, y, z.
+    """
+    return formation_frames(look, tilt=False).frames
+
+
+def follower_positions(
+    leader_m: np.ndarray,
+    look: np.ndarray,
+    formation: Formation,
+    *,
+    tilt: bool = True,
+    initial_yaw_rad: float | None = None,
+) -> np.ndarray:
     """Follower positions around each leader position (eq. 3 in the planning frame).
 
-    leader_m : (n, 3) float; look : (n, 3) float.
+    leader_m : (n, 3) float; look : (n, 3) float, in flying order. The frames are
+    :func:`formation_frames` (the mission's: tilted with the camera by default).
 
     Returns
     -------
     (n, n_uav, 3) float.
     """
-    R = heading_frame(look)
-    return np.asarray(leader_m, float)[:, None, :] + np.einsum("nij,kj->nki", R, formation.offsets_m)
+    R = formation_frames(look, tilt=tilt, initial_yaw_rad=initial_yaw_rad).frames
+    return np.asarray(leader_m, float).reshape(-1, 3)[:, None, :] + np.einsum("nij,kj->nki", R, formation.offsets_m)

@@ -9,6 +9,20 @@ test of viewpoints and the occlusion test of coverage) runs on a vertex-clustere
 (:func:`planner.mesh.vertex_cluster_proxy`, deviation about one cell) while slicing,
 clearance and coverage samples use the full mesh; so the time grows with the face count
 only through linear passes and one sort.
+
+Routing and the solver (``routing: mode: detour``, the default): the distance field and
+the roadmap are built before the solvers run, and ``aco`` / ``aco-paper`` minimise J on
+:func:`planner.routing.routed_cost_matrix` (F of the straight leg where it is clear, of
+the roadmap detour where it is blocked: the legs as flown), so the order is chosen for
+the path that is actually flown; the blocked legs of the chosen order are then routed
+(:func:`planner.routing.route_legs`). ``baf`` keeps its geometric order (the paper's
+baseline). Every run still reports the paper's J (eq. 10 on straight legs, Table I)
+beside the objective it minimised. With ``mode: straight`` the solvers minimise the
+paper's J, as in the paper.
+
+Choosing the path among runs: the run with the least objective actually minimised
+(:attr:`planner.solve.SolveResult.objective_j`: the routed J with detours, with both home
+legs for ``endpoints: home``), not the least paper J.
 """
 
 from __future__ import annotations
@@ -27,7 +41,8 @@ from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.mesh import face_components, vertex_cluster_proxy
 from planner.cost import pair_cost
 from planner.routing import (
-    RoutingParams, build_field, build_router, formation_clearance_m, route_legs, segments_clear, segments_min_distance,
+    RoutingParams, blocked_matrix, build_field, build_router, formation_clearance_m, route_legs,
+    routed_cost_matrix, segments_clear, segments_min_distance,
 )
 from planner.solve import SolveResult, SolverParams, solve
 from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
@@ -93,14 +108,34 @@ def ray_index(mesh: Any, max_faces: int) -> tuple[SegmentIndex, float]:
     return SegmentIndex(proxy.triangles, face_components(proxy)), 1.5 * cell
 
 
-def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[str, Any]:
-    """JSON-able summary of several runs of one solver (mean/std of J and length).
+def _stats(x: np.ndarray, prefix: str) -> dict[str, float]:
+    return {
+        f"{prefix}_mean": float(x.mean()),
+        f"{prefix}_std": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
+        f"{prefix}_min": float(x.min()),
+        f"{prefix}_max": float(x.max()),
+    }
 
-    J_std is the sample standard deviation (ddof 1), 0 for a single run.
+
+def best_run_index(runs: Sequence[SolveResult]) -> int:
+    """Index of the run with the least objective actually minimised (first on ties)."""
+    return int(np.argmin([r.objective_j for r in runs]))
+
+
+def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[str, Any]:
+    """JSON-able summary of several runs of one solver.
+
+    ``J_*``: the paper's J (eq. 10 on straight legs, Table I) over the runs;
+    ``objective`` names what the solver minimised ('J', 'J_with_home', 'J_routed',
+    'J_routed_with_home') and ``objective_mean/std/min/max`` are its statistics;
+    ``J_with_home_*`` and ``J_routed_*`` are given when they exist. ``best_run`` (and
+    ``length_m_best``) is the run with the least objective. Standard deviations are sample
+    ones (ddof 1), 0 for a single run.
     """
     j = np.array([r.cost_j for r in runs])
     length = np.array([r.length_m for r in runs])
-    best = int(np.argmin(j))
+    obj = np.array([r.objective_j for r in runs])
+    best = best_run_index(runs)
     out = {
         "runs": len(runs),
         "J_mean": float(j.mean()),
@@ -110,11 +145,17 @@ def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[st
         "length_m_mean": float(length.mean()),
         "length_m_best": float(length[best]),
         "wall_s_mean": float(np.mean([r.wall_s for r in runs])),
+        "objective": runs[0].objective,
+        **_stats(obj, "objective"),
+        "best_run": best,
         "per_run": [
             {
                 "seed": r_seed,
                 "J": float(r.cost_j),
                 "J_with_home": None if r.cost_with_home_j is None else float(r.cost_with_home_j),
+                "J_routed": None if r.cost_routed_j is None else float(r.cost_routed_j),
+                "J_routed_with_home": None if r.cost_routed_with_home_j is None else float(r.cost_routed_with_home_j),
+                "objective_J": float(r.objective_j),
                 "length_m": float(r.length_m),
                 "iterations": int(r.iterations),
                 "stop_reason": r.stop_reason,
@@ -123,7 +164,81 @@ def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[st
             for r_seed, r in zip(seeds, runs)
         ],
     }
+    if all(r.cost_with_home_j is not None for r in runs):
+        out.update(_stats(np.array([r.cost_with_home_j for r in runs]), "J_with_home"))
+    if all(r.cost_routed_j is not None for r in runs):
+        out.update(_stats(np.array([r.cost_routed_j for r in runs]), "J_routed"))
     return out
+
+
+@dataclass(frozen=True)
+class RoutingSetup:
+    """The distance field and roadmap of one viewpoint set (built once per plan).
+
+    field : planner.routing.DistanceField; router : planner.routing.Router;
+    clearance_m : the leader's clearance; wall_s : {'field', 'roadmap'} seconds.
+    """
+
+    field: Any
+    router: Any
+    clearance_m: float
+    wall_s: dict[str, float]
+
+
+def build_routing(
+    mesh: Any,
+    points_m: np.ndarray,
+    formation: Formation,
+    params: RoutingParams,
+    *,
+    w1: float,
+    w2: float,
+    home_m: np.ndarray | None = None,
+) -> RoutingSetup:
+    """Distance field and roadmap for the viewpoints ``points_m`` ((n, 3) float)."""
+    p = np.asarray(points_m, dtype=np.float64)
+    clearance = formation_clearance_m(params, formation.offsets_m)
+    t0 = time.perf_counter()
+    floor = float(p[:, 2].min())
+    if home_m is not None:
+        floor = min(floor, float(np.asarray(home_m, float)[2]))
+    field_ = build_field(mesh, clearance, voxel_m=params.voxel_m, max_voxels=params.max_voxels, floor_z_m=floor)
+    t1 = time.perf_counter()
+    router = build_router(field_, p, w1=w1, w2=w2, transit_spacing_m=params.transit_spacing_m,
+                          neighbours=params.neighbours)
+    t2 = time.perf_counter()
+    return RoutingSetup(field_, router, clearance, {"field": t1 - t0, "roadmap": t2 - t1})
+
+
+#: Bytes of Dijkstra distance rows held at once by :func:`routed_costs`.
+ROUTED_ROWS_BYTES = 256 * 2**20
+
+
+def routed_costs(router: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(n, n) routed F between viewpoints (:func:`planner.routing.routed_cost_matrix`) and
+    the (n, n) bool matrix of blocked straight legs.
+
+    Computed in blocks of rows so that Dijkstra's (rows, roadmap nodes) distance array
+    stays under :data:`ROUTED_ROWS_BYTES`.
+    """
+    p = router.nodes_m[: router.n_fixed]
+    n = len(p)
+    blocked = blocked_matrix(router.field, p)
+    rows = np.flatnonzero(blocked.any(axis=1))
+    per = max(1, int(ROUTED_ROWS_BYTES // (8 * max(len(router.nodes_m), 1))))
+    if len(rows) <= per:
+        return routed_cost_matrix(router, blocked=blocked), blocked
+    out = None
+    for r0 in range(0, len(rows), per):
+        sel = rows[r0 : r0 + per]
+        part = np.zeros_like(blocked)
+        part[sel] = blocked[sel]
+        m = routed_cost_matrix(router, blocked=part)
+        if out is None:
+            out = m
+        else:
+            out[sel] = m[sel]
+    return out, blocked
 
 
 def route_plan(
@@ -136,27 +251,24 @@ def route_plan(
     w1: float,
     w2: float,
     home_m: np.ndarray | None = None,
+    setup: RoutingSetup | None = None,
 ) -> tuple[tuple[np.ndarray, ...], dict[str, Any], Any]:
     """Detours of the legs of ``points_m[order]`` and their summary (both modes).
 
     points_m : (n, 3) float viewpoints; order : (n,) int. In ``straight`` mode the
     detours are all empty but the summary still counts the blocked straight legs, so
-    both modes can be compared. Returns ``(detours, summary, router)``.
+    both modes can be compared. ``setup``: the field and roadmap of :func:`build_routing`
+    for these viewpoints (built here if None). Returns ``(detours, summary, router)``.
     """
     o = np.asarray(order, dtype=np.int64)
     p = np.asarray(points_m, dtype=np.float64)
     n_legs = max(len(o) - 1, 0)
     empty = tuple(np.zeros((0, 3)) for _ in range(n_legs))
-    clearance = formation_clearance_m(params, formation.offsets_m)
-    t0 = time.perf_counter()
-    floor = float(p[:, 2].min())
-    if home_m is not None:
-        floor = min(floor, float(np.asarray(home_m, float)[2]))
-    field_ = build_field(mesh, clearance, voxel_m=params.voxel_m, max_voxels=params.max_voxels, floor_z_m=floor)
-    t1 = time.perf_counter()
-    router = build_router(field_, p, w1=w1, w2=w2, transit_spacing_m=params.transit_spacing_m,
-                          neighbours=params.neighbours)
+    if setup is None:
+        setup = build_routing(mesh, p, formation, params, w1=w1, w2=w2, home_m=home_m)
+    field_, router, clearance = setup.field, setup.router, setup.clearance_m
     t2 = time.perf_counter()
+    t0, t1 = t2 - setup.wall_s["field"] - setup.wall_s["roadmap"], t2 - setup.wall_s["roadmap"]
     legs = route_legs(router, o, relax_below_m=params.margin_m) if params.mode == "detour" and n_legs else None
     t3 = time.perf_counter()
     if legs is None:  # straight: only count what the paper's legs do
@@ -258,8 +370,10 @@ def plan(
         ``coverage["by_mode"]``.
     progress : ``progress(stage, done, total, best)`` during solver runs.
     routing : how the legs are flown (default ``RoutingParams()``: detours around the
-        structure); the order stays the solver's (chosen with straight-leg costs, the
-        paper's J), blocked legs are then replaced by detours (see :mod:`planner.routing`).
+        structure). With ``mode: detour`` the ant colonies minimise J on the routed cost
+        matrix (legs as flown) and the blocked legs of the chosen order are then replaced
+        by detours; with ``mode: straight`` they minimise the paper's J and fly straight
+        (see the module docstring and :mod:`planner.routing`).
     """
     timings: dict[str, float] = {}
     t = time.perf_counter()
@@ -283,6 +397,18 @@ def plan(
         )
 
     home = np.asarray(home_m, float) if home_m is not None else default_home(mesh, camera.distance_m)
+    route_params = routing or RoutingParams()
+    t = time.perf_counter()
+    setup = build_routing(mesh, vps.positions_m, formation, route_params, w1=solver_params.w1,
+                          w2=solver_params.w2, home_m=home)
+    setup_s = time.perf_counter() - t
+    cost_m = None
+    n_blocked_pairs = None
+    if route_params.mode == "detour" and len(vps) > 1:
+        t = time.perf_counter()
+        cost_m, blocked = routed_costs(setup.router)
+        n_blocked_pairs = int(np.triu(blocked, 1).sum())
+        timings["routed_cost_matrix"] = time.perf_counter() - t
     names = list(solvers) if solvers else [solver_params.name]
     chosen = solver_params.name if solver_params.name in names else names[0]
     if seeds is None:
@@ -296,12 +422,13 @@ def plan(
         t = time.perf_counter()
         for k, s in enumerate(run_seeds):
             cb = None if progress is None else _stage_progress(progress, f"{name} run {k + 1}/{len(run_seeds)}")
-            runs.append(
-                solve(
-                    vps.positions_m, p, rng=np.random.default_rng(s),
-                    layers=vps.layer, clusters=vps.cluster, home_m=home, progress=cb,
-                )
+            res = solve(
+                vps.positions_m, p, rng=np.random.default_rng(s),
+                layers=vps.layer, clusters=vps.cluster, home_m=home, progress=cb, cost_m=cost_m,
             )
+            if cb is not None:  # the run is over: done == total closes a progress bar
+                cb(res.iterations, res.iterations, float(res.history[-1]))
+            runs.append(res)
         timings[f"solve_{name}"] = time.perf_counter() - t
         results[name] = runs
         summaries[name] = summarize_runs(runs, run_seeds)
@@ -309,15 +436,23 @@ def plan(
         baf_j = summaries["baf"]["J_mean"]
         for name, s in summaries.items():
             s["improvement_vs_baf_pct"] = 100.0 * (baf_j - s["J_mean"]) / baf_j if baf_j > 0 else 0.0
-    best_run = min(results[chosen], key=lambda r: r.cost_j)
+            obj_baf = summaries["baf"]["objective_mean"]
+            s["improvement_vs_baf_objective_pct"] = (
+                100.0 * (obj_baf - s["objective_mean"]) / obj_baf if obj_baf > 0 else 0.0)
+    best_run = results[chosen][best_run_index(results[chosen])]
     order = np.asarray(best_run.order, dtype=np.int64)
 
     t = time.perf_counter()
     detours, routing_summary, router = route_plan(
-        mesh, vps.positions_m, order, formation, routing or RoutingParams(),
-        w1=solver_params.w1, w2=solver_params.w2, home_m=home,
+        mesh, vps.positions_m, order, formation, route_params,
+        w1=solver_params.w1, w2=solver_params.w2, home_m=home, setup=setup,
     )
-    timings["routing"] = time.perf_counter() - t
+    timings["routing"] = time.perf_counter() - t + setup_s  # field, roadmap and legs, as before
+    routing_summary["solver_cost"] = "routed" if cost_m is not None else "straight"
+    routing_summary["blocked_pairs"] = n_blocked_pairs
+    routing_summary["J_routed_matrix"] = None if best_run.cost_routed_j is None else float(best_run.cost_routed_j)
+    if "routed_cost_matrix" in timings:
+        routing_summary["wall_s"]["cost_matrix"] = timings["routed_cost_matrix"]
 
     coverage = None
     if coverage_params.enabled:

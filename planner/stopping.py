@@ -3,7 +3,8 @@
 Each rule is called once per iteration with the best cost so far and returns ``True``
 when the search should stop; ``reason`` names the rule (reported as the stop reason).
 The clock is injected (``clock``, default :func:`time.perf_counter`) so tests can drive
-time-limit rules without sleeping.
+time-limit rules without sleeping. Only :class:`MaxRuntime` reads it; every other rule
+depends on the search alone, so a search stopped by them is reproducible.
 """
 
 from __future__ import annotations
@@ -35,8 +36,23 @@ class MaxIterations:
         return self._done >= self.max_iterations
 
 
+class WorkBudget(MaxIterations):
+    """Stop after ``max_iterations`` calls: the solver's default work budget.
+
+    The same count as :class:`MaxIterations`, reported as ``'work_budget'`` so that a run
+    stopped by the budget derived from the instance size (deterministic) can be told from
+    one stopped by a user's explicit iteration cap.
+    """
+
+    reason = "work_budget"
+
+
 class MaxRuntime:
-    """Stop once ``max_runtime_s`` seconds have passed since the rule was made."""
+    """Stop once ``max_runtime_s`` seconds have passed since the rule was made.
+
+    The only rule that reads a clock: a search it stops depends on the machine's speed and
+    load, not only on the seed. Solvers use it only when a caller asks for a time limit.
+    """
 
     reason = "time_limit"
 

@@ -22,6 +22,20 @@ Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
    whose centre is too close to a taller part moves to its roof point nearest the
    centre that is clear at d above it.
 
+7. Followers (``follower_clearance_m``, default 5 m, the mission's safety margin): the
+   filter of 5 and 6 keeps only the leader at ``clearance_frac * d``; at concave corners
+   or beside a taller part a follower at its offset (up to |Delta_i| = 14 m from the
+   leader for the paper's 2 x 2) can be much closer. So every candidate's followers
+   (in the frame the mission flies, :func:`planner.formation.follower_positions`, tilted
+   with the camera) must also be outside the structure and at least
+   ``follower_clearance_m`` (+ half the surface-sample spacing, the KD distance's error)
+   from the surface. A wall candidate that fails only because of its followers is first
+   pushed outward along its normal by 10 % then 20 % of d (a little farther, a slightly
+   larger footprint); otherwise it is dropped and the contour down-sampling picks its
+   clear neighbours instead (a shift along the contour). A roof tile that fails moves
+   to another clear point of the tile (as for a tile beside a taller part), or up by
+   10 % / 20 % of d. ``Viewpoints.follower_report`` counts what happened.
+
 Choices where the paper is vague: DBSCAN noise points are dropped; a structure lower
 than h_f gets one slice at mid-height; clearance is measured against a dense set of
 surface samples (error below the sample spacing, a few tens of centimetres).
@@ -38,7 +52,7 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from planner.coverage import SegmentIndex, sample_surface
-from planner.formation import Formation
+from planner.formation import Formation, follower_positions
 from planner.slicing import section_samples, slice_heights
 from planner.validation import check_choice, check_number
 
@@ -57,6 +71,9 @@ class ViewpointParams:
     section_spacing_m : spacing of the section points along the cut.
     clearance_frac : a viewpoint must be at least this times d from every surface.
     roof_max_tilt_deg : faces tilted less than this from horizontal count as roofs.
+    follower_clearance_m : every follower at its offset must be at least this far from
+        the surface (step 7 of the module docstring; 0 turns the follower check off).
+        The default is the mission's default safety margin.
     """
 
     overlap_w: float = 0.0
@@ -67,6 +84,7 @@ class ViewpointParams:
     section_spacing_m: float = 1.0
     clearance_frac: float = 0.9
     roof_max_tilt_deg: float = 25.0
+    follower_clearance_m: float = 5.0
 
     def __post_init__(self) -> None:
         check_number("overlap_w", self.overlap_w, lo=0, hi=1, hi_open=True)
@@ -77,6 +95,7 @@ class ViewpointParams:
         check_number("section_spacing_m", self.section_spacing_m, lo=0.01, hi=100)
         check_number("clearance_frac", self.clearance_frac, lo=0, hi=1)
         check_number("roof_max_tilt_deg", self.roof_max_tilt_deg, lo=0, hi=89)
+        check_number("follower_clearance_m", self.follower_clearance_m, lo=0, hi=1000)
 
 
 @dataclass(frozen=True)
@@ -89,6 +108,12 @@ class Viewpoints:
     cluster : (n,) int, DBSCAN cluster id within the layer (several blocks -> several ids).
     roof : (n,) bool, True for roof viewpoints (look straight down), or None.
     heights_m : (k,) float, the slicing planes used.
+    follower_report : JSON-able counts of the follower check (module docstring, step 7):
+        ``without_check`` (viewpoints the leader-only filter would give),
+        ``without_check_failing`` (of those, how many have a follower too close),
+        ``moved_outward`` (viewpoints kept farther out), ``roof_moved`` (roof tiles
+        moved within the tile), ``dropped_candidates`` (section candidates removed), or
+        None when the check is off.
     """
 
     positions_m: "np.ndarray"
@@ -97,6 +122,7 @@ class Viewpoints:
     cluster: "np.ndarray"
     roof: "np.ndarray | None" = None
     heights_m: "np.ndarray | None" = None
+    follower_report: "dict | None" = None
 
     def __len__(self) -> int:
         return int(len(self.positions_m))
@@ -156,6 +182,66 @@ def _filter(cand: np.ndarray, tree: cKDTree, index: SegmentIndex, min_clear: flo
     return ok
 
 
+@dataclass(frozen=True)
+class _FollowerCheck:
+    """Follower clearance (module docstring, step 7): formation, threshold (m).
+
+    ``need_inside``: whether a follower can be inside the structure at all. It cannot
+    when the leader's clearance (less the sample spacing) exceeds the largest offset
+    |Delta_i|: the segment leader -> follower would have to cross the surface within
+    |Delta_i| of a leader that is farther than that from it. Then the ray-cast inside
+    test of the followers is skipped.
+    """
+
+    formation: Formation
+    min_m: float
+    need_inside: bool = True
+
+    def ok(self, cand: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex) -> np.ndarray:
+        """(m,) bool: every follower of each candidate (look (m, 3)) is outside and clear."""
+        if len(cand) == 0:
+            return np.zeros(0, dtype=bool)
+        fol = follower_positions(cand, look, self.formation)  # (m, n_uav, 3)
+        flat = fol.reshape(-1, 3)
+        dist, _ = tree.query(flat)
+        good = dist >= self.min_m
+        if self.need_inside and good.any():
+            good[np.nonzero(good)[0][index.inside(flat[good])]] = False
+        return good.reshape(fol.shape[:2]).all(axis=1)
+
+
+def _filter_with_followers(
+    cand: np.ndarray, normal: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex,
+    min_clear: float, followers: "_FollowerCheck | None", push_m: tuple[float, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Leader and follower filter, pushing follower failures outward along ``normal``.
+
+    Returns ``(ok, cand, moved, leader_ok)``: the mask, the (possibly moved) candidates,
+    which ones were pushed, and the leader-only mask.
+    """
+    lead_ok = _filter(cand, tree, index, min_clear)
+    moved = np.zeros(len(cand), dtype=bool)
+    if followers is None or not lead_ok.any():
+        return lead_ok, cand, moved, lead_ok
+    cand = cand.copy()
+    ok = lead_ok.copy()
+    idx = np.flatnonzero(lead_ok)
+    ok[idx] = followers.ok(cand[idx], look[idx], tree, index)
+    for push in push_m:
+        bad = np.flatnonzero(lead_ok & ~ok)
+        if len(bad) == 0:
+            break
+        c2 = cand[bad] + push * normal[bad]
+        good = _filter(c2, tree, index, min_clear)
+        if good.any():
+            g = np.flatnonzero(good)
+            good[g] = followers.ok(c2[g], look[bad[g]], tree, index)
+        cand[bad[good]] = c2[good]
+        ok[bad[good]] = True
+        moved[bad[good]] = True
+    return ok, cand, moved, lead_ok
+
+
 def generate_viewpoints(
     mesh: Any,
     formation: Formation,
@@ -190,6 +276,17 @@ def generate_viewpoints(
     surf = np.concatenate([surf, mesh.vertices])
     tree = cKDTree(surf)
     min_clear = params.clearance_frac * d
+    followers = None
+    report = None
+    if params.follower_clearance_m > 0 and formation.n_uav > 0:
+        spacing = math.sqrt(float(mesh.area) / max(clearance_samples, 1))
+        reach = float(np.linalg.norm(formation.offsets_m, axis=1).max())
+        followers = _FollowerCheck(formation, params.follower_clearance_m + 0.5 * spacing,
+                                   need_inside=min_clear - spacing <= reach)
+        report = {"follower_clearance_m": params.follower_clearance_m, "threshold_m": round(followers.min_m, 3),
+                  "without_check": 0, "without_check_failing": 0, "moved_outward": 0, "roof_moved": 0,
+                  "dropped_candidates": 0}
+    push_m = (0.1 * d, 0.2 * d)
     z_min, z_max = mesh.bounds[:, 2]
     heights = slice_heights(z_min, z_max, formation.h_f_m, delta_h, mode=params.mode)
     pos, look, layer, cluster, roof = [], [], [], [], []
@@ -202,11 +299,23 @@ def generate_viewpoints(
         for k in range(labels.max() + 1):
             sel = labels == k
             cand = pts[sel] + d * nrm[sel]
-            ok = _filter(cand, tree, index, min_clear)
+            closed_tol = max(delta_w, 5 * params.section_spacing_m)
+            ok, cand, moved, lead_ok = _filter_with_followers(
+                cand, nrm[sel], -nrm[sel], tree, index, min_clear, followers, push_m)
+            if report is not None and lead_ok.any():
+                # what the leader-only filter would have kept, and how many of those fail
+                base_c = (pts[sel] + d * nrm[sel])[lead_ok]
+                base_keep = downsample_contour(base_c, delta_w, closed_tol_m=closed_tol)
+                report["without_check"] += int(len(base_keep))
+                report["without_check_failing"] += int((~followers.ok(
+                    base_c[base_keep], -nrm[sel][lead_ok][base_keep], tree, index)).sum())
+                report["dropped_candidates"] += int((lead_ok & ~ok).sum())
             if not ok.any():
                 continue
-            cand, cn = cand[ok], nrm[sel][ok]
-            keep = downsample_contour(cand, delta_w, closed_tol_m=max(delta_w, 5 * params.section_spacing_m))
+            cand, cn, moved = cand[ok], nrm[sel][ok], moved[ok]
+            keep = downsample_contour(cand, delta_w, closed_tol_m=closed_tol)
+            if report is not None:
+                report["moved_outward"] += int(moved[keep].sum())
             pos.append(cand[keep])
             look.append(-cn[keep])
             layer.append(np.full(len(keep), j))
@@ -214,7 +323,8 @@ def generate_viewpoints(
             roof.append(np.zeros(len(keep), dtype=bool))
     n_layers = len(heights)
     if params.mode == "full":
-        for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, d, params, tree, index, rng)):
+        for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, d, params, tree, index, rng,
+                                                         followers=followers, push_m=push_m, report=report)):
             pos.append(p)
             look.append(lk)
             layer.append(np.full(len(p), n_layers + i))
@@ -222,7 +332,7 @@ def generate_viewpoints(
             roof.append(np.ones(len(p), dtype=bool))
     if not pos:
         empty = np.zeros((0, 3))
-        return Viewpoints(empty, empty, np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), heights)
+        return Viewpoints(empty, empty, np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), heights, report)
     return Viewpoints(
         positions_m=np.concatenate(pos),
         look=np.concatenate(look),
@@ -230,19 +340,36 @@ def generate_viewpoints(
         cluster=np.concatenate(cluster).astype(np.int64),
         roof=np.concatenate(roof),
         heights_m=heights,
+        follower_report=report,
     )
 
 
 def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointParams,
-                     tree: cKDTree, index: SegmentIndex, rng: np.random.Generator):
-    """Yield (positions, looks, cluster ids) per roof level, lowest level first."""
-    up = mesh.face_normals[:, 2] >= math.cos(math.radians(params.roof_max_tilt_deg))
-    if not up.any():
+                     tree: cKDTree, index: SegmentIndex, rng: np.random.Generator, *,
+                     followers: "_FollowerCheck | None" = None, push_m: tuple[float, ...] = (),
+                     report: dict | None = None):
+    """Yield (positions, looks, cluster ids) per roof level, lowest level first.
+
+    With ``followers``, a tile also needs every follower clear (module docstring, step 7);
+    ``report`` gets the roof counts.
+    """
+    down = np.array([0.0, 0.0, -1.0])
+    up = np.array([0.0, 0.0, 1.0])
+
+    def check(c: np.ndarray) -> np.ndarray:
+        ok = _filter(c, tree, index, min_clear)
+        if followers is not None and ok.any():
+            i = np.flatnonzero(ok)
+            ok[i] = followers.ok(c[i], np.tile(down, (len(i), 1)), tree, index)
+        return ok
+
+    upf = mesh.face_normals[:, 2] >= math.cos(math.radians(params.roof_max_tilt_deg))
+    if not upf.any():
         return
-    area_up = float(mesh.area_faces[up].sum())
+    area_up = float(mesh.area_faces[upf].sum())
     s = params.section_spacing_m
     n = int(np.clip(area_up / (4 * s * s), 200, 50000))  # one per (2 s)^2
-    sub = mesh.submesh([np.nonzero(up)[0]], append=True)
+    sub = mesh.submesh([np.nonzero(upf)[0]], append=True)
     pts, _, _ = sample_surface(sub, n, rng)
     # exposed: nothing above within d
     lift = pts + [0.0, 0.0, 1e-3]
@@ -274,18 +401,35 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
         top = np.full(len(uk), -np.inf)
         np.maximum.at(top, inv, p[:, 2])
         cand = np.column_stack([centre, top + d])
-        ok = _filter(cand, tree, index, min_clear)
-        # a tile whose centre is too close to a taller part (a wall beside a lower roof):
-        # take the roof point of that tile that is clear at d above it, nearest the centre
+        ok = check(cand)
+        lead_ok = _filter(cand, tree, index, min_clear) if followers is not None else ok
+        if report is not None:
+            report["without_check"] += int(lead_ok.sum())
+            report["without_check_failing"] += int((lead_ok & ~ok).sum())
+        # a tile whose centre is too close to a taller part (a wall beside a lower roof),
+        # or whose followers are: take the roof point of that tile that is clear at d
+        # above it, nearest the centre; failing that (followers), a little higher
         for t in np.nonzero(~ok)[0]:
             mine = inv == t
             alt = p[mine] + [0.0, 0.0, d]
-            good = _filter(alt, tree, index, min_clear)
+            good = check(alt)
             if good.any():
                 alt = alt[good]
                 best = int(np.argmin(np.linalg.norm(alt[:, :2] - centre[t], axis=1)))
                 cand[t] = alt[best]
                 ok[t] = True
+                if report is not None and lead_ok[t]:
+                    report["roof_moved"] += 1
+                continue
+            if followers is not None and lead_ok[t]:
+                for push in push_m:
+                    c2 = cand[t] + push * up
+                    if check(c2[None])[0]:
+                        cand[t] = c2
+                        ok[t] = True
+                        if report is not None:
+                            report["moved_outward"] += 1
+                        break
         if not ok.any():
             continue
         cand = cand[ok]

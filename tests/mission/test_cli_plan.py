@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from mission.cli_plan import main
+from mission.cli_plan import _Bar, main
 from mission.outputs import read_leader_csv, staged_output
 
 
@@ -33,6 +34,11 @@ def test_builtin_scenario_end_to_end(tmp_path, capsys):
     aco, baf = report["solvers"]["aco"], report["solvers"]["baf"]
     assert [r["seed"] for r in aco["per_run"]] == [4, 5]
     assert aco["improvement_vs_baf_pct"] == pytest.approx(100 * (baf["J_mean"] - aco["J_mean"]) / baf["J_mean"])
+    # the search minimised J on the routed legs (routing: detour, the default); J stays the paper's
+    assert aco["objective"] == "J_routed" and report["routing"]["solver_cost"] == "routed"
+    assert aco["objective_mean"] == pytest.approx(np.mean([r["J_routed"] for r in aco["per_run"]]))
+    assert aco["per_run"][aco["best_run"]]["J_routed"] == pytest.approx(aco["objective_min"])
+    assert all(r["stop_reason"] != "time_limit" for r in aco["per_run"])
     assert 0 < report["coverage"]["overall"] <= 1
     assert set(report["coverage"]["by_mode"]) == {"full", "paper"}
     assert "missions" in report and "total" in report["timings_s"]
@@ -129,3 +135,20 @@ def test_staged_output_is_atomic(tmp_path):
     assert (out / "report.json").read_text() == "new"
     assert (out / "keep.txt").read_text() == "mine" and (out / "sub" / "x.txt").is_file()
     assert sorted(p.name for p in out.parent.iterdir()) == ["b"]
+
+
+def test_progress_bar_completes_when_the_run_stops_early():
+    stream = io.StringIO()
+    bar = _Bar(file=stream, disable=False)
+    bar("aco run 1/1", 1, 5000, 10.0)
+    bar("aco run 1/1", 40, 5000, 9.0)
+    assert bar.bar is not None and bar.bar.n == 40
+    inner = bar.bar
+    bar("aco run 1/1", 40, 40, 9.0)  # the pipeline's call when solve returns
+    assert bar.bar is None and inner.n == inner.total == 40
+    bar("aco run 1/1", 40, 40, 9.0)  # a late report of a finished stage is ignored
+    assert bar.bar is None
+    bar("baf run 1/1", 1, 1, 12.0)  # a one-step solver opens and completes its bar
+    assert bar.bar is None
+    bar.close()
+    assert "40/40" in stream.getvalue()

@@ -15,12 +15,14 @@ import os
 import numpy as np
 import pytest
 from _mavsdk_import import MavsdkImporter
-from _mission_box import box_plan, box_scenario, with_mission
+from _mission_box import BOX_EXTENTS, box_plan, box_scenario, with_mission
 
 from mission.errors import CheckError, MissionError
 from mission.export import export_missions
 from mission.plan_file import read_plan
 from mission.waypoints_file import read_waypoints
+
+BOX_TOP_M = BOX_EXTENTS[2]
 
 GOLDEN_CASES = {
     "ardupilot": ("uav1.plan", "uav2.plan", "uav3.plan", "uav4.plan"),
@@ -54,7 +56,15 @@ def test_files_and_summary(exported):
     assert (out / "missions.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     n_vp = len(box_plan().leader_points_m)
     assert summary["photos_per_drone"] == [n_vp] * 4
-    assert summary["n_sorties"] == 1 and summary["min_clearance_m"] > 5.0
+    assert summary["n_sorties"] == 1 and summary["min_clearance_m"] > 2.0
+    # take-off, transit and return keep the margin; the only legs under it are the
+    # straight ring -> roof leg over the box's top edge (an inspection leg: the planner's
+    # to route, this hand-made plan has no detours)
+    by_phase = summary["clearance_violations_by_phase"]
+    assert by_phase["approach"] == by_phase["return"] == 0
+    doc = json.loads((out / "missions.json").read_text())
+    for v in doc["checks"]["clearance"]["violations"]:
+        assert v["phase"] == "inspection" and v["at"][2] > BOX_TOP_M and not v["cuts_structure"]
 
 
 def test_missions_json_shape(exported):

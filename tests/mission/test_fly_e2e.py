@@ -129,7 +129,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys):
     assert replay_main([str(log_path), "--plan", str(ardupilot_out)]) == 0
     table = capsys.readouterr().out
     with capsys.disabled():
-        print(f"\n[e2e ardupilot] wall time of plan-less fly + log: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{table}")
+        print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{table}")
 
 
 @pytest.mark.timeout(120)

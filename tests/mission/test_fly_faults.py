@@ -153,7 +153,7 @@ def free_base_port(n: int, *, start: int = 20000) -> int:
 
     rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
     for _ in range(200):
-        base = rng.randrange(start, 60000 - n)
+        base = rng.randrange(start, 32000 - n)  # below Linux's ephemeral range (32768+)
         socks = []
         try:
             for p in range(base, base + n):

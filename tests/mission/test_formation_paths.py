@@ -41,17 +41,42 @@ def test_formation_shape_is_kept_and_turns_between_viewpoints():
     assert fw.points_m[0, 0, 1] > lead[0, 1] and fw.points_m[0, 1, 0] < lead[1, 0]
 
 
-def test_roof_keeps_previous_heading():
-    look = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+@pytest.mark.parametrize("wall_yaw_deg, roof_yaw_deg", [(90.0, 0.0), (100.0, 180.0), (-30.0, 0.0), (-150.0, 180.0)])
+def test_roof_keeps_previous_heading_snapped_to_the_tile_axis(wall_yaw_deg, roof_yaw_deg):
+    psi = math.radians(wall_yaw_deg)
+    look = np.array([[math.cos(psi), math.sin(psi), 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
     lead = np.array([[0.0, 0, 10], [0, 0, 40], [5, 0, 40], [0, 0, 10]])
     fw = follower_waypoints(lead, look, OFFSETS)
-    np.testing.assert_allclose(fw.yaw_rad[:3], math.pi / 2)
+    assert fw.yaw_rad[0] == pytest.approx(psi)
+    # over the roof: the nearer of 0 and pi (the roof tiles' axis), at most a quarter turn
+    np.testing.assert_allclose(np.cos(fw.yaw_rad[1:3] - math.radians(roof_yaw_deg)), 1.0, atol=1e-12)
     assert fw.yaw_rad[3] == pytest.approx(0.0)
     # tilted over the roof: the formation lies flat, every drone at the leader's height
     np.testing.assert_allclose(fw.points_m[:, 1, 2], 40.0, atol=1e-9)
+    # and spans w (body y) across the planning y axis, h (body z) along x
+    rel = fw.points_m[:, 1] - lead[1]
+    np.testing.assert_allclose(np.abs(rel[:, 1]), np.abs(OFFSETS[:, 1]), atol=1e-9)
+    np.testing.assert_allclose(np.abs(rel[:, 0]), np.abs(OFFSETS[:, 2]), atol=1e-9)
     # untilted: the paper's vertical layout is kept
     fw2 = follower_waypoints(lead, look, OFFSETS, tilt=False)
     np.testing.assert_allclose(fw2.points_m[:, 1, 2], 40.0 + OFFSETS[:, 2], atol=1e-9)
+
+
+def test_waypoints_are_the_planners_follower_positions():
+    """One formation frame: mission waypoints == planner.formation.follower_positions."""
+    from planner.formation import follower_positions
+
+    rng = np.random.default_rng(3)
+    look = rng.normal(size=(12, 3))
+    look[3] = [0.0, 0.0, -1.0]
+    look[7] = [0.0, 0.0, -2.0]
+    look /= np.linalg.norm(look, axis=1, keepdims=True)
+    lead = rng.uniform(-50, 50, (12, 3))
+    form = make_formation(Camera(), FormationSpec())
+    for tilt in (True, False):
+        fw = follower_waypoints(lead, look, form.offsets_m, tilt=tilt)
+        pos = follower_positions(lead, look, form, tilt=tilt)
+        np.testing.assert_allclose(fw.points_m, pos.transpose(1, 0, 2), atol=1e-12)
 
 
 def test_first_roof_takes_next_heading():

@@ -225,3 +225,30 @@ def test_truncated_log_replays_up_to_the_cut(synth, tmp_path):
     except Exception as e:  # pragma: no cover - reported below
         pytest.fail(f"a cut log must replay: {e}")
     assert rep.truncated
+
+
+@pytest.mark.parametrize("progress_passed", [True, False], ids=["autopilot-passed-it", "no-progress"])
+def test_waypoint_hidden_by_a_sample_gap_counts_only_with_the_autopilots_progress(tmp_path, progress_passed):
+    launch = np.zeros(3)
+    wps = np.array([[0.0, 10.0, ALT], [20.0, 10.0, ALT]])
+    mj = _missions_doc([(1, launch, wps, set())])
+    plan = _plan_doc(launch, wps, set())
+    log_path = tmp_path / "gap.mcap"
+    # flown: climb, then a gap in the samples that jumps past the first waypoint's corner
+    track = [launch, launch + [0, 0, ALT], np.array([0.0, 0.0, ALT]), np.array([6.0, 10.0, ALT]), wps[1]]
+    with FlightLogWriter(log_path) as w:
+        w.attach("missions.json", json.dumps(mj).encode())
+        w.attach("uav1.plan", json.dumps(plan).encode())
+        w.armed(1, T0, True, True)
+        w.flight_mode(1, T0, "MISSION")
+        for i, p in enumerate(track):
+            t = T0 + i * 10**9
+            w.location(1, t, *_geo(p))
+            seq = mj["drones"][0]["sorties"][0]["waypoints"][0]["plan_seq"] + 1  # ArduPilot: +1
+            w.mission_progress(1, t, 1, seq + (1 if (progress_passed and i >= 3) else 0), 4)
+    rep, _ = analyse_flight(log_path)
+    r = rep.drones[0]
+    if progress_passed:
+        assert (r.waypoints_reached, r.waypoints_by_progress, r.missed_waypoints) == (2, 1, [])
+    else:
+        assert (r.waypoints_reached, r.missed_waypoints) == (1, [0])

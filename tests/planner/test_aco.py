@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import logging
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 
-from planner.aco import depot_cost_matrix, solve_mmas
+from planner.aco import depot_cost_matrix, solve_mmas, work_budget_iterations
 from planner.cost import cost_matrix, pair_cost, path_cost
 from planner.local_search import local_search, neighbour_lists, tour_cost
-from planner.stopping import FirstOf, MaxIterations, MaxRuntime, NoImprovement
+from planner.solve import SolverParams, solve
+from planner.stopping import FirstOf, MaxIterations, MaxRuntime, NoImprovement, WorkBudget
 
 
 
@@ -161,6 +165,8 @@ def test_stopping_rules():
     assert [mi(0), mi(0), mi(0)] == [False, False, True]
     both = FirstOf(MaxIterations(10), NoImprovement(1))
     assert not both(3.0) and both(3.0) and both.reason == "stagnation"
+    wb = FirstOf(NoImprovement(5), WorkBudget(2), MaxIterations(2))
+    assert not wb(1.0) and wb(1.0) and wb.reason == "work_budget"
 
 
 def test_window_construction_on_large_sets_is_valid_and_seeded():
@@ -181,3 +187,77 @@ def test_window_construction_with_home():
                      stagnation_iterations=0, time_limit_s=60.0, window_threshold=700)
     assert sorted(out.order) == list(range(720))
     assert out.cost == pytest.approx(path_cost(pts, out.order, home_m=home))
+
+
+def test_work_budget_depends_only_on_n_and_params():
+    kw = dict(ants=5, window=50, window_threshold=700)
+    small, mid, big = (work_budget_iterations(n, **kw) for n in (100, 600, 2000))
+    assert small > mid  # whole-path iterations cost ~ n each: fewer for more viewpoints
+    assert big > work_budget_iterations(1000, **kw)  # window iterations cost ~ window: more for more
+    assert work_budget_iterations(600, **kw, effort=2.0) >= 2 * mid - 1
+    assert work_budget_iterations(100, **kw, effort=1e-6) == 50
+    assert work_budget_iterations(600, **kw) == work_budget_iterations(600, **kw)
+
+
+def test_work_budget_stops_the_search_and_sets_the_progress_total():
+    pts = instance(20, 100)
+    calls = []
+    out = solve_mmas(pts, rng=np.random.default_rng(0), effort=1e-6, stagnation_iterations=0,
+                     progress=lambda i, t, c: calls.append(t))
+    assert out.stop_reason == "work_budget" and out.iterations == 50
+    assert set(calls) == {50}
+    capped = solve_mmas(pts, rng=np.random.default_rng(0), effort=1e-6, iterations=30, stagnation_iterations=0)
+    assert capped.stop_reason == "max_iterations" and capped.iterations == 30
+
+
+def _hog() -> subprocess.Popen:
+    """A CPU-bound process competing with the solver for the cores."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def test_default_stop_has_no_clock_same_seed_same_path_under_load():
+    """The default aco (no time limit) gives the same path with and without a CPU hog."""
+    pts = instance(21, 380)
+    params = SolverParams()
+    assert params.time_limit_s is None
+    quiet = solve(pts, params, rng=np.random.default_rng(7))
+    hogs = [_hog(), _hog()]
+    try:
+        loaded = solve(pts, params, rng=np.random.default_rng(7))
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    for r in (quiet, loaded):
+        assert r.stop_reason in ("stagnation", "work_budget")
+    assert np.array_equal(quiet.order, loaded.order)
+    np.testing.assert_array_equal(quiet.history, loaded.history)
+    assert quiet.iterations == loaded.iterations
+
+
+@pytest.mark.parametrize("name", ["aco", "aco-paper"])
+def test_time_limit_is_opt_in_reported_and_warned(name, caplog):
+    pts = instance(22, 300)
+    params = SolverParams(name=name, time_limit_s=1e-3, stagnation_iterations=0, ants=20, iterations=10_000)
+    with caplog.at_level(logging.WARNING, logger="planner"):
+        res = solve(pts, params, rng=np.random.default_rng(0))
+    assert res.stop_reason == "time_limit"
+    assert any("not reproducible" in rec.getMessage() for rec in caplog.records)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="planner"):
+        res = solve(instance(22, 30), SolverParams(name=name, iterations=20), rng=np.random.default_rng(0))
+    assert res.stop_reason != "time_limit" and not caplog.records
+
+
+@pytest.mark.parametrize("home", [None, np.array([50.0, -20.0, 0.0])])
+def test_cost_matrix_given_is_the_one_minimised(home):
+    pts = instance(23, 9)
+    f = cost_matrix(pts)
+    rng = np.random.default_rng(1)
+    factor = rng.uniform(1.0, 4.0, f.shape)
+    routed = f * np.sqrt(factor * factor.T)  # symmetric, not a metric of the points
+    dc = None if home is None else pair_cost(pts, home[None, :])
+    out = solve_mmas(pts, rng=np.random.default_rng(0), home_m=home, cost_m=routed, **FAST)
+    assert out.cost == pytest.approx(held_karp(routed, depot_cost=dc), rel=1e-9)
+    # and not the optimum of the straight F (the two differ on this instance)
+    assert held_karp(f, depot_cost=dc) < held_karp(routed, depot_cost=dc) - 1e-6

@@ -107,3 +107,27 @@ def test_invalid_params(kwargs, field):
     with pytest.raises(ParamError) as e:
         CoverageParams(**kwargs)
     assert e.value.field == field
+
+
+def test_roof_coverage_is_the_flown_layout_and_does_not_depend_on_the_order():
+    """Over a roof the formation lies flat at d (tilted frame, as flown): it sees h_f x w_f
+    of the roof, more than the upright layout's h x w_f; and the roof's heading (previous
+    one snapped to 0 / pi) gives the same estimate whichever wall came before."""
+    from planner.formation import follower_positions
+
+    roof = trimesh.creation.box(extents=(200, 200, 2)).apply_translation([0, 0, -1])
+    top = np.array([[0.0, 0.0, CAM.distance_m]])
+    down = np.array([[0.0, 0.0, -1.0]])
+    cams = follower_positions(top, down, FORM)[0]
+    np.testing.assert_allclose(cams[:, 2], CAM.distance_m)  # flat, every camera at d
+    params = CoverageParams(samples=20000)
+    cov = estimate_coverage(roof, top, down, FORM, CAM, params, rng=np.random.default_rng(1))
+    seen = cov["upward"] * 200 * 200
+    assert seen == pytest.approx(FORM.h_f_m * FORM.w_f_m, rel=0.1)
+    walls = [np.array([[150.0, 0.0, 5.0]]), np.array([[0.0, 150.0, 5.0]])]
+    wall_looks = [np.array([[-1.0, 0.0, 0.0]]), np.array([[0.0, -1.0, 0.0]])]  # far off: see nothing
+    covs = []
+    for w, wl in zip(walls, wall_looks):
+        pts, looks = np.vstack([w, top]), np.vstack([wl, down])
+        covs.append(estimate_coverage(roof, pts, looks, FORM, CAM, params, rng=np.random.default_rng(1))["upward"])
+    assert covs[0] == covs[1] == cov["upward"]

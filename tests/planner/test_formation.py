@@ -12,6 +12,8 @@ from planner.formation import (
     Camera,
     FormationSpec,
     follower_positions,
+    formation_frames,
+    formation_headings,
     footprint,
     heading_frame,
     make_formation,
@@ -86,3 +88,27 @@ def test_invalid_parameters(cls, kwargs, field):
         cls(**kwargs)
     assert e.value.field == field
     assert "must be" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "prev_deg, roof_deg", [(0.0, 0.0), (89.0, 0.0), (90.0, 0.0), (91.0, 180.0), (180.0, 180.0), (-100.0, 180.0)]
+)
+def test_roof_heading_is_the_previous_one_snapped_to_the_tile_axis(prev_deg, roof_deg):
+    psi = math.radians(prev_deg)
+    look = np.array([[math.cos(psi), math.sin(psi), 0.0], [0.0, 0.0, -1.0]])
+    yaw = formation_headings(look)
+    assert yaw[0] == pytest.approx(math.atan2(math.sin(psi), math.cos(psi)))
+    assert math.cos(yaw[1] - math.radians(roof_deg)) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("elev_deg", [0.0, -30.0, -90.0, 45.0])
+def test_tilted_frame_forward_is_the_look(elev_deg):
+    th = math.radians(elev_deg)
+    look = np.array([[0.6 * math.cos(th), 0.8 * math.cos(th), math.sin(th)]])
+    ff = formation_frames(look)
+    R = ff.frames[0]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R[:, 0], look[0], atol=1e-12)
+    assert ff.pitch_deg[0] == pytest.approx(elev_deg)
+    # untilted: body z stays up
+    np.testing.assert_allclose(formation_frames(look, tilt=False).frames[0][:, 2], [0, 0, 1], atol=1e-12)

@@ -11,11 +11,12 @@ import trimesh
 from planner.coverage import CoverageParams
 from planner.formation import Camera, FormationSpec
 from planner.model_io import ModelSpec, load_model
-from planner.pipeline import PlanResult, plan
-from planner.solve import SolverParams
+from planner.pipeline import PlanResult, best_run_index, plan, summarize_runs
+from planner.routing import RoutingParams
+from planner.solve import SolveResult, SolverParams
 from planner.viewpoints import ViewpointParams
 
-FAST_ACO = SolverParams(name="aco", time_limit_s=0.5, aco_iterations=100, runs=2)
+FAST_ACO = SolverParams(name="aco", aco_iterations=100, runs=2)
 
 
 def _plan(mesh, solver=FAST_ACO, *, seed=0, solvers=None, samples=5000, **kw):
@@ -88,3 +89,44 @@ def test_point_cloud_without_normals_plans(tmp_path, small):
     mesh_plan = _plan(small, dataclasses.replace(FAST_ACO, name="baf", runs=1))
     assert abs(len(r.viewpoints) - len(mesh_plan.viewpoints)) <= 0.3 * len(mesh_plan.viewpoints)
     assert r.coverage["vertical"] > 0.8
+
+
+def test_detour_mode_solves_on_routed_costs_and_straight_mode_on_the_papers(small):
+    routed = plan(small, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), FAST_ACO,
+                  rng=np.random.default_rng(0), solvers=["aco", "baf"], compare_modes=False)
+    straight = plan(small, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), FAST_ACO,
+                    rng=np.random.default_rng(0), solvers=["aco", "baf"], compare_modes=False,
+                    routing=RoutingParams(mode="straight"))
+    s = routed.solver_runs["aco"]
+    assert s["objective"] == "J_routed" and routed.routing["solver_cost"] == "routed"
+    assert straight.solver_runs["aco"]["objective"] == "J" and straight.routing["solver_cost"] == "straight"
+    # the paper's J is still reported for every run, beside the objective minimised
+    assert s["J_mean"] == pytest.approx(np.mean([r["J"] for r in s["per_run"]]))
+    assert s["objective_mean"] == pytest.approx(np.mean([r["J_routed"] for r in s["per_run"]]))
+    assert all(r["J_routed"] >= r["J"] - 1e-6 for r in s["per_run"])  # detours never cost less
+    # the path is the run with the least routed J; its routed J is the roadmap's estimate
+    best = routed.results["aco"][s["best_run"]]
+    assert best.cost_routed_j == pytest.approx(s["objective_min"])
+    np.testing.assert_array_equal(routed.order, best.order)
+    assert routed.routing["J_routed_matrix"] == pytest.approx(best.cost_routed_j)
+    assert routed.routing["J_routed"] <= best.cost_routed_j + 1e-6  # flown detours are shortcut
+
+
+def _result(j, jh=None, jr=None, jrh=None):
+    return SolveResult(solver="aco", order=np.arange(3), cost_j=j, cost_with_home_j=jh, length_m=j,
+                       history=np.array([j]), iterations=1, stop_reason="stagnation", wall_s=0.0,
+                       cost_routed_j=jr, cost_routed_with_home_j=jrh)
+
+
+def test_best_run_is_the_least_objective_minimised():
+    # home: run 1 has the larger open J but the smaller J with home legs (what was minimised)
+    runs = [_result(10.0, jh=30.0), _result(11.0, jh=25.0)]
+    assert best_run_index(runs) == 1
+    s = summarize_runs(runs, [0, 1])
+    assert s["objective"] == "J_with_home" and s["best_run"] == 1 and s["length_m_best"] == 11.0
+    assert s["objective_mean"] == pytest.approx(27.5) and s["objective_std"] == pytest.approx(np.std([30, 25], ddof=1))
+    assert s["J_mean"] == pytest.approx(10.5) and s["J_with_home_mean"] == pytest.approx(27.5)
+    routed = [_result(10.0, jh=30.0, jr=19.0, jrh=40.0), _result(11.0, jh=25.0, jr=18.0, jrh=41.0)]
+    assert best_run_index(routed) == 0
+    s = summarize_runs(routed, [0, 1])
+    assert s["objective"] == "J_routed_with_home" and s["J_routed_mean"] == pytest.approx(18.5)

@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from planner.cost import path_cost, path_length_m
+from planner.cost import cost_matrix, pair_cost, path_cost, path_length_m
 from planner.errors import ParamError, PlannerError
 from planner.solve import SolveResult, SolverParams, solve
 
@@ -118,6 +118,8 @@ def test_coincident_viewpoints():
         ("aco_candidates", 1),
         ("aco_ls_ants", 11),
         ("aco_window", -1),
+        ("aco_effort", 0.0),
+        ("aco_effort", float("inf")),
         ("time_limit_s", -2.0),
         ("time_limit_s", 0.0),
         ("stagnation_iterations", -1),
@@ -155,3 +157,78 @@ def test_bad_inputs(points, kw):
 def test_home_needs_a_launch_point():
     with pytest.raises(PlannerError):
         solve(np.zeros((3, 3)), SolverParams(endpoints="home"), rng=np.random.default_rng(0))
+
+
+def _routed(pts: np.ndarray, seed: int = 3) -> np.ndarray:
+    """A symmetric stand-in for routed costs: F with some legs made up to 4x dearer."""
+    f = cost_matrix(pts)
+    g = np.random.default_rng(seed).uniform(1.0, 4.0, f.shape)
+    return f * np.sqrt(g * g.T)
+
+
+def brute_force_matrix(cost: np.ndarray, pts: np.ndarray, home: np.ndarray | None) -> float:
+    best = np.inf
+    for perm in itertools.permutations(range(len(pts))):
+        o = np.array(perm)
+        j = cost[o[:-1], o[1:]].sum()
+        if home is not None:  # home -> first ... last -> home, straight
+            j += float(pair_cost(pts[o[[0, -1]]], home[None, :]).sum())
+        best = min(best, j)
+    return best
+
+
+@pytest.mark.parametrize("endpoints", ["free", "home"])
+def test_cost_m_is_the_objective_and_cost_j_stays_the_papers(endpoints):
+    pts = np.random.default_rng(11).uniform(0, 100, (7, 3))
+    home = np.array([0.0, 0.0, 0.0])
+    h = home if endpoints == "home" else None
+    cm = _routed(pts)
+    res = solve(pts, SolverParams(endpoints=endpoints), rng=np.random.default_rng(0), home_m=home, cost_m=cm)
+    assert res.objective == ("J_routed_with_home" if h is not None else "J_routed")
+    assert res.objective_j == pytest.approx(brute_force_matrix(cm, pts, h), rel=1e-9)
+    assert res.history[-1] == pytest.approx(res.objective_j)
+    assert res.cost_j == pytest.approx(path_cost(pts, res.order))  # the paper's J, straight legs
+    assert res.cost_routed_j == pytest.approx(float(cm[res.order[:-1], res.order[1:]].sum()))
+    assert (res.cost_with_home_j is None) == (h is None)
+    # without cost_m the objective is the paper's J and nothing routed is reported
+    plain = solve(pts, SolverParams(endpoints=endpoints), rng=np.random.default_rng(0), home_m=home)
+    assert plain.cost_routed_j is None and plain.objective == ("J_with_home" if h is not None else "J")
+    assert plain.cost_j <= res.cost_j + 1e-9
+
+
+def test_aco_paper_searches_on_cost_m():
+    pts, layers = layered(2, 6)
+    free = solve(pts, SolverParams(name="aco-paper", **SMALL), rng=np.random.default_rng(0))
+    a, b = int(free.order[0]), int(free.order[1])
+    cm = cost_matrix(pts)
+    cm[a, b] = cm[b, a] = 100.0 * cm.max()  # that leg is now blocked and its detour dear
+    res = solve(pts, SolverParams(name="aco-paper", **SMALL), rng=np.random.default_rng(0), cost_m=cm)
+    legs = {frozenset(e) for e in zip(res.order[:-1].tolist(), res.order[1:].tolist())}
+    assert frozenset((a, b)) not in legs
+    assert res.objective == "J_routed" and res.history[-1] == pytest.approx(res.cost_routed_j)
+
+
+def test_baf_ignores_cost_m_but_is_scored_on_it():
+    pts, layers = layered()
+    cm = _routed(pts)
+    a = solve(pts, SolverParams(name="baf"), rng=np.random.default_rng(0), layers=layers)
+    b = solve(pts, SolverParams(name="baf"), rng=np.random.default_rng(0), layers=layers, cost_m=cm)
+    assert np.array_equal(a.order, b.order) and a.cost_j == b.cost_j
+    assert b.cost_routed_j == pytest.approx(float(cm[b.order[:-1], b.order[1:]].sum()))
+
+
+def _asym(n):
+    m = np.ones((n, n))
+    m[0, 1] = 5.0
+    return m
+
+
+@pytest.mark.parametrize(
+    "cost_m",
+    [np.ones((3, 3)), _asym(4), -np.ones((4, 4)), np.full((4, 4), np.nan)],
+    ids=["shape", "asymmetric", "negative", "nan"],
+)
+def test_bad_cost_m(cost_m):
+    with pytest.raises(PlannerError, match="cost_m"):
+        solve(np.random.default_rng(0).uniform(0, 9, (4, 3)), SolverParams(), rng=np.random.default_rng(0),
+              cost_m=cost_m)

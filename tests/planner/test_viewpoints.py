@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
@@ -147,9 +149,37 @@ def test_section_samples_normals_point_out():
 @pytest.mark.parametrize(
     "kwargs, field",
     [({"overlap_w": 1.2}, "overlap_w"), ({"overlap_h": 1.0}, "overlap_h"), ({"mode": "fancy"}, "mode"),
-     ({"dbscan_eps_m": 0}, "dbscan_eps_m"), ({"clearance_frac": 1.5}, "clearance_frac")],
+     ({"dbscan_eps_m": 0}, "dbscan_eps_m"), ({"clearance_frac": 1.5}, "clearance_frac"),
+     ({"follower_clearance_m": -1.0}, "follower_clearance_m"), ({"follower_clearance_m": float("nan")}, "follower_clearance_m")],
 )
 def test_invalid_params(kwargs, field):
     with pytest.raises(ParamError) as e:
         ViewpointParams(**kwargs)
     assert e.value.field == field
+
+
+def _follower_gaps(mesh, vps):
+    """Exact distance from each viewpoint's nearest follower to the surface."""
+    from planner.formation import follower_positions
+
+    fol = follower_positions(vps.positions_m, vps.look, FORMATION).reshape(-1, 3)
+    _, dist, _ = trimesh.proximity.closest_point(mesh, fol)
+    return dist.reshape(len(vps), -1).min(axis=1)
+
+
+def test_followers_keep_their_clearance_at_a_concave_corner():
+    # an L: at the inner corner the leader keeps 0.7 d, but a follower 11.7 m to the side does not
+    l_shape = box_union([(0, 80, 0, 25, 0, 40), (0, 25, 0, 80, 0, 40)])
+    base = ViewpointParams(mode="paper", clearance_frac=0.7)
+    off = generate_viewpoints(l_shape, FORMATION, D, dataclasses.replace(base, follower_clearance_m=0.0),
+                              rng=np.random.default_rng(0))
+    on = generate_viewpoints(l_shape, FORMATION, D, base, rng=np.random.default_rng(0))
+    assert off.follower_report is None
+    assert _follower_gaps(l_shape, off).min() < 5.0  # the case exists without the check
+    gaps = _follower_gaps(l_shape, on)
+    assert gaps.min() >= 5.0
+    rep = on.follower_report
+    assert rep["without_check"] == len(off) and rep["without_check_failing"] >= 1
+    assert rep["dropped_candidates"] + rep["moved_outward"] >= rep["without_check_failing"]
+    # the corner is still inspected: moved, not simply emptied
+    assert len(on) >= len(off) - rep["without_check_failing"]
