@@ -38,7 +38,10 @@ clearance being ``margin + max |o_i|``, every drone keeps the margin by convexit
 distance). The form-up is done above the launch points, away from the structure,
 with the same layer rule as the direct transit (a vertical move onto the form-up slot,
 so no drone descends under an overhang onto a viewpoint). A leg the router cannot
-clear (no route) keeps the direct legs, and the clearance check reports it.
+clear (a viewpoint in a pocket narrower than the clearance) is routed to the roadmap
+node next to the viewpoint that keeps every drone's last leg farthest from the
+structure, or keeps the direct legs if they stay farther; the clearance check reports
+what remains.
 Without a router (hand-made plans) ``route_over`` raises the level legs over the
 structure (:class:`mission.checks.ObstacleTops`), within ``max_alt_m``.
 
@@ -52,7 +55,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -86,7 +89,10 @@ class SortiePath:
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
     routed_in, routed_out : the approach / return was flown in formation around the
         structure (see the module docstring).
-    unroutable : 'in' and/or 'out' when the direct legs are blocked and no route exists.
+    unroutable : 'in' and/or 'out' when the direct legs are blocked and no clear route
+        reaches the viewpoint itself (a pocket): the formation then flies a route to the
+        roadmap node next to it (:meth:`TransitRouter.route_near`) or the direct legs,
+        whichever stays farther from the structure; the clearance check reports the rest.
     """
 
     index: int
@@ -181,6 +187,7 @@ class TransitRouter:
         self._clear: dict[bytes, bool] = {}
         self._route: dict[bytes, np.ndarray | None] = {}
         self.route_calls = 0
+        self._tree = None
 
     @staticmethod
     def _key(*arrays: np.ndarray) -> bytes:
@@ -219,43 +226,51 @@ class TransitRouter:
         return None if r is None else r.copy()
 
     def route_near(self, free_m: np.ndarray, vp_m: np.ndarray, offsets_m: np.ndarray | None = None, *,
-                   candidates: int = 96) -> np.ndarray | None:
-        """Points from ``free_m`` to a roadmap node next to ``vp_m`` when no clear route
-        reaches ``vp_m`` itself (a viewpoint in a pocket narrower than the clearance).
+                   candidates: int = 96, tries: int = 8) -> np.ndarray | None:
+        """Points from ``free_m`` to a point c next to ``vp_m`` when no clear route reaches
+        ``vp_m`` itself (a viewpoint in a pocket narrower than the clearance).
 
-        The node c is the one of the ``candidates`` nearest to ``vp_m`` whose last legs
-        ``c + o_i -> vp_m + o_i`` (``offsets_m`` (n_uav, 3), each drone's offset; none:
-        the leader's only) keep the largest least field distance, among those a route
-        from ``free_m`` reaches; the returned points end on it, so only the last leg is
-        relaxed. None if none.
+        Candidates c: the ``candidates`` roadmap nodes nearest to ``vp_m`` and points
+        straight above it (0.5 to 4 clearances up: roof viewpoints are open above). The
+        ``tries`` whose last legs ``c + o_i -> vp_m + o_i`` (``offsets_m`` (n_uav, 3),
+        each drone's offset; none: the leader's only) keep the largest least field
+        distance are routed from ``free_m``; the one whose whole polyline (every drone)
+        stays farthest from the structure is returned (its points end on c, so only the
+        last leg is relaxed). None if none is reachable.
         """
         from scipy.spatial import cKDTree
 
         from planner.routing import segments_min_distance
 
         o = np.zeros((1, 3)) if offsets_m is None else np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
-        key = self._key(free_m, vp_m, o, np.array([candidates]))
+        key = self._key(free_m, vp_m, o, np.array([candidates, tries]))
         if key in self._route:
             r = self._route[key]
             return None if r is None else r.copy()
         nodes = self.router.nodes_m
-        if not hasattr(self, "_tree"):
+        if self._tree is None:
             self._tree = cKDTree(nodes)
         vp = np.asarray(vp_m, dtype=np.float64).reshape(3)
+        free = np.asarray(free_m, dtype=np.float64).reshape(3)
         k = min(candidates, len(nodes))
         dist, idx = self._tree.query(vp, k=k)
         idx = np.atleast_1d(idx)[np.atleast_1d(dist) > 1e-6]
-        out = None
-        if len(idx):
-            c = nodes[idx]
-            a = (c[:, None, :] + o[None]).reshape(-1, 3)
-            b = np.broadcast_to(vp[None, None, :] + o[None], (len(c), len(o), 3)).reshape(-1, 3)
-            mins = segments_min_distance(self.router.field, a, b).reshape(len(c), len(o)).min(axis=1)
-            for j in np.argsort(-mins, kind="stable")[:8]:
-                q = self.route(free_m, c[j])
-                if q is not None:
-                    out = np.vstack([q, c[j][None]])
-                    break
+        above = vp[None, :] + np.outer([0.5, 1.0, 1.5, 2.0, 3.0, 4.0], [0.0, 0.0, self.router.field.clearance_m])
+        c = np.vstack([nodes[idx], above])
+        f = self.router.field
+        a = (c[:, None, :] + o[None]).reshape(-1, 3)
+        b = np.broadcast_to(vp[None, None, :] + o[None], (len(c), len(o), 3)).reshape(-1, 3)
+        mins = segments_min_distance(f, a, b).reshape(len(c), len(o)).min(axis=1)
+        out, best = None, -np.inf
+        for j in np.argsort(-mins, kind="stable")[:tries]:
+            q = self.route(free, c[j])
+            if q is None:
+                continue
+            lead = np.vstack([free, q, c[j], vp])
+            poly = lead[None, :, :] + o[:, None, :]
+            m = float(segments_min_distance(f, poly[:, :-1].reshape(-1, 3), poly[:, 1:].reshape(-1, 3)).min())
+            if m > best:
+                out, best = np.vstack([q, c[j][None]]), m
         self._route[key] = out
         return None if out is None else out.copy()
 
@@ -339,12 +354,13 @@ def build_sortie(
     add(takeoff, "takeoff")
     first, last = ins[:, 0], ins[:, -1]
     if leader_m is None:
-        lead_first, lead_last = first.mean(axis=0), last.mean(axis=0)
+        lead = np.asarray(inspect_m, dtype=np.float64).mean(axis=0)
     else:
         lead = np.asarray(leader_m, dtype=np.float64).reshape(-1, 3)
-        lead_first, lead_last = lead[start], lead[stop - 1]
-    pts_in, routed_in, bad_in = _transit_legs(first, lead_first, launch, takeoff, params, obstacles, transit, inbound=True)
-    pts_out, routed_out, bad_out = _transit_legs(last, lead_last, launch, takeoff, params, obstacles, transit, inbound=False)
+    lead_first, lead_last = lead[start], lead[stop - 1]
+    legs_kw = dict(params=params, obstacles=obstacles, transit=transit)
+    pts_in, routed_in, bad_in = _transit_legs(first, lead_first, launch, takeoff, inbound=True, **legs_kw)
+    pts_out, routed_out, bad_out = _transit_legs(last, lead_last, launch, takeoff, inbound=False, **legs_kw)
     for q in pts_in:
         add(q, "transit")
     n_before = len(cols)
@@ -426,10 +442,10 @@ def _transit_legs(
     lead_m: np.ndarray,
     launch: np.ndarray,
     takeoff: np.ndarray,
+    *,
     params,
     obstacles,
     transit: "TransitRouter | None",
-    *,
     inbound: bool,
 ) -> tuple[list[np.ndarray], bool, bool]:
     """The waypoints between take-off and the first slot (``inbound``) or between the

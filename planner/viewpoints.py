@@ -187,7 +187,7 @@ class _FollowerCheck:
     """Follower clearance (module docstring, step 7): formation, threshold (m).
 
     ``need_inside``: whether a follower can be inside the structure at all. It cannot
-    when the leader's clearance (less the sample spacing) exceeds the largest offset
+    when the leader's clearance (less 3 sample spacings, the KD error) exceeds the largest offset
     |Delta_i|: the segment leader -> follower would have to cross the surface within
     |Delta_i| of a leader that is farther than that from it. Then the ray-cast inside
     test of the followers is skipped.
@@ -282,7 +282,7 @@ def generate_viewpoints(
         spacing = math.sqrt(float(mesh.area) / max(clearance_samples, 1))
         reach = float(np.linalg.norm(formation.offsets_m, axis=1).max())
         followers = _FollowerCheck(formation, params.follower_clearance_m + 0.5 * spacing,
-                                   need_inside=min_clear - spacing <= reach)
+                                   need_inside=min_clear - 3.0 * spacing <= reach)
         report = {"follower_clearance_m": params.follower_clearance_m, "threshold_m": round(followers.min_m, 3),
                   "without_check": 0, "without_check_failing": 0, "moved_outward": 0, "roof_moved": 0,
                   "dropped_candidates": 0}

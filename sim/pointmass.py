@@ -1,24 +1,71 @@
 """Point-mass multicopter dynamics in a local East-North-Up frame around home.
 
 The airframe is a point with a heading. A position controller turns a target point
-into a desired ground velocity (capped by the commanded speed, the climb and descent
-rates, and ``sqrt(2 a d)`` so it brakes in time), the air-relative velocity follows it
-with bounded acceleration, and a steady wind is added (the controller compensates the
-wind the way a real position loop does, as long as the airspeed limit allows).
-Heading turns toward its target at a bounded yaw rate. No attitude dynamics: roll and
-pitch reported in ATTITUDE are derived from the acceleration (small-angle tilt).
+into a desired ground velocity, the air-relative velocity follows it with bounded
+acceleration, and a steady wind is added (the controller compensates the wind the way
+a real position loop does, as long as the airspeed limit allows). Heading turns toward
+its target at a bounded yaw rate. No attitude dynamics: roll and pitch reported in
+ATTITUDE are derived from the acceleration (small-angle tilt).
 
-Differences from a real multicopter: no drag model, no overshoot, no cornering
-(every waypoint is reached on the straight line), no terrain; the ground is the plane
-``up = 0`` through home.
+Straight legs. Every target is flown along the straight 3D segment from the *leg
+origin* to the target, as ArduCopter's AC_WPNav and PX4's position controller fly the
+line between waypoints (a climbing or descending leg is not a dog-leg). The leg origin
+is set when the target changes (by more than ``LEG_CHANGE_M``): the previous target if
+the vehicle is within ``LEG_JOIN_RADIUS_M`` of it (the previous waypoint, reached within
+its acceptance radius: the vehicle then tracks the planned polyline), otherwise the
+current position (a leg started from wherever the vehicle is, e.g. after a hold or a
+mode change). The desired velocity is
+
+* along the line: ``min(v_line, sqrt_controller(r))`` with ``r`` the distance left
+  along the line (about ``sqrt(2 a r)``: it brakes to stop at the target) and ``v_line`` the largest speed whose
+  horizontal component is within the commanded horizontal speed and whose vertical
+  component is within the climb or descent rate (WPNAV_SPEED, WPNAV_SPEED_UP / _DN
+  applied to the 3D segment's components, as AC_WPNav does);
+* plus a cross-track correction toward the closest point of the segment, from a
+  square-root controller (gain ``CROSS_TRACK_GAIN_1_S``, braking at ``a``), like
+  ArduCopter's ``sqrt_controller`` on the position error, using at most
+  ``CROSS_TRACK_SHARE`` of each speed limit. Past the end of the segment the
+  correction points at the target itself.
+
+The along-line speed is reduced as far as needed for the sum to keep the horizontal
+and vertical limits (the correction has priority), and the components are finally
+clamped to their limits. Targets that move every
+step (RTL's climb above the current point, LAND's reposition) become a new leg from
+the current position each step, i.e. direct pursuit: takeoff, land and RTL's climb and
+descent are vertical, RTL's return is level, as on the real autopilots (those phases
+are chosen by sim.vehicle, which sets the targets).
+
+Differences from a real multicopter: one acceleration limit for all axes (no separate
+WPNAV_ACCEL_Z / jerk limit, so no S-curves), no drag model, no cornering (every
+waypoint is flown to and left on the straight line; a waypoint passed without a hold
+is turned at the acceptance radius), no terrain; the ground is the plane ``up = 0``
+through home.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 GRAVITY_M_S2 = 9.80665
+# a target that moved less than this is the same leg
+LEG_CHANGE_M = 1e-3
+# a new leg starts from the previous target if the vehicle is this close to it (the
+# acceptance radius, 2 m by default, reached it), else from the vehicle's position
+LEG_JOIN_RADIUS_M = 5.0
+# legs shorter than this are flown straight at the target (no line to track)
+MIN_LEG_M = 0.05
+# gains of the square-root position controllers (ArduCopter's POS_XY_P is 1 /s; the
+# point mass has no attitude lag, so a stiffer loop is stable: e' = -k e, k dt = 0.1
+# at 50 ms): the cross-track correction, and the braking along the line (linear in the
+# last a / k^2 = 0.6 m at 2.5 m/s^2, so the stop does not overshoot the waypoint)
+CROSS_TRACK_GAIN_1_S = 2.0
+POSITION_GAIN_1_S = 2.0
+# the cross-track correction uses at most this share of each speed limit, so the
+# vehicle keeps moving along its line while it returns to it
+CROSS_TRACK_SHARE = 0.5
+# slack on the speed limits when fitting the cross-track correction (m/s)
+_LIMIT_TOL_M_S = 1e-6
 
 
 def wrap_deg(angle_deg: float) -> float:
@@ -29,6 +76,48 @@ def wrap_deg(angle_deg: float) -> float:
 def heading_to_deg(de_m: float, dn_m: float) -> float:
     """Compass bearing (0 north, 90 east) of the vector (east, north), in [0, 360)."""
     return math.degrees(math.atan2(de_m, dn_m)) % 360.0
+
+
+def sqrt_controller(error_m: float, gain_1_s: float, accel_m_s2: float) -> float:
+    """Speed (m/s) that closes a position error ``error_m`` >= 0: ``gain * error`` near
+    zero, ``sqrt(2 a (error - a / 2 gain^2))`` beyond ``a / gain^2`` (so it can stop
+    in time), continuous in value and slope, as ArduCopter's ``sqrt_controller``."""
+    if gain_1_s <= 0:
+        return math.sqrt(2.0 * accel_m_s2 * error_m)
+    linear_m = accel_m_s2 / (gain_1_s * gain_1_s)
+    if error_m <= linear_m:
+        return gain_1_s * error_m
+    return math.sqrt(2.0 * accel_m_s2 * (error_m - 0.5 * linear_m))
+
+
+def _fit_along(v: float, u: tuple[float, float, float], x: tuple[float, float, float],
+               speed_m_s: float, climb_m_s: float, descent_m_s: float) -> float:
+    """The largest along-line speed in [0, v] such that ``u v + x`` keeps its horizontal
+    component within ``speed_m_s`` and its vertical one within [-descent, climb]; 0 if
+    the correction ``x`` alone exceeds a limit."""
+    if v <= 0.0:
+        return 0.0
+    ux, uy, uz = u
+    xx, xy, xz = x
+    s_max = speed_m_s + _LIMIT_TOL_M_S
+    # horizontal: |u_h k v + x_h|^2 <= S^2, a quadratic in k in [0, 1]
+    a = (ux * ux + uy * uy) * v * v
+    b = 2.0 * v * (ux * xx + uy * xy)
+    c = xx * xx + xy * xy - s_max * s_max
+    if c > 0.0:
+        return 0.0
+    k = 1.0
+    if a > 1e-12:
+        k = min(k, (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a))
+    # vertical: -D <= u_z k v + x_z <= C
+    if not (-descent_m_s - _LIMIT_TOL_M_S <= xz <= climb_m_s + _LIMIT_TOL_M_S):
+        return 0.0
+    w = uz * v
+    if w > 1e-12:
+        k = min(k, (climb_m_s + _LIMIT_TOL_M_S - xz) / w)
+    elif w < -1e-12:
+        k = min(k, (-descent_m_s - _LIMIT_TOL_M_S - xz) / w)
+    return v * max(0.0, k)
 
 
 @dataclass
@@ -44,6 +133,9 @@ class PointMass:
     heading_deg: float = 0.0
     ae_m_s2: float = 0.0
     an_m_s2: float = 0.0
+    # the leg being flown: straight from leg_origin to leg_target (ENU, m); None: none
+    leg_origin: tuple[float, float, float] | None = field(default=None, repr=False)
+    leg_target: tuple[float, float, float] | None = field(default=None, repr=False)
 
     @property
     def landed(self) -> bool:
@@ -69,27 +161,28 @@ class PointMass:
     ) -> float:
         """Advance by ``dt_s``; return the airspeed in m/s (for the battery model).
 
-        ``target`` of ``None`` means brake to a stop (hover in place).
-        ``airborne=False`` pins the vehicle to the ground (disarmed or landed).
+        ``target`` of ``None`` means brake to a stop (hover in place); any other target
+        is flown along the straight line from the leg origin (see the module docstring).
+        ``speed_m_s`` bounds the horizontal ground speed, ``climb_m_s`` / ``descent_m_s``
+        the vertical one, ``accel_m_s2`` the change of the air-relative velocity,
+        ``max_speed_m_s`` the horizontal airspeed. ``airborne=False`` pins the vehicle
+        to the ground (disarmed or landed).
         """
         if not airborne:
             self.ve_m_s = self.vn_m_s = self.vu_m_s = 0.0
             self.ae_m_s2 = self.an_m_s2 = 0.0
             self.u_m = max(self.u_m, 0.0)
+            self.leg_origin = self.leg_target = None
             return 0.0
         we, wn = wind_en_m_s
         if target is None:
-            de = dn = du = 0.0
+            self.leg_origin = self.leg_target = None
+            vde = vdn = vdu = 0.0
         else:
-            de, dn, du = target[0] - self.e_m, target[1] - self.n_m, target[2] - self.u_m
-        dh = math.hypot(de, dn)
-        # desired ground velocity, braking distance respected
-        vh = min(speed_m_s, math.sqrt(2.0 * accel_m_s2 * dh)) if dh > 1e-6 else 0.0
-        vde, vdn = (vh * de / dh, vh * dn / dh) if dh > 1e-6 else (0.0, 0.0)
-        if du >= 0:
-            vdu = min(climb_m_s, math.sqrt(2.0 * accel_m_s2 * du))
-        else:
-            vdu = -min(descent_m_s, math.sqrt(2.0 * accel_m_s2 * -du))
+            vde, vdn, vdu = self._line_velocity(
+                (float(target[0]), float(target[1]), float(target[2])),
+                speed_m_s=max(0.0, speed_m_s), climb_m_s=max(0.0, climb_m_s),
+                descent_m_s=max(0.0, descent_m_s), accel_m_s2=accel_m_s2)
         # air-relative command (compensate the wind), capped by the airspeed limit
         ade, adn = vde - we, vdn - wn
         air = math.hypot(ade, adn)
@@ -118,6 +211,72 @@ class PointMass:
             step = yaw_rate_deg_s * dt_s
             self.heading_deg = (self.heading_deg + max(-step, min(step, err))) % 360.0
         return math.hypot(cur_ae, cur_an)
+
+    # --- straight-line guidance ------------------------------------------------
+    def _set_leg(self, target: tuple[float, float, float]) -> None:
+        """Start a new leg toward ``target`` if it is not the current one."""
+        prev = self.leg_target
+        if prev is not None and math.dist(prev, target) <= LEG_CHANGE_M:
+            return
+        here = (self.e_m, self.n_m, self.u_m)
+        if (prev is not None and math.dist(here, prev) <= LEG_JOIN_RADIUS_M
+                and math.dist(prev, target) >= MIN_LEG_M):
+            self.leg_origin = prev
+        else:
+            self.leg_origin = here
+        self.leg_target = target
+
+    def _line_velocity(self, target: tuple[float, float, float], *, speed_m_s: float,
+                       climb_m_s: float, descent_m_s: float,
+                       accel_m_s2: float) -> tuple[float, float, float]:
+        """Desired ground velocity (east, north, up) in m/s on the leg to ``target``."""
+        self._set_leg(target)
+        p = (self.e_m, self.n_m, self.u_m)
+        o = self.leg_origin
+        seg = (target[0] - o[0], target[1] - o[1], target[2] - o[2])
+        length = math.sqrt(seg[0] ** 2 + seg[1] ** 2 + seg[2] ** 2)
+        if length < MIN_LEG_M:  # degenerate leg: fly straight at the target
+            o = p
+            seg = (target[0] - p[0], target[1] - p[1], target[2] - p[2])
+            length = math.sqrt(seg[0] ** 2 + seg[1] ** 2 + seg[2] ** 2)
+        if length < 1e-9:
+            return 0.0, 0.0, 0.0
+        ux, uy, uz = seg[0] / length, seg[1] / length, seg[2] / length
+        along = (p[0] - o[0]) * ux + (p[1] - o[1]) * uy + (p[2] - o[2]) * uz
+        along = min(max(along, 0.0), length)
+        # cross-track correction toward the closest point of the segment
+        ex = o[0] + along * ux - p[0]
+        ey = o[1] + along * uy - p[1]
+        ez = o[2] + along * uz - p[2]
+        err = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if err > 1e-9:
+            k = sqrt_controller(err, CROSS_TRACK_GAIN_1_S, accel_m_s2) / err
+            xx, xy, xz = ex * k, ey * k, ez * k
+            # the correction takes at most CROSS_TRACK_SHARE of each limit
+            xh = math.hypot(xx, xy)
+            cap = CROSS_TRACK_SHARE * speed_m_s
+            if xh > cap:
+                xx, xy = xx * cap / xh, xy * cap / xh
+            xz = min(CROSS_TRACK_SHARE * climb_m_s, max(-CROSS_TRACK_SHARE * descent_m_s, xz))
+        else:
+            xx = xy = xz = 0.0
+        # along the line: the components' limits, and braking to stop at the target
+        uh = math.hypot(ux, uy)
+        v_line = math.inf
+        if uh > 1e-9:
+            v_line = speed_m_s / uh
+        if uz > 1e-9:
+            v_line = min(v_line, climb_m_s / uz)
+        elif uz < -1e-9:
+            v_line = min(v_line, descent_m_s / -uz)
+        v = min(v_line, sqrt_controller(length - along, POSITION_GAIN_1_S, accel_m_s2))
+        v = _fit_along(v, (ux, uy, uz), (xx, xy, xz), speed_m_s, climb_m_s, descent_m_s)
+        vx, vy, vz = ux * v + xx, uy * v + xy, uz * v + xz
+        vh = math.hypot(vx, vy)
+        if vh > speed_m_s:
+            vx, vy = (vx * speed_m_s / vh, vy * speed_m_s / vh) if vh > 0 else (0.0, 0.0)
+        vz = min(climb_m_s, max(-descent_m_s, vz))
+        return vx, vy, vz
 
     def tilt_deg(self) -> tuple[float, float]:
         """(roll, pitch) in degrees from the horizontal acceleration, body frame."""

@@ -144,43 +144,22 @@ def out_dir(tmp_path_factory) -> Path:
     return out
 
 
-def free_base_port(n: int, *, start: int = 20000) -> int:
-    """A base port with ``n`` consecutive free UDP ports (the tests of several engineers
-    or CI jobs may run at once on one machine: fixed ports would cross their traffic)."""
-    import os
-    import random
-    import socket
-
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    for _ in range(200):
-        base = rng.randrange(start, 32000 - n)  # below Linux's ephemeral range (32768+)
-        socks = []
-        try:
-            for p in range(base, base + n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("0.0.0.0", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP ports")
-
-
-def _fleet(mission, **kw):
+@pytest.fixture
+def sim_fleet(udp_base_port):
+    """``sim_fleet(mission, **kw)``: a SimFleet (not started) for ``mission``'s drones on
+    free UDP ports (tests/conftest.py's ``udp_base_port``)."""
     from sim.fleet import SimFleet
 
-    port = free_base_port(len(mission.drones))
+    def make(mission, **kw):
+        homes = kw.pop("homes", [d.launch for d in mission.drones])
+        return SimFleet(n=len(mission.drones), autopilot=mission.autopilot, speedup=SPEEDUP, homes=homes,
+                        base_port=udp_base_port(len(mission.drones)), seed=0, **kw)
 
-    homes = kw.pop("homes", [d.launch for d in mission.drones])
-    return SimFleet(n=len(mission.drones), autopilot=mission.autopilot, speedup=SPEEDUP, homes=homes,
-                    base_port=port, seed=0, **kw)
+    return make
 
 
 @pytest.mark.timeout(150)
-def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
+def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys, sim_fleet):
     full = load_fleet_mission(out_dir)
     # Two vehicles, the first 40 items of the real sortie: on a lossy link the verifying
     # download (MAVSDK-driven, ~0.5 s per lost exchange) of the whole 80-item sortie takes
@@ -188,7 +167,7 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
     drones = tuple(replace(d, sorties=(replace(d.sorties[0], items=d.sorties[0].items[:N_LOSSY_ITEMS]),))
                    for d in full.drones[:2])
     mission = replace(full, drones=drones)
-    with _fleet(mission, drop=0.2) as fleet:
+    with sim_fleet(mission, drop=0.2) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP), expect_sysids=True)
 
@@ -219,7 +198,7 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys):
 
 
 @pytest.mark.timeout(120)
-def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_path, caplog):
+def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_path, caplog, sim_fleet):
     import io as _io
 
     from mission.fleet_flight import LiveView
@@ -228,7 +207,7 @@ def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_
     log_path = tmp_path / "linkloss.mcap"
     screen = _io.StringIO()
     killed = {}
-    with _fleet(mission) as fleet:
+    with sim_fleet(mission) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP, on_stop="return", sortie_timeout_s=60,
                                                  land_timeout_s=30), log_path=log_path,
@@ -269,12 +248,12 @@ def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_
 
 
 @pytest.mark.timeout(60)
-def test_a_vehicle_failing_preflight_stops_the_take_off(out_dir):
+def test_a_vehicle_failing_preflight_stops_the_take_off(out_dir, sim_fleet):
     mission = load_fleet_mission(out_dir)
     homes = [d.launch for d in mission.drones]
     lat, lon, alt = homes[2]
     homes[2] = (lat + 60 / 111_320.0, lon, alt)  # uav3 stands 60 m north of its launch point
-    with _fleet(mission, homes=homes) as fleet:
+    with sim_fleet(mission, homes=homes) as fleet:
         fleet.vehicles[1].set_battery_percent(30.0)  # uav2's battery is low
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP, check_timeout_s=2.0), expect_sysids=True)
@@ -294,7 +273,7 @@ def test_a_vehicle_failing_preflight_stops_the_take_off(out_dir):
 
 
 @pytest.mark.timeout(120)
-def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, tmp_path):
+def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, tmp_path, sim_fleet):
     mission = load_fleet_mission(out_dir)
     log_path = tmp_path / "ctrlc.mcap"
     questions = []
@@ -306,7 +285,7 @@ def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, t
             return "resume"
         await asyncio.Event().wait()  # the operator does not answer the second time
 
-    with _fleet(mission) as fleet:
+    with sim_fleet(mission) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=60, land_timeout_s=30,
                                                  decision_timeout_s=60),
@@ -351,7 +330,7 @@ def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, t
 
 
 @pytest.mark.timeout(90)
-def test_two_sorties_with_a_battery_swap_between(tmp_path):
+def test_two_sorties_with_a_battery_swap_between(tmp_path, sim_fleet):
     import json
 
     import numpy as np
@@ -374,7 +353,7 @@ def test_two_sorties_with_a_battery_swap_between(tmp_path):
     mission = load_fleet_mission(out)
     log_path = tmp_path / "sorties.mcap"
     swaps = []
-    with _fleet(mission) as fleet:
+    with sim_fleet(mission) as fleet:
         def swap(drone_id):
             swaps.append((drone_id, fleet.vehicles[drone_id - 1].battery_percent))
             fleet.vehicles[drone_id - 1].reset_battery()

@@ -52,6 +52,70 @@ def test_pointmass_compensates_steady_wind():
     assert math.dist((pm.e_m, pm.n_m), (0.0, 50.0)) < 0.05
 
 
+def _line_distance(p, a, b) -> float:
+    """Distance of point p from the segment a-b (3D)."""
+    p, a, b = (np.asarray(x, float) for x in (p, a, b))
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.linalg.norm(a + t * ab - p))
+
+
+def fly_leg(pm: PointMass, target, steps: int, dt: float = 0.05, **kw):
+    """Fly ``steps`` steps toward ``target``; return the largest distance from the
+    straight segment between the start and the target, and the peak horizontal speed,
+    climb rate and descent rate."""
+    args = dict(speed_m_s=5.0, climb_m_s=2.5, descent_m_s=1.5, accel_m_s2=2.5,
+                max_speed_m_s=12.0)
+    args.update(kw)
+    start = (pm.e_m, pm.n_m, pm.u_m)
+    dev = peak_h = peak_up = peak_dn = 0.0
+    for _ in range(steps):
+        pm.step(dt, target, **args)
+        dev = max(dev, _line_distance((pm.e_m, pm.n_m, pm.u_m), start, target))
+        peak_h = max(peak_h, pm.ground_speed_m_s())
+        peak_up, peak_dn = max(peak_up, pm.vu_m_s), max(peak_dn, -pm.vu_m_s)
+    return dev, peak_h, peak_up, peak_dn
+
+
+@pytest.mark.parametrize(
+    "start, target, wind",
+    [((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (0.0, 0.0)),   # climbs 30 m over 50 m
+     ((0.0, 0.0, 10.0), (8.0, 0.0, 40.0), (0.0, 0.0)),     # steep: the climb rate binds
+     ((0.0, 0.0, 45.0), (-30.0, 20.0, 15.0), (0.0, 0.0)),  # descends 30 m over 36 m
+     ((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (3.0, -2.0))],  # climbing in a steady wind
+    ids=["climb", "steep-climb", "descent", "climb-in-wind"],
+)
+def test_pointmass_flies_the_straight_3d_line(start, target, wind):
+    # AC_WPNav / PX4 fly the straight line between waypoints; a point mass whose
+    # horizontal and vertical channels ran independently would fly a dog-leg, metres off
+    pm = PointMass(*start)
+    dev, peak_h, peak_up, peak_dn = fly_leg(pm, target, 1600, wind_en_m_s=wind)
+    assert dev <= 0.5
+    assert math.dist((pm.e_m, pm.n_m, pm.u_m), target) < 0.05
+    # the limits hold on the components of the 3D motion (wind compensated: ground speed)
+    assert peak_h <= 5.0 + 1e-6 and peak_up <= 2.5 + 1e-6 and peak_dn <= 1.5 + 1e-6
+    # and one of them binds: the leg is flown as fast as the limits allow
+    assert max(peak_h / 5.0, peak_up / 2.5, peak_dn / 1.5) > 0.99
+
+
+def test_pointmass_next_leg_starts_at_the_previous_waypoint():
+    # a waypoint passed without stopping (within the 2 m acceptance radius): the next
+    # leg is the line from that waypoint, not from where the vehicle happened to be
+    pm = PointMass(u_m=10.0)
+    a, b = (30.0, 0.0, 10.0), (30.0, 40.0, 30.0)
+    args = dict(speed_m_s=5.0, climb_m_s=2.5, descent_m_s=1.5, accel_m_s2=2.5, max_speed_m_s=12.0)
+    while math.dist((pm.e_m, pm.n_m, pm.u_m), a) > 2.0:
+        pm.step(0.05, a, **args)
+    assert pm.ground_speed_m_s() > 1.0  # still moving when the next leg starts
+    late = []
+    for _ in range(1600):
+        pm.step(0.05, b, **args)
+        if pm.n_m > 20.0:  # the second half of the leg: back on the line a-b
+            late.append(_line_distance((pm.e_m, pm.n_m, pm.u_m), a, b))
+    assert late and max(late) < 0.05
+    assert math.dist((pm.e_m, pm.n_m, pm.u_m), b) < 0.05
+
+
 def test_pointmass_heading_turns_at_yaw_rate():
     pm = PointMass(u_m=10.0, heading_deg=0.0)
     pm.step(0.5, None, speed_m_s=5, climb_m_s=2, descent_m_s=1, accel_m_s2=2,
