@@ -138,28 +138,27 @@ def _m(x: float | None) -> str:
 
 
 def summary_table(result: PlanResult, *, chosen: str) -> str:
-    """A Table-I-like summary: solver, runs, J mean, std, improvement vs BAF, length, and
-    the objective each solver minimised (mean, std) when it is not the paper's J."""
-    obj = {s.get("objective", "J") for s in result.solver_runs.values()}
-    extra = obj != {"J"}
-    lines = [f"{'solver':<10} {'runs':>4} {'J mean':>12} {'J std':>10} {'vs BAF %':>9} {'length m':>10}"
-             + (f"  {'minimised':<18} {'mean':>12} {'std':>10} {'vs BAF %':>9}" if extra else "")]
-    for name, s in result.solver_runs.items():
+    """A Table-I-like summary: per solver, runs, the paper's J (straight legs, Table I:
+    mean, std, improvement vs BAF), the J as flown (the routed legs after shortcutting,
+    F along the final polylines; BAF's own order routed the same way: mean, std,
+    improvement vs BAF) and the path length. The search's internal objective is only in
+    report.json (``objective_*``, labelled ``objective_note``)."""
+    runs = result.solver_runs
+    flown = all("J_flown_mean" in s for s in runs.values())
+    lines = [f"{'solver':<10} {'runs':>4} {'J paper':>10} {'std':>8} {'vs BAF %':>9}"
+             + (f" {'J flown':>10} {'std':>8} {'vs BAF %':>9}" if flown else "") + f" {'length m':>10}"]
+    for name, s in runs.items():
         imp = s.get("improvement_vs_baf_pct")
         mark = "*" if name == chosen else " "
-        line = (
-            f"{name + mark:<10} {s['runs']:>4} {s['J_mean']:>12.1f} {s['J_std']:>10.1f} "
-            f"{'' if imp is None else f'{imp:.1f}':>9} {s['length_m_mean']:>10.1f}"
-        )
-        if extra:
-            oimp = s.get("improvement_vs_baf_objective_pct")
-            line += (f"  {s.get('objective', 'J'):<18} {s.get('objective_mean', s['J_mean']):>12.1f} "
-                     f"{s.get('objective_std', s['J_std']):>10.1f} {'' if oimp is None else f'{oimp:.1f}':>9}")
-        lines.append(line)
-    if extra:
-        lines.append("(J: the paper's eq. 10 on straight legs, as in Table I; 'minimised': the objective of the "
-                     "search, J_routed = legs as flown around the structure (roadmap estimate), "
-                     "_with_home = with both home legs)")
+        line = (f"{name + mark:<10} {s['runs']:>4} {s['J_mean']:>10.1f} {s['J_std']:>8.1f} "
+                f"{'' if imp is None else f'{imp:.1f}':>9}")
+        if flown:
+            fimp = s.get("improvement_vs_baf_flown_pct")
+            line += (f" {s['J_flown_mean']:>10.1f} {s['J_flown_std']:>8.1f} "
+                     f"{'' if fimp is None else f'{fimp:.1f}':>9}")
+        lines.append(line + f" {s['length_m_mean']:>10.1f}")
+    lines.append("(J paper: eq. 10 on straight legs, as in Table I; J flown: the same F along the legs as flown, "
+                 "detours around the structure included; vs BAF: improvement over BAF's own order, same routing)")
     vp = result.viewpoints
     f = result.formation
     lines.append(f"viewpoints: {len(vp)}   formation footprint: {f.w_f_m:.2f} m x {f.h_f_m:.2f} m")
@@ -190,6 +189,15 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
                 f"{r['length_routed_m']:.1f} m, min distance {_m(r['min_distance_flown_m'])}, "
                 f"{r['wall_s']['total']:.1f} s"
             )
+            tight = r.get("tight_legs") or []
+            if tight:
+                n_rel = sum(t["kind"] == "relaxed" for t in tight)
+                worst = min(tight, key=lambda t: t["min_distance_m"])
+                lines.append(
+                    f"tight legs (pockets narrower than the clearance): {n_rel} relaxed, {len(tight) - n_rel} "
+                    f"unroutable, least distance {_m(worst['min_distance_m'])} (leg {worst['leg']}); "
+                    "listed in report.json routing.tight_legs"
+                )
         else:
             lines.append("legs flown straight (routing.mode: straight, the paper's)")
     lines.append("(* = path written to leader_path.csv)")

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from mission.errors import MissionError
+from mission.errors import MissionError, PlanFileError
 from mission.replay import analyse_flight, format_report, plot_flight
 
 
@@ -27,6 +27,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a waypoint is reached within this distance (default 3 m)")
     ap.add_argument("-v", "--verbose", action="count", default=0)
     return ap
+
+
+def error_line(e: MissionError, log: Path, plan: Path | None = None) -> str:
+    """The one line for a MissionError: the file it is about, then the reason.
+
+    Errors of the log reader already start with the log's path (``LogError``), those of
+    a ``--plan`` folder with the folder or are about its files; others are about the
+    log (its attached plan, its messages): each gets its file named once.
+    """
+    msg = str(e)
+    where = plan if plan is not None and isinstance(e, PlanFileError) else log
+    if msg.startswith(f"{where}:") or msg.startswith(f"{log}:"):
+        return f"replay-flight: {msg}"
+    return f"replay-flight: {where}: {msg}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -47,7 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.plot is not None:
             plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"))
     except MissionError as e:
-        print(f"replay-flight: {args.log}: {e}", file=sys.stderr)
+        print(error_line(e, args.log, args.plan), file=sys.stderr)
         return 2
     except OSError as e:
         print(f"replay-flight: {e}", file=sys.stderr)

@@ -38,22 +38,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.geodetic import GeoOrigin, model_to_geodetic, model_yaw_to_bearing_deg
 from mission.plan_items import FRAME_GLOBAL_RELATIVE_ALT, FRAME_MISSION, Plan, PlanItem
 
-NAV_WAYPOINT = 16
-NAV_LAND = 21
-NAV_TAKEOFF = 22
-CONDITION_YAW = 115
-DO_CHANGE_SPEED = 178
-DO_DIGICAM_CONTROL = 203
-DO_MOUNT_CONTROL = 205
-DO_GIMBAL_MANAGER_PITCHYAW = 1000
-IMAGE_START_CAPTURE = 2000
+# MAVLink ids from pymavlink's ardupilotmega dialect (a superset of common): one source
+# of truth for the command numbers written here and checked by mission.plan_file.
+NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+NAV_LAND = mavlink.MAV_CMD_NAV_LAND
+NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+CONDITION_YAW = mavlink.MAV_CMD_CONDITION_YAW
+DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+DO_DIGICAM_CONTROL = mavlink.MAV_CMD_DO_DIGICAM_CONTROL
+DO_MOUNT_CONTROL = mavlink.MAV_CMD_DO_MOUNT_CONTROL
+DO_GIMBAL_MANAGER_PITCHYAW = mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW
+IMAGE_START_CAPTURE = mavlink.MAV_CMD_IMAGE_START_CAPTURE
 NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF})
-MAV_MOUNT_MODE_MAVLINK_TARGETING = 2
-SPEED_TYPE_GROUND = 1
+MAV_MOUNT_MODE_MAVLINK_TARGETING = mavlink.MAV_MOUNT_MODE_MAVLINK_TARGETING
+SPEED_TYPE_GROUND = mavlink.SPEED_TYPE_GROUNDSPEED
+VEHICLE_TYPE_QUADROTOR = mavlink.MAV_TYPE_QUADROTOR
 NAN = math.nan
 
 #: Heading / pitch changes smaller than this reuse the previous command.
@@ -168,7 +172,7 @@ def sortie_items(
         items=tuple(items),
         home=(round(float(lat[0]), 8), round(float(lon[0]), 8), round(float(alt[0]), 3)),
         firmware_type=profile.firmware_type,
-        vehicle_type=2,
+        vehicle_type=VEHICLE_TYPE_QUADROTOR,
         cruise_speed_m_s=float(profile.cruise_speed_m_s),
         hover_speed_m_s=float(profile.cruise_speed_m_s),
         fence=fence or {},

@@ -45,6 +45,7 @@ from typing import Any, Awaitable, Callable, Sequence
 
 import numpy as np
 import pymap3d
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.errors import CheckError, FlightError, MissionError, PlanFileError, UploadError
 from mission.plan_items import FRAME_GLOBAL, Plan, PlanItem
@@ -54,12 +55,21 @@ from planner.validation import check_choice, check_number
 
 log = logging.getLogger(__name__)
 
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
-MAV_CMD_NAV_LAND = 21
-MAV_CMD_NAV_TAKEOFF = 22
-NAV_COMMANDS_WITH_POSITION = (16, 17, 18, 19, 21, 22, 82)
-PHOTO_COMMANDS = (203, 2000)
+MAV_CMD_NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+MAV_CMD_NAV_RETURN_TO_LAUNCH = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+MAV_CMD_NAV_LAND = mavlink.MAV_CMD_NAV_LAND
+MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+#: NAV commands that carry a position (waypoint, loiters, land, take-off, spline waypoint).
+NAV_COMMANDS_WITH_POSITION = (
+    mavlink.MAV_CMD_NAV_WAYPOINT,
+    mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+    mavlink.MAV_CMD_NAV_LOITER_TURNS,
+    mavlink.MAV_CMD_NAV_LOITER_TIME,
+    mavlink.MAV_CMD_NAV_LAND,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+    mavlink.MAV_CMD_NAV_SPLINE_WAYPOINT,
+)
+PHOTO_COMMANDS = (mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_IMAGE_START_CAPTURE)
 DECISIONS = ("hold", "return", "land", "resume")
 
 

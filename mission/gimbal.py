@@ -3,8 +3,11 @@
 The camera must look along the viewpoint's look vector (perpendicular to the surface,
 paper section II). We split that direction into
 
-* the vehicle heading: the horizontal direction of the look vector (a look straight
-  down keeps the previous heading, see :func:`headings_from_look`);
+* the vehicle heading: the formation frame's heading
+  (:func:`planner.formation.formation_headings`, the one the export flies and the
+  coverage estimate assumes): the horizontal direction of the look vector; a look
+  straight down (a roof) keeps the previous heading snapped to 0 or pi, the roof
+  tiles' axis;
 * the gimbal pitch: the elevation of the look vector, 0 for a vertical wall (a
   horizontal look), negative below the horizon, -90 straight down (a roof);
 * the gimbal yaw relative to the vehicle: always 0, because the vehicle yaws to aim.
@@ -21,53 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: A look vector whose horizontal part is shorter than this is "straight down/up".
-VERTICAL_EPS = 1e-6
+from planner.formation import VERTICAL_EPS, formation_headings, look_elevation_deg
 
-
-def headings_from_look(look: np.ndarray, *, initial_yaw_rad: float | None = None) -> np.ndarray:
-    """Formation heading at each viewpoint: the horizontal direction of its look vector.
-
-    Parameters
-    ----------
-    look : (n, 3) float
-        Look vectors (need not be unit).
-    initial_yaw_rad : float or None
-        Heading used for vertical looks before the first non-vertical one. None: the
-        first non-vertical look's heading (0 if every look is vertical).
-
-    Returns
-    -------
-    (n,) float
-        Yaw in radians, counter-clockwise from the planning frame's +x. A look straight
-        down (a roof) keeps the previous viewpoint's heading, so the formation does not
-        spin over a roof.
-    """
-    v = np.asarray(look, dtype=np.float64).reshape(-1, 3)
-    horiz = np.hypot(v[:, 0], v[:, 1])
-    norm = np.linalg.norm(v, axis=1)
-    ok = horiz > VERTICAL_EPS * np.maximum(norm, 1e-300)
-    yaw = np.arctan2(v[:, 1], v[:, 0])
-    if initial_yaw_rad is None:
-        first = np.flatnonzero(ok)
-        initial_yaw_rad = float(yaw[first[0]]) if len(first) else 0.0
-    out = np.empty(len(v))
-    prev = float(initial_yaw_rad)
-    for i in range(len(v)):
-        if ok[i]:
-            prev = float(yaw[i])
-        out[i] = prev
-    return out
-
-
-def look_pitch_deg(look: np.ndarray) -> np.ndarray:
-    """Elevation of each look vector above the horizon, degrees.
-
-    ``look`` : (n, 3) float -> (n,) float in [-90, 90]; 0 horizontal (a vertical wall),
-    negative below (a surface below the camera), -90 straight down.
-    """
-    v = np.asarray(look, dtype=np.float64).reshape(-1, 3)
-    return np.degrees(np.arctan2(v[:, 2], np.hypot(v[:, 0], v[:, 1])))
+#: The heading logic is the formation's (one piece of code for planning and flying):
+#: :func:`planner.formation.formation_headings` gives the vehicle heading at each
+#: viewpoint, :func:`planner.formation.look_elevation_deg` the wanted gimbal pitch. The
+#: names below are kept for callers of this module.
+headings_from_look = formation_headings
+look_pitch_deg = look_elevation_deg
 
 
 @dataclass(frozen=True)
@@ -104,14 +68,16 @@ def aim_along(
     pitch_min_deg, pitch_max_deg : float
         Gimbal pitch range; the 3DR Solo's is [-90, 0] (it cannot look up).
     initial_yaw_rad : float or None
-        See :func:`headings_from_look`.
+        See :func:`planner.formation.formation_headings`.
 
     Returns
     -------
     Aim
+        ``yaw_rad`` is :func:`planner.formation.formation_headings`' (the heading of
+        :func:`planner.formation.formation_frames`, which :mod:`mission.export` flies).
     """
-    yaw = headings_from_look(look, initial_yaw_rad=initial_yaw_rad)
-    wanted = look_pitch_deg(look)
+    yaw = formation_headings(look, initial_yaw_rad=initial_yaw_rad)
+    wanted = look_elevation_deg(look)
     pitch = np.clip(wanted, pitch_min_deg, pitch_max_deg)
     clamped = np.abs(pitch - wanted) > 1e-9
     return Aim(

@@ -51,9 +51,14 @@ class MissionParams:
     reassign_slots : let drones change formation slots between viewpoints so that their
         legs do not cross when the formation turns (see
         :func:`mission.formation_paths.assign_slots`); False keeps drone i in slot i.
-    route_over : raise the level transit/return legs over the structure where they would
-        cross it (within ``max_alt_m``); the inspection legs are the planner's and are
-        only checked.
+    route_over : keep the take-off / transit / return legs clear of the structure by
+        ``safety_margin_m`` (see :mod:`mission.sorties`). With the planner's router
+        (``PlanResult.router``) the direct legs are kept where every drone clears the
+        margin, otherwise the formation flies around the structure along the router's
+        route (:class:`mission.sorties.TransitRouter`); a plan without a router
+        (hand-made plans) has its level legs raised over the structure instead (within
+        ``max_alt_m``, :class:`mission.checks.ObstacleTops`). False: direct legs, only
+        checked. The inspection legs are the planner's either way and are only checked.
     fail_on : checks whose failure stops the export with CheckError (an operator's
         stop); every other failed check is reported in missions.json and the log.
         Names: clearance, separation, altitude, geofence, endurance.

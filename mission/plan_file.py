@@ -40,6 +40,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from mission.errors import PlanFileError
 from mission.plan_items import (
     FRAME_GLOBAL,
@@ -60,33 +62,32 @@ GROUND_STATION = "Colony"
 ALTITUDE_MODE_RELATIVE = 1
 
 #: MAV_FRAMEs whose x/y are latitude/longitude (scaled by 1e7 in MISSION_ITEM_INT).
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
+GLOBAL_FRAMES = frozenset({
+    mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_INT,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+})
 #: Frames whose z is relative to home.
 RELATIVE_FRAMES = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 
-_MAV_CMD: frozenset[int] | None = None
 #: The process umask, read once (mkstemp creates 0600 files; outputs get the usual mode).
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
-_MAV_FRAME: frozenset[int] | None = None
 
 
-def _mavlink_enums() -> tuple[frozenset[int], frozenset[int]]:
-    """MAV_CMD and MAV_FRAME values of MAVLink's ardupilotmega dialect (a superset of common)."""
-    global _MAV_CMD, _MAV_FRAME
-    if _MAV_CMD is None or _MAV_FRAME is None:
-        from pymavlink.dialects.v20 import ardupilotmega
+def _enum_values(name: str) -> frozenset[int]:
+    """The values of one of pymavlink's ardupilotmega enums (a superset of common's)."""
+    return frozenset(k for k, v in mavlink.enums[name].items() if not v.name.endswith("ENUM_END"))
 
-        def values(name: str) -> frozenset[int]:
-            return frozenset(k for k, v in ardupilotmega.enums[name].items() if not v.name.endswith("ENUM_END"))
 
-        _MAV_CMD, _MAV_FRAME = values("MAV_CMD"), values("MAV_FRAME")
-    return _MAV_CMD, _MAV_FRAME
+#: MAV_CMD and MAV_FRAME values of MAVLink (pymavlink's ardupilotmega dialect).
+MAV_CMD_VALUES = _enum_values("MAV_CMD")
+MAV_FRAME_VALUES = _enum_values("MAV_FRAME")
 
 
 def is_known_command(command: int) -> bool:
     """Is ``command`` a MAV_CMD of MAVLink (common + ardupilotmega)?"""
-    return int(command) in _mavlink_enums()[0]
+    return int(command) in MAV_CMD_VALUES
 
 
 # --------------------------------------------------------------------------- writing
@@ -202,13 +203,35 @@ def write_atomic(path: str | os.PathLike, content: str | bytes) -> None:
         raise
 
 
-def write_plan(target: str | os.PathLike | IO[str], plan: Plan) -> None:
-    """Write a plan to a path (atomically) or a text stream."""
-    text = dumps_plan(plan)
+def write_text(target: str | os.PathLike | IO[str], text: str) -> None:
+    """Write ``text`` to a path (atomically, :func:`write_atomic`) or a text stream.
+
+    The one path-or-stream writer of the mission file formats (``.plan``, ``.waypoints``).
+    """
     if hasattr(target, "write"):
         target.write(text)  # type: ignore[union-attr]
     else:
         write_atomic(target, text)
+
+
+def read_text(source: str | os.PathLike | IO[str], what: str) -> tuple[str, str]:
+    """``(text, name)`` of a path (UTF-8) or a text stream; ``what`` names the file kind.
+
+    The one path-or-stream reader of the mission file formats; a path that cannot be
+    read raises PlanFileError ``"<path>: cannot read the <what>: <reason>"``.
+    """
+    if hasattr(source, "read"):
+        return source.read(), getattr(source, "name", "<stream>")  # type: ignore[union-attr]
+    p = Path(source)
+    try:
+        return p.read_text(encoding="utf-8"), str(p)
+    except (OSError, UnicodeDecodeError) as e:
+        raise PlanFileError(f"{p}: cannot read the {what}: {e}") from e
+
+
+def write_plan(target: str | os.PathLike | IO[str], plan: Plan) -> None:
+    """Write a plan to a path (atomically) or a text stream."""
+    write_text(target, dumps_plan(plan))
 
 
 # --------------------------------------------------------------------------- reading
@@ -246,10 +269,9 @@ def _simple_item(js: Any, seq: int, where: str, src: str) -> PlanItem:
     for key, v in (("command", command), ("frame", frame)):
         if isinstance(v, bool) or not isinstance(v, int):
             raise PlanFileError(f"{src}: {where}.{key}: must be an integer, got {v!r}")
-    cmds, frames = _mavlink_enums()
-    if command not in cmds:
+    if command not in MAV_CMD_VALUES:
         raise PlanFileError(f"{src}: {where}.command: {command} is not a MAVLink MAV_CMD")
-    if frame not in frames:
+    if frame not in MAV_FRAME_VALUES:
         raise PlanFileError(f"{src}: {where}.frame: {frame} is not a MAVLink MAV_FRAME")
     params = js["params"]
     if not isinstance(params, list):
@@ -414,14 +436,25 @@ def loads_plan(text: str, *, source: str = "<plan>") -> Plan:
 
 def read_plan(source: str | os.PathLike | IO[str]) -> Plan:
     """Read a ``.plan`` file from a path or a text stream (see the module docstring)."""
-    if hasattr(source, "read"):
-        return loads_plan(source.read(), source=getattr(source, "name", "<stream>"))  # type: ignore[union-attr]
-    p = Path(source)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise PlanFileError(f"{p}: cannot read the plan file: {e}") from e
-    return loads_plan(text, source=str(p))
+    text, name = read_text(source, "plan file")
+    return loads_plan(text, source=name)
+
+
+def home_item(home: tuple[float, float, float]) -> PlanItem:
+    """ArduPilot's mission item 0: home ``(lat_deg, lon_deg, alt_amsl_m)`` as a NAV_WAYPOINT.
+
+    Frame 0 (global, AMSL altitude; NaN altitude -> 0), seq 0, as QGroundControl,
+    MAVSDK's importer and the ``.waypoints`` format's line 0 have it.
+    """
+    lat, lon, alt = home
+    return PlanItem(
+        seq=0,
+        frame=FRAME_GLOBAL,
+        command=mavlink.MAV_CMD_NAV_WAYPOINT,
+        x=int(round(lat * 1e7)),
+        y=int(round(lon * 1e7)),
+        z=0.0 if math.isnan(alt) else float(alt),
+    )
 
 
 def items_for_upload(plan: Plan, autopilot: str) -> list[PlanItem]:
@@ -433,16 +466,7 @@ def items_for_upload(plan: Plan, autopilot: str) -> list[PlanItem]:
     """
     items = list(plan.items)
     if autopilot == "ardupilot" and plan.home is not None:
-        lat, lon, alt = plan.home
-        home = PlanItem(
-            seq=0,
-            frame=FRAME_GLOBAL,
-            command=16,
-            x=int(round(lat * 1e7)),
-            y=int(round(lon * 1e7)),
-            z=0.0 if math.isnan(alt) else float(alt),
-        )
-        items = [home] + items
+        items = [home_item(plan.home)] + items
     first = 1 if len(items) > len(plan.items) else 0
     return [replace(it, seq=k, current=1 if k == first else 0) for k, it in enumerate(items)]
 
@@ -458,6 +482,9 @@ __all__ = [
     "plan_to_json",
     "dumps_plan",
     "write_atomic",
+    "write_text",
+    "read_text",
+    "home_item",
     "write_plan",
     "loads_plan",
     "read_plan",

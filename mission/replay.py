@@ -42,14 +42,16 @@ from typing import Any
 import numpy as np
 import pymap3d
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from mission.errors import LogError, PlanFileError
 from mission.telemetry_log import FlightLog, read_flight_log
 
 log = logging.getLogger(__name__)
 
-PHOTO_COMMANDS = (203, 2000)
-NAV_WAYPOINT = 16
-NAV_TAKEOFF = 22
+PHOTO_COMMANDS = (mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_IMAGE_START_CAPTURE)
+NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 
 
 @dataclass

@@ -187,7 +187,21 @@ class TransitRouter:
         self._clear: dict[bytes, bool] = {}
         self._route: dict[bytes, np.ndarray | None] = {}
         self.route_calls = 0
-        self._tree = None
+        self._cache = None  # planner.routing.RouteCache: one Dijkstra per distinct end point
+
+    @property
+    def cache(self):
+        """The :class:`planner.routing.RouteCache` shared by every route of this mission."""
+        if self._cache is None:
+            from planner.routing import RouteCache
+
+            self._cache = RouteCache(self.router)
+        return self._cache
+
+    @property
+    def route_searches(self) -> int:
+        """Dijkstra searches run so far (``route_calls`` is the number of routes asked for)."""
+        return 0 if self._cache is None else self._cache.searches
 
     @staticmethod
     def _key(*arrays: np.ndarray) -> bytes:
@@ -210,14 +224,14 @@ class TransitRouter:
 
         k = 0: the straight leader leg is clear (at the formation's clearance).
         """
-        from planner.routing import route_segment, segments_clear
+        from planner.routing import segments_clear
 
         key = self._key(a_m, b_m)
         if key not in self._route:
             a = np.asarray(a_m, dtype=np.float64).reshape(1, 3)
             b = np.asarray(b_m, dtype=np.float64).reshape(1, 3)
             self.route_calls += 1
-            pts = np.asarray(route_segment(self.router, a[0], b[0]), dtype=np.float64).reshape(-1, 3)
+            pts = np.asarray(self.cache.route(a[0], b[0]), dtype=np.float64).reshape(-1, 3)
             if len(pts) == 0 and not segments_clear(self.router.field, a, b)[0]:
                 self._route[key] = None  # blocked and no route
             else:
@@ -238,8 +252,6 @@ class TransitRouter:
         stays farthest from the structure is returned (its points end on c, so only the
         last leg is relaxed). None if none is reachable.
         """
-        from scipy.spatial import cKDTree
-
         from planner.routing import segments_min_distance
 
         o = np.zeros((1, 3)) if offsets_m is None else np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
@@ -248,12 +260,10 @@ class TransitRouter:
             r = self._route[key]
             return None if r is None else r.copy()
         nodes = self.router.nodes_m
-        if self._tree is None:
-            self._tree = cKDTree(nodes)
         vp = np.asarray(vp_m, dtype=np.float64).reshape(3)
         free = np.asarray(free_m, dtype=np.float64).reshape(3)
         k = min(candidates, len(nodes))
-        dist, idx = self._tree.query(vp, k=k)
+        dist, idx = self.cache.tree.query(vp, k=k)
         idx = np.atleast_1d(idx)[np.atleast_1d(dist) > 1e-6]
         above = vp[None, :] + np.outer([0.5, 1.0, 1.5, 2.0, 3.0, 4.0], [0.0, 0.0, self.router.field.clearance_m])
         c = np.vstack([nodes[idx], above])
@@ -592,6 +602,7 @@ def split_sorties(
         }
         if transit is not None:
             report["transit"]["route_calls"] = transit.route_calls
+            report["transit"]["route_searches"] = transit.route_searches
     if too_long:
         msg = (
             f"endurance: sortie {too_long[0]} with a single viewpoint needs "

@@ -442,7 +442,7 @@ def read_flight_log(source: str | Path | IO[bytes]) -> FlightLog:
         except (McapError, EOFError, ValueError, OSError, Exception) as e:  # noqa: BLE001
             # mcap raises a mix of McapError, struct.error and zstd errors on a cut file.
             if not seen_any:
-                raise LogError(f"{source}: not a readable MCAP file: {e}") from e
+                raise LogError(f"{source}: not a readable MCAP file ({type(e).__name__}: {e or 'no data'})") from e
             log.truncated = True
             log.truncation_reason = f"{type(e).__name__}: {e}"
     finally:

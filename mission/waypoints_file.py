@@ -18,12 +18,11 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import replace
-from pathlib import Path
 from typing import IO
 
 from mission.errors import PlanFileError
-from mission.plan_file import GLOBAL_FRAMES, _mavlink_enums, write_atomic
-from mission.plan_items import FRAME_GLOBAL, MISSION_TYPE_MISSION, Plan, PlanItem
+from mission.plan_file import GLOBAL_FRAMES, MAV_CMD_VALUES, MAV_FRAME_VALUES, home_item, read_text, write_text
+from mission.plan_items import MISSION_TYPE_MISSION, Plan, PlanItem
 
 HEADER = "QGC WPL 110"
 
@@ -63,27 +62,14 @@ def dumps_waypoints(plan: Plan) -> str:
     """The plan as ``QGC WPL 110`` text: home on line 0, the items from seq 1."""
     if plan.home is None:
         raise PlanFileError("a .waypoints file needs a home position (line 0)")
-    lat, lon, alt = plan.home
-    home = PlanItem(
-        seq=0,
-        frame=FRAME_GLOBAL,
-        command=16,
-        x=int(round(lat * 1e7)),
-        y=int(round(lon * 1e7)),
-        z=0.0 if math.isnan(alt) else alt,
-    )
-    lines = [HEADER, _line(0, 1, home)]
+    lines = [HEADER, _line(0, 1, home_item(plan.home))]
     lines += [_line(k + 1, 0, it) for k, it in enumerate(plan.items)]
     return "\n".join(lines) + "\n"
 
 
 def write_waypoints(target: str | os.PathLike | IO[str], plan: Plan) -> None:
     """Write a plan as ``.waypoints`` to a path (atomically) or a text stream."""
-    text = dumps_waypoints(plan)
-    if hasattr(target, "write"):
-        target.write(text)  # type: ignore[union-attr]
-    else:
-        write_atomic(target, text)
+    write_text(target, dumps_waypoints(plan))
 
 
 def loads_waypoints(text: str, *, source: str = "<waypoints>", firmware_type: int = 3) -> Plan:
@@ -91,7 +77,6 @@ def loads_waypoints(text: str, *, source: str = "<waypoints>", firmware_type: in
     lines = text.splitlines()
     if not lines or lines[0].strip() != HEADER:
         raise PlanFileError(f"{source}: line 1: not a Mission Planner file (expected {HEADER!r})")
-    cmds, frames = _mavlink_enums()
     rows: list[PlanItem] = []
     for n, raw in enumerate(lines[1:], start=2):
         line = raw.strip()
@@ -108,9 +93,9 @@ def loads_waypoints(text: str, *, source: str = "<waypoints>", firmware_type: in
             raise PlanFileError(f"{source}: line {n}: {e}") from e
         if not all(math.isfinite(v) for v in nums):
             raise PlanFileError(f"{source}: line {n}: NaN or infinite value")
-        if command not in cmds:
+        if command not in MAV_CMD_VALUES:
             raise PlanFileError(f"{source}: line {n}: command {command} is not a MAVLink MAV_CMD")
-        if frame not in frames:
+        if frame not in MAV_FRAME_VALUES:
             raise PlanFileError(f"{source}: line {n}: frame {frame} is not a MAVLink MAV_FRAME")
         p1, p2, p3, p4, x, y, z = nums
         if frame in GLOBAL_FRAMES:
@@ -150,14 +135,8 @@ def loads_waypoints(text: str, *, source: str = "<waypoints>", firmware_type: in
 
 def read_waypoints(source: str | os.PathLike | IO[str], *, firmware_type: int = 3) -> Plan:
     """Read a ``.waypoints`` file from a path or a text stream."""
-    if hasattr(source, "read"):
-        return loads_waypoints(source.read(), source=getattr(source, "name", "<stream>"), firmware_type=firmware_type)  # type: ignore[union-attr]
-    p = Path(source)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise PlanFileError(f"{p}: cannot read the waypoints file: {e}") from e
-    return loads_waypoints(text, source=str(p), firmware_type=firmware_type)
+    text, name = read_text(source, "waypoints file")
+    return loads_waypoints(text, source=name, firmware_type=firmware_type)
 
 
 __all__ = ["HEADER", "dumps_waypoints", "write_waypoints", "loads_waypoints", "read_waypoints"]

@@ -39,11 +39,12 @@ from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.mesh import face_components, vertex_cluster_proxy
-from planner.cost import pair_cost
+from planner.cost import pair_cost, path_cost
 from planner.routing import (
     RoutingParams, blocked_matrix, build_field, build_router, formation_clearance_m, route_legs,
-    routed_cost_matrix, segments_clear, segments_min_distance,
+    field_distance, segments_clear, segments_min_distance,
 )
+from planner.routing import routed_costs as estimate_routed_costs
 from planner.solve import SolveResult, SolverParams, solve
 from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
 
@@ -171,6 +172,22 @@ def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[st
     return out
 
 
+def add_flown(summary: dict[str, Any], flown_j: Sequence[float]) -> None:
+    """Add the J as flown of each run (``flown_j``, same order as ``per_run``) to a
+    :func:`summarize_runs` summary: ``J_flown_mean/std/min/max``, ``J_flown_best`` (of
+    ``best_run``) and ``per_run[i]['J_flown']``; ``objective_note`` says that the
+    objective is the search's internal estimate."""
+    x = np.asarray(flown_j, dtype=np.float64)
+    summary.update(_stats(x, "J_flown"))
+    summary["J_flown_best"] = float(x[summary["best_run"]])
+    for r, v in zip(summary["per_run"], x):
+        r["J_flown"] = float(v)
+    if summary.get("objective", "J").startswith("J_routed"):
+        summary["objective_note"] = (
+            "internal estimate minimised by the search (routed cost matrix: shortcut roadmap routes, a bounded "
+            "penalty for unroutable pairs); not a J: see J_flown_* for the legs as flown")
+
+
 @dataclass(frozen=True)
 class RoutingSetup:
     """The distance field and roadmap of one viewpoint set (built once per plan).
@@ -210,35 +227,11 @@ def build_routing(
     return RoutingSetup(field_, router, clearance, {"field": t1 - t0, "roadmap": t2 - t1})
 
 
-#: Bytes of Dijkstra distance rows held at once by :func:`routed_costs`.
-ROUTED_ROWS_BYTES = 256 * 2**20
-
-
 def routed_costs(router: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(n, n) routed F between viewpoints (:func:`planner.routing.routed_cost_matrix`) and
-    the (n, n) bool matrix of blocked straight legs.
-
-    Computed in blocks of rows so that Dijkstra's (rows, roadmap nodes) distance array
-    stays under :data:`ROUTED_ROWS_BYTES`.
-    """
-    p = router.nodes_m[: router.n_fixed]
-    n = len(p)
-    blocked = blocked_matrix(router.field, p)
-    rows = np.flatnonzero(blocked.any(axis=1))
-    per = max(1, int(ROUTED_ROWS_BYTES // (8 * max(len(router.nodes_m), 1))))
-    if len(rows) <= per:
-        return routed_cost_matrix(router, blocked=blocked), blocked
-    out = None
-    for r0 in range(0, len(rows), per):
-        sel = rows[r0 : r0 + per]
-        part = np.zeros_like(blocked)
-        part[sel] = blocked[sel]
-        m = routed_cost_matrix(router, blocked=part)
-        if out is None:
-            out = m
-        else:
-            out[sel] = m[sel]
-    return out, blocked
+    """(n, n) routed F between viewpoints and the (n, n) bool matrix of blocked straight
+    legs (:func:`planner.routing.routed_costs`, which computes Dijkstra in blocks of rows)."""
+    rc = estimate_routed_costs(router)
+    return rc.cost_m, rc.blocked
 
 
 def route_plan(
@@ -289,6 +282,8 @@ def route_plan(
     j_s, j_r = float(legs["straight_cost"].sum()), float(legs["leg_cost"].sum())
     still = legs["blocked"] & ~routed
 
+    end_d = field_distance(field_, p[o]) if len(o) else np.zeros(0)
+
     def fmin(x):
         return None if len(x) == 0 else float(np.min(x))
 
@@ -319,10 +314,20 @@ def route_plan(
         "min_distance_flown_m": fmin(legs["flown_min_m"]),
         "transit_points": int(sum(len(d) for d in detours)),
         "wall_s": {"field": t1 - t0, "roadmap": t2 - t1, "legs": t3 - t2, "total": t3 - t0},
+        "tight_legs": [
+            {"leg": int(i), "from": int(o[i]), "to": int(o[i + 1]),
+             "kind": "relaxed" if legs["relaxed"][i] else "unroutable",
+             "min_distance_m": float(legs["flown_min_m"][i]),
+             "straight_min_m": float(legs["straight_min_m"][i]),
+             "from_distance_m": float(end_d[i]), "to_distance_m": float(end_d[i + 1]),
+             "clearance_m": clearance}
+            for i in np.flatnonzero(legs["relaxed"] | legs["unroutable"] | (legs["blocked"] & ~routed))
+        ],
         "blocked_legs": [
             {"leg": int(i), "from": int(o[i]), "to": int(o[i + 1]),
              "straight_min_m": float(legs["straight_min_m"][i]), "flown_min_m": float(legs["flown_min_m"][i]),
              "transit_points": int(len(detours[i])), "relaxed": bool(legs["relaxed"][i]),
+             "unroutable": bool(legs["unroutable"][i]),
              "points_m": np.round(detours[i], 3).tolist(),
              "F_straight": float(legs["straight_cost"][i]), "F_flown": float(legs["leg_cost"][i])}
             for i in np.flatnonzero(legs["blocked"])
@@ -404,11 +409,28 @@ def plan(
     setup_s = time.perf_counter() - t
     cost_m = None
     n_blocked_pairs = None
+    cost_info = None
     if route_params.mode == "detour" and len(vps) > 1:
         t = time.perf_counter()
-        cost_m, blocked = routed_costs(setup.router)
+        rc = estimate_routed_costs(setup.router)
+        cost_m, blocked = rc.cost_m, rc.blocked
         n_blocked_pairs = int(np.triu(blocked, 1).sum())
+        cost_info = rc.summary()
         timings["routed_cost_matrix"] = time.perf_counter() - t
+    flown_cache: dict[bytes, float] = {}
+
+    def flown(order: np.ndarray) -> float:
+        """J as flown of ``order``: F along the final polylines (detours after shortcutting
+        and smoothing; straight legs in ``mode: straight`` or where unroutable)."""
+        o = np.asarray(order, dtype=np.int64)
+        key = o.tobytes()
+        if key not in flown_cache:
+            if route_params.mode == "detour" and len(o) > 1:
+                flown_cache[key] = float(route_legs(setup.router, o, relax_below_m=route_params.margin_m)["leg_cost"].sum())
+            else:
+                flown_cache[key] = path_cost(vps.positions_m, o, w1=solver_params.w1, w2=solver_params.w2)
+        return flown_cache[key]
+
     names = list(solvers) if solvers else [solver_params.name]
     chosen = solver_params.name if solver_params.name in names else names[0]
     if seeds is None:
@@ -432,13 +454,16 @@ def plan(
         timings[f"solve_{name}"] = time.perf_counter() - t
         results[name] = runs
         summaries[name] = summarize_runs(runs, run_seeds)
+        t = time.perf_counter()
+        add_flown(summaries[name], [flown(r.order) for r in runs])
+        timings["flown_J"] = timings.get("flown_J", 0.0) + time.perf_counter() - t
     if "baf" in summaries:
-        baf_j = summaries["baf"]["J_mean"]
+        baf = summaries["baf"]
         for name, s in summaries.items():
-            s["improvement_vs_baf_pct"] = 100.0 * (baf_j - s["J_mean"]) / baf_j if baf_j > 0 else 0.0
-            obj_baf = summaries["baf"]["objective_mean"]
-            s["improvement_vs_baf_objective_pct"] = (
-                100.0 * (obj_baf - s["objective_mean"]) / obj_baf if obj_baf > 0 else 0.0)
+            for key, ref in (("improvement_vs_baf_pct", "J_mean"), ("improvement_vs_baf_objective_pct", "objective_mean"),
+                             ("improvement_vs_baf_flown_pct", "J_flown_mean")):
+                b = baf[ref]
+                s[key] = 100.0 * (b - s[ref]) / b if b > 0 else 0.0
     best_run = results[chosen][best_run_index(results[chosen])]
     order = np.asarray(best_run.order, dtype=np.int64)
 
@@ -451,6 +476,8 @@ def plan(
     routing_summary["solver_cost"] = "routed" if cost_m is not None else "straight"
     routing_summary["blocked_pairs"] = n_blocked_pairs
     routing_summary["J_routed_matrix"] = None if best_run.cost_routed_j is None else float(best_run.cost_routed_j)
+    routing_summary["J_routed_matrix_note"] = "the search's internal estimate (not a J as flown)"
+    routing_summary["cost_matrix"] = cost_info
     if "routed_cost_matrix" in timings:
         routing_summary["wall_s"]["cost_matrix"] = timings["routed_cost_matrix"]
 

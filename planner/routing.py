@@ -658,31 +658,131 @@ def route_legs(router: Router, order: np.ndarray, *, relax_below_m: float = 5.0)
             "flown_min_m": flown_min}
 
 
-def route_segment(router: Router, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+class RouteCache:
+    """Reusable searches for :func:`route_segment` (take-off, transit and return legs).
+
+    Holds the KD-tree of the roadmap's nodes and, per end point (rounded to 1 mm), its
+    clear edges to the roadmap and one Dijkstra from it (distances and predecessors over
+    the roadmap), for the last ``max_sources`` end points. A route a -> b searches from
+    whichever end already has a Dijkstra, else from the end seen more often (ties: a),
+    and joins the other end through its own clear edges: the route is the same as one
+    search over the roadmap plus both ends. Mission legs share one end (the form-up point
+    above the launch row), so a whole export runs a handful of searches.
+    """
+
+    def __init__(self, router: Router, *, max_sources: int = 64):
+        from collections import Counter, OrderedDict
+
+        self.router = router
+        self.max_sources = int(max_sources)
+        self.tree = cKDTree(router.nodes_m) if len(router.nodes_m) else None
+        self._attach: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._search: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._seen: Counter = Counter()
+        self.searches = 0
+
+    @staticmethod
+    def key(p_m: np.ndarray) -> bytes:
+        return np.round(np.asarray(p_m, dtype=np.float64).reshape(3), 3).tobytes()
+
+    def attach(self, p_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Roadmap nodes joined to ``p_m`` by a clear segment ((m,) int) and their F ((m,) float)."""
+        k = self.key(p_m)
+        if k not in self._attach:
+            r = self.router
+            p = np.asarray(p_m, dtype=np.float64).reshape(1, 3)
+            kk = min(r.neighbours * 2, len(r.nodes_m))
+            if kk == 0:
+                self._attach[k] = (np.zeros(0, np.int64), np.zeros(0))
+            else:
+                _, nb = self.tree.query(p, k=kk)
+                j = np.asarray(nb).reshape(-1)
+                j = j[j < len(r.nodes_m)]
+                ok = segments_clear(r.field, np.repeat(p, len(j), axis=0), r.nodes_m[j])
+                j = j[ok]
+                w = np.maximum(pair_cost(p, r.nodes_m[j], w1=r.w1, w2=r.w2), 1e-9)
+                self._attach[k] = (j, w)
+        return self._attach[k]
+
+    def search(self, p_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dijkstra from ``p_m`` over the roadmap: distances ((k + 1,) float, index k is
+        ``p_m`` itself) and predecessors ((k + 1,) int)."""
+        key = self.key(p_m)
+        if key in self._search:
+            self._search.move_to_end(key)
+            return self._search[key]
+        r = self.router
+        k = len(r.nodes_m)
+        j, w = self.attach(p_m)
+        extra = scipy.sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([np.full(len(j), k), j]),
+                                                                  np.concatenate([j, np.full(len(j), k)]))),
+                                        shape=(k + 1, k + 1)).tocsr()
+        g = scipy.sparse.block_diag([r.graph, scipy.sparse.csr_matrix((1, 1))]).tocsr() + extra
+        dist, pred = dijkstra(g, directed=False, indices=k, return_predecessors=True)
+        self.searches += 1
+        self._search[key] = (dist, pred)
+        while len(self._search) > self.max_sources:
+            self._search.popitem(last=False)
+        return dist, pred
+
+    def route(self, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
+        """:func:`route_segment` with this cache."""
+        r = self.router
+        f = r.field
+        a = np.asarray(a_m, dtype=np.float64).reshape(3)
+        b = np.asarray(b_m, dtype=np.float64).reshape(3)
+        ka, kb = self.key(a), self.key(b)
+        self._seen[ka] += 1
+        self._seen[kb] += 1
+        if segments_clear(f, a[None], b[None])[0] or len(r.nodes_m) == 0:
+            return np.zeros((0, 3))
+        from_b = kb in self._search and ka not in self._search
+        if ka not in self._search and kb not in self._search:
+            from_b = self._seen[kb] > self._seen[ka]
+        s, t = (b, a) if from_b else (a, b)
+        dist, pred = self.search(s)
+        j, w = self.attach(t)
+        if len(j) == 0:
+            return np.zeros((0, 3))
+        tot = dist[j] + w
+        best = int(np.argmin(tot))
+        if not np.isfinite(tot[best]):
+            return np.zeros((0, 3))
+        k = len(r.nodes_m)
+        path = _path(pred, k, int(j[best]))
+        if not path:
+            return np.zeros((0, 3))
+        pts = np.vstack([s, r.nodes_m[path[1:]], t])
+        if from_b:
+            pts = pts[::-1]
+        pts = _smooth(f, _shortcut(f, pts), r.w1, r.w2)
+        return pts[1:-1].copy()
+
+
+def route_segment(router: Router, a_m: np.ndarray, b_m: np.ndarray, *,
+                  cache: RouteCache | None = None) -> np.ndarray:
     """Intermediate points ((k, 3) float) of a clear route from ``a_m`` to ``b_m``.
 
     For legs that are not between viewpoints (take-off, transit to the first viewpoint,
     return). k = 0 if the straight segment is clear or if no route exists (check with
-    :func:`segments_clear`).
+    :func:`segments_clear`). ``cache``: a :class:`RouteCache` of ``router`` reused
+    between calls (one Dijkstra per distinct end point instead of one per call).
     """
-    a = np.asarray(a_m, dtype=np.float64).reshape(1, 3)
-    b = np.asarray(b_m, dtype=np.float64).reshape(1, 3)
-    f = router.field
-    if segments_clear(f, a, b)[0]:
-        return np.zeros((0, 3))
-    nodes = np.vstack([router.nodes_m, a, b])
-    k = len(nodes)
-    ia, ib = k - 2, k - 1
-    kk = min(router.neighbours * 2, len(router.nodes_m))
-    _, nb = cKDTree(router.nodes_m).query(np.vstack([a, b]), k=kk)
-    nb = np.asarray(nb).reshape(2, kk)
-    i = np.concatenate([np.full(kk, ia), np.full(kk, ib)])
-    j = nb.ravel()
-    ok = segments_clear(f, nodes[i], nodes[j])
-    extra = _edges_csr(nodes, i[ok], j[ok], router.w1, router.w2, k)
-    g = scipy.sparse.block_diag([router.graph, scipy.sparse.csr_matrix((2, 2))]).tocsr() + extra
-    pts = _route(router, g, nodes, ia, ib)
-    return np.zeros((0, 3)) if pts is None else pts
+    return (cache if cache is not None else RouteCache(router)).route(a_m, b_m)
+
+
+def route_segments(router: Router, starts_m: np.ndarray, ends_m: np.ndarray, *,
+                   cache: RouteCache | None = None) -> list[np.ndarray]:
+    """:func:`route_segment` of each ``starts_m[i] -> ends_m[i]`` ((m, 3) float each),
+    searching once from each shared end point. Returns m arrays (k_i, 3)."""
+    a = np.asarray(starts_m, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(ends_m, dtype=np.float64).reshape(-1, 3)
+    if len(a) != len(b):
+        raise PlannerError(f"{len(a)} starts for {len(b)} ends")
+    c = cache if cache is not None else RouteCache(router)
+    for p in np.vstack([a, b]):  # count every end first: the shared ones become sources
+        c._seen[c.key(p)] += 1
+    return [c.route(p, q) for p, q in zip(a, b)]
 
 
 def flown_path(points_m: np.ndarray, detours: tuple[np.ndarray, ...] | list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -722,13 +822,155 @@ def blocked_matrix(field: DistanceField, points_m: np.ndarray) -> np.ndarray:
     return out | out.T
 
 
-def routed_cost_matrix(router: Router, *, blocked: np.ndarray | None = None) -> np.ndarray:
-    """(n, n) float: F of the straight leg where it is clear, else of the roadmap route.
+def _shortcut_many(field: DistanceField, paths: list[np.ndarray]) -> list[np.ndarray]:
+    """:func:`_shortcut` of many polylines at once (all paths advance together, one
+    :func:`segments_clear` call per round): from each kept point, the farthest clear later
+    point. paths : list of (L_i, 3) float. Returns the kept points of each path."""
+    if not paths:
+        return []
+    lens = np.array([len(p) for p in paths], dtype=np.int64)
+    start = np.cumsum(lens) - lens
+    pts = np.vstack(paths)
+    d = field_distance(field, pts)
+    cur = np.zeros(len(paths), dtype=np.int64)
+    kept = [[0] for _ in paths]
+    active = np.flatnonzero(lens > 1)
+    while len(active):
+        c = cur[active]
+        cnt = lens[active] - 1 - c  # candidates: every later point
+        owner = np.repeat(np.arange(len(active)), cnt)
+        off = np.cumsum(cnt) - cnt
+        j = c[owner] + 1 + (np.arange(len(owner)) - off[owner])
+        ia = start[active][owner] + c[owner]
+        ib = start[active][owner] + j
+        ok = segments_clear(field, pts[ia], pts[ib], required_m=leg_required_m(field, d[ia], d[ib]))
+        nxt = c + 1
+        np.maximum.at(nxt, owner[ok], j[ok])
+        cur[active] = nxt
+        for k, v in zip(active.tolist(), nxt.tolist()):
+            kept[k].append(v)
+        active = active[nxt < lens[active] - 1]
+    return [p[np.asarray(k)] for p, k in zip(paths, kept)]
 
-    For solvers that take a cost matrix (the objective stays the paper's J, counted along
-    the legs as flown). Unroutable pairs get F * 10 + the largest finite cost. Route costs
-    are Dijkstra's on the roadmap (before shortcutting, so an upper bound of the flown
-    detour's F).
+
+def _smooth_many(field: DistanceField, polys: list[np.ndarray], w1: float, w2: float, *,
+                 rounds: int = 6) -> list[np.ndarray]:
+    """:func:`_smooth` (without ``floor_m``) of many polylines at once: the same moves in
+    the same order within each polyline, one :func:`segments_clear` call per position and
+    round for all of them."""
+    if not polys:
+        return []
+    lens = np.array([len(q) for q in polys], dtype=np.int64)
+    P, L = len(polys), int(lens.max())
+    p = np.zeros((P, L, 3))
+    for k, q in enumerate(polys):
+        p[k, : len(q)] = q
+    rows = np.arange(P)
+    first = p[:, 0]
+    last = p[rows, lens - 1]
+    full = field.required_m
+    end0 = np.minimum(field_distance(field, first) - 0.5 * field.voxel_m, full)
+    end1 = np.minimum(field_distance(field, last) - 0.5 * field.voxel_m, full)
+    lams = np.array([1.0, 0.5, 0.25, 0.125])
+    nl = len(lams)
+    done = lens < 3
+    for _ in range(rounds):
+        moved = np.zeros(P, dtype=bool)
+        for i in range(1, L - 1):
+            act = np.flatnonzero(~done & (lens > i + 1))
+            if len(act) == 0:
+                continue
+            a, b, c = p[act, i - 1], p[act, i], p[act, i + 1]
+            ac = c - a
+            t = np.clip(np.einsum("ij,ij->i", b - a, ac) / np.maximum(np.einsum("ij,ij->i", ac, ac), 1e-12), 0.0, 1.0)
+            target = a + t[:, None] * ac
+            cand = b[:, None, :] + lams[None, :, None] * (target - b)[:, None, :]  # (m, nl, 3)
+            base = pair_cost(a, b, w1=w1, w2=w2) + pair_cost(b, c, w1=w1, w2=w2)
+            gain = base[:, None] - pair_cost(a[:, None], cand, w1=w1, w2=w2) - pair_cost(cand, c[:, None], w1=w1, w2=w2)
+            good = np.flatnonzero((gain > 1e-6).any(axis=1))
+            if len(good) == 0:
+                continue
+            req_a = np.where(i - 1 == 0, end0[act[good]], full)
+            req_c = np.where(i + 1 == lens[act[good]] - 1, end1[act[good]], full)
+            cg = cand[good].reshape(-1, 3)
+            ag = np.repeat(a[good], nl, axis=0)
+            cc = np.repeat(c[good], nl, axis=0)
+            ok1 = segments_clear(field, ag, cg, required_m=np.repeat(req_a, nl))
+            ok2 = segments_clear(field, cg, cc, required_m=np.repeat(req_c, nl))
+            ok = (ok1 & ok2).reshape(-1, nl) & (gain[good] > 1e-6)
+            hit = ok.any(axis=1)
+            sel = good[hit]
+            p[act[sel], i] = cand[sel, np.argmax(ok[hit], axis=1)]
+            moved[act[sel]] = True
+        done |= ~moved
+        if done.all():
+            break
+    return [p[k, : lens[k]].copy() for k in range(P)]
+
+#: Bytes of Dijkstra rows (float64 distances + int32 predecessors) held at once by
+#: :func:`routed_costs`.
+ROUTED_ROWS_BYTES = 256 * 2**20
+
+
+@dataclass(frozen=True)
+class RoutedCosts:
+    """The solver's cost matrix of the legs as flown, and how it was estimated.
+
+    cost_m : (n, n) float, symmetric, zero diagonal (see :func:`routed_costs`).
+    blocked : (n, n) bool, the straight leg is blocked.
+    refined : (n, n) bool, blocked pairs whose roadmap route was shortcut (string-pulled)
+        as the flown legs are.
+    unroutable : (n, n) bool, blocked pairs with no clear roadmap route (pockets): their
+        entry is the search penalty ``penalty_factor * F + penalty_m``, not a cost.
+    ratio : median (shortcut F / Dijkstra F) over the refined pairs, applied to the other
+        blocked pairs (1.0 without refined pairs).
+    penalty_factor, penalty_m : the penalty of unroutable pairs.
+    """
+
+    cost_m: np.ndarray
+    blocked: np.ndarray
+    refined: np.ndarray
+    unroutable: np.ndarray
+    ratio: float
+    penalty_factor: float
+    penalty_m: float
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able counts and parameters of the estimate."""
+        up = np.triu(np.ones(self.blocked.shape, bool), 1)
+        return {
+            "blocked_pairs": int((self.blocked & up).sum()),
+            "refined_pairs": int((self.refined & up).sum()),
+            "unroutable_pairs": int((self.unroutable & up).sum()),
+            "dijkstra_ratio": float(self.ratio),
+            "unroutable_penalty": f"{self.penalty_factor:g} * F + {self.penalty_m:.1f}",
+        }
+
+
+def routed_costs(
+    router: Router,
+    *,
+    blocked: np.ndarray | None = None,
+    refine_k: int = 10,
+    penalty_factor: float = 3.0,
+    max_bytes: int = ROUTED_ROWS_BYTES,
+) -> RoutedCosts:
+    """The solver's estimate of F of every viewpoint pair's leg as flown.
+
+    * clear straight leg: its F (exact, the leg is flown straight);
+    * blocked leg, among each viewpoint's ``refine_k`` nearest blocked pairs (by F, the
+      pairs a tour actually uses): Dijkstra's roadmap route, string-pulled
+      (:func:`_shortcut_many`, the flown legs' first step; the flown legs are also
+      smoothed, so this is a slight upper bound of their F);
+    * other blocked legs: Dijkstra's F times the median shortcut/Dijkstra ratio of the
+      refined pairs (never below the straight F);
+    * no clear roadmap route (``unroutable``: a viewpoint in a pocket narrower than the
+      clearance): ``penalty_factor * F + penalty_m`` with ``penalty_m`` the median of the
+      viewpoints' nearest-neighbour F (a typical leg). A bounded search penalty, not a
+      cost: such legs are flown relaxed or straight (:func:`route_legs`) and their F as
+      flown is reported from the final polylines.
+
+    Dijkstra rows are computed in blocks of at most ``max_bytes``.
     """
     from planner.cost import cost_matrix
 
@@ -737,17 +979,72 @@ def routed_cost_matrix(router: Router, *, blocked: np.ndarray | None = None) -> 
     f = cost_matrix(p, w1=router.w1, w2=router.w2)
     if blocked is None:
         blocked = blocked_matrix(router.field, p)
+    blocked = np.asarray(blocked, dtype=bool)
+    est = f.copy()
+    refined = np.zeros((n, n), dtype=bool)
     rows = np.flatnonzero(blocked.any(axis=1))
-    if len(rows):
-        dist = dijkstra(router.graph, directed=False, indices=rows)[:, :n]
-        sub = np.where(blocked[rows], dist, f[rows])
-        big = 10.0 * f[rows] + (np.nanmax(f) if n else 0.0)
-        f[rows] = np.where(np.isfinite(sub), sub, big)
-    return f
+    sel = np.zeros((n, n), dtype=bool)
+    if refine_k > 0 and len(rows):
+        fb = np.where(blocked, f, np.inf)
+        kk = min(int(refine_k), n)
+        nb = np.argpartition(fb, kk - 1, axis=1)[:, :kk]
+        ri = np.repeat(np.arange(n), kk)
+        rj = nb.ravel()
+        okp = np.isfinite(fb[ri, rj])
+        sel[ri[okp], rj[okp]] = True
+        sel |= sel.T
+        sel = np.triu(sel, 1)
+    per = max(1, int(max_bytes // (12 * max(len(router.nodes_m), 1))))
+    paths: list[np.ndarray] = []
+    pi: list[int] = []
+    pj: list[int] = []
+    dij: list[float] = []
+    for r0 in range(0, len(rows), per):
+        rr = rows[r0 : r0 + per]
+        dist, pred = dijkstra(router.graph, directed=False, indices=rr, return_predecessors=True)
+        dv = dist[:, :n]
+        est[rr] = np.where(blocked[rr], dv, f[rr])
+        for t, i in enumerate(rr.tolist()):
+            for j in np.flatnonzero(sel[i] & np.isfinite(dv[t])).tolist():
+                path = _path(pred[t], i, j)
+                if len(path) > 2:
+                    paths.append(router.nodes_m[path])
+                    pi.append(i)
+                    pj.append(j)
+                    dij.append(float(dv[t, j]))
+        del dist, pred
+    ratio = 1.0
+    if paths:
+        short = _smooth_many(router.field, _shortcut_many(router.field, paths), router.w1, router.w2)
+        sc = np.array([_poly_cost(s, router.w1, router.w2) for s in short])
+        d = np.array(dij)
+        sc = np.minimum(sc, d)
+        ii, jj = np.array(pi), np.array(pj)
+        v = np.maximum(sc, f[ii, jj])
+        est[ii, jj] = v
+        est[jj, ii] = v
+        refined[ii, jj] = refined[jj, ii] = True
+        ratio = float(np.median(sc / np.maximum(d, 1e-12)))
+    other = blocked & ~refined & np.isfinite(est)
+    est[other] = np.maximum(f[other], est[other] * ratio)
+    unroutable = blocked & ~np.isfinite(est)
+    off = f + np.diag(np.full(n, np.inf))
+    penalty_m = float(np.median(off.min(axis=1))) if n > 1 else 0.0
+    est[unroutable] = penalty_factor * f[unroutable] + penalty_m
+    est = 0.5 * (est + est.T)  # exactly symmetric (Dijkstra rows agree up to rounding)
+    np.fill_diagonal(est, 0.0)
+    return RoutedCosts(est, blocked, refined, unroutable, ratio, float(penalty_factor), penalty_m)
+
+
+def routed_cost_matrix(router: Router, *, blocked: np.ndarray | None = None, **kw: Any) -> np.ndarray:
+    """(n, n) float: :attr:`RoutedCosts.cost_m` of :func:`routed_costs` (the solver's
+    estimate of F of each leg as flown; a bounded penalty for unroutable pairs)."""
+    return routed_costs(router, blocked=blocked, **kw).cost_m
 
 
 __all__ = [
     "ROUTING_MODES", "RoutingParams", "DistanceField", "Router", "formation_clearance_m", "build_field",
     "field_distance", "segments_clear", "build_router", "route_legs", "route_segment", "blocked_matrix",
-    "routed_cost_matrix", "surface_samples", "segments_min_distance", "flown_path",
+    "routed_cost_matrix", "routed_costs", "RoutedCosts", "surface_samples", "segments_min_distance", "flown_path",
+    "RouteCache", "route_segments",
 ]

@@ -17,10 +17,11 @@ Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
 6. Roofs: slicing never sees upward faces. Exposed upward faces (tilt below
    ``roof_max_tilt_deg``, nothing above them within d) are clustered (DBSCAN in 3D) and
    tiled with viewpoints d above them, looking straight down (0, 0, -1): tiles are
-   ``footprint_h * (1 - overlap_h)`` along x (the formation's rows are stacked
-   vertically, so along x one camera's footprint counts) and delta_w along y. A tile
-   whose centre is too close to a taller part moves to its roof point nearest the
-   centre that is clear at d above it.
+   delta_h along x and delta_w along y, the footprint of the formation actually flown
+   over a roof (:func:`planner.formation.formation_frames`, tilted: the formation lies
+   flat at d with its heading snapped to 0 or pi, so its vertical axis, h_f, lies along
+   x and its width, w_f, along y). A tile whose centre is too close to a taller part
+   moves to its roof point nearest the centre that is clear at d above it.
 
 7. Followers (``follower_clearance_m``, default 5 m, the mission's safety margin): the
    filter of 5 and 6 keeps only the leader at ``clearance_frac * d``; at concave corners
@@ -63,7 +64,8 @@ MODES = ("full", "paper")
 class ViewpointParams:
     """Overlaps between consecutive formation footprints (fractions), DBSCAN settings, mode.
 
-    overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 5 (0: footprints touch).
+    overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 5 (0: footprints touch); also
+        the overlaps of the roof tiles (delta_h along x, delta_w along y).
     mode : ``full`` (default; evenly spread slices up to max z - h_f/2 plus roof
         viewpoints) or ``paper`` (eq. 6 slices exactly, no roofs). Both keep the safety
         filter below; ``clearance_frac: 0`` turns its distance part off.
@@ -381,7 +383,9 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
     labels = DBSCAN(eps=eps, min_samples=params.dbscan_min_samples).fit_predict(pts)
     groups = [labels == k for k in range(labels.max() + 1)]
     groups.sort(key=lambda g: float(pts[g, 2].mean()))
-    tile_x = formation.footprint_h_m * (1.0 - params.overlap_h)
+    # the flown roof formation (planner.formation.formation_frames, tilted: flat at d,
+    # heading 0 or pi) has its vertical axis (h_f) along x and its width (w_f) along y
+    tile_x = formation.h_f_m * (1.0 - params.overlap_h)
     tile_y = formation.w_f_m * (1.0 - params.overlap_w)
     min_clear = params.clearance_frac * d
     for ci, g in enumerate(groups):
@@ -396,8 +400,13 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
         key = (cx * ny + cy).astype(np.int64)
         uk, inv = np.unique(key, return_inverse=True)
         inv = inv.ravel()
-        cnt = np.bincount(inv)
-        centre = np.column_stack([np.bincount(inv, p[:, c]) for c in range(2)]) / cnt[:, None]
+        # each tile's viewpoint above the middle of its points' bounding box: a tile no
+        # larger than the flown footprint is then covered whatever its points' shape
+        t_lo = np.full((len(uk), 2), np.inf)
+        t_hi = np.full((len(uk), 2), -np.inf)
+        np.minimum.at(t_lo, inv, p[:, :2])
+        np.maximum.at(t_hi, inv, p[:, :2])
+        centre = 0.5 * (t_lo + t_hi)
         top = np.full(len(uk), -np.inf)
         np.maximum.at(top, inv, p[:, 2])
         cand = np.column_stack([centre, top + d])

@@ -23,21 +23,62 @@ from mission.fleet_flight import FleetFlight, FlightParams, load_fleet_mission
 from mission.replay import analyse_flight
 from mission.telemetry_log import read_flight_log, validate_flight_log
 from sim.fleet import SimFleet
-from test_fly_faults import free_base_port
 
 SPEEDUP = 20.0
 GIMBAL_TOL_DEG = 2.0
 PHOTO_POS_TOL_M = 3.0
+# The simulator flies every leg along the straight 3D line between waypoints (as
+# AC_WPNav and PX4 do). What remains off the planned polyline is the turn at waypoints
+# passed without stopping: the vehicle starts the next leg at the 2 m acceptance radius
+# still moving at ~3 m/s and swings out by about v^2 / 2a = 2 m before the cross-track
+# correction brings it back. Measured on this scenario: 0.8-1.9 m (3D, in MISSION mode)
+# and up to 1.9 m top view (all in-air samples), for both autopilots; 3 m leaves ~1 m
+# for the host's load (a late tick is a late turn).
+DEVIATION_3D_TOL_M = 3.0
 HORIZONTAL_TOL_M = 3.0
-# The simulator flies the horizontal and vertical channels independently, so a leg that
-# climbs or descends is flown as a dog-leg, up to ~7.5 m off the straight 3D line in this
-# scenario (ArduCopter's AC_WPNav keeps the straight line). Horizontally it is within
-# HORIZONTAL_TOL_M; the 3D bound below is what the simulator gives today.
-DEVIATION_3D_TOL_M = 8.0
-# The same dog-legs bring drones closer than planned on climbing/descending legs, and at a
-# 20x time warp the vehicles' 20 ms simulation tick is 0.4 simulated seconds of start skew:
-# flown separations of 4.2-6 m were seen against 5 m required (5.6 m planned).
-SEPARATION_TRACKING_TOL_M = 1.5
+# Separation: at least the plan's own minimum (missions.json checks.separation
+# .min_separation_m: the launch spacing in this scenario) less this tolerance. The plan
+# assumes every drone at "same index, same moment"; in flight the fleet's waypoint sync
+# leaves drones up to a few seconds apart (a drone that starts its landing while a
+# neighbour is still crossing beside it), which took 0.14 m off the planned 6 m in one
+# measured flight (5.86 m ArduCopter, 6.00 m PX4; the simulator's own tracking error is
+# below 0.1 m on these legs). 0.5 m covers that skew with margin; the required 5 m is
+# never at risk at that tolerance.
+SEPARATION_TOL_M = 0.5
+# The telemetry log has gaps (a loaded host stalls the whole process for ~0.2 s wall,
+# i.e. ~4 s simulated at SPEEDUP 20): the separation is measured only where both
+# drones' positions were sampled (no interpolation across a gap longer than this).
+SEPARATION_MAX_GAP_S = 1.0
+
+
+def measured_separation(tracks: dict, *, max_gap_s: float = SEPARATION_MAX_GAP_S,
+                        grid_dt_s: float = 0.1) -> tuple[float, tuple[int, int] | None]:
+    """Smallest distance between two drones both in the air, on a common time grid,
+    counting only grid times where each drone's bracketing position samples are at most
+    ``max_gap_s`` apart (mission.replay's figure interpolates across telemetry gaps, a
+    straight chord over several simulated seconds, which can invent a close approach:
+    4.7 m was seen where the sampled tracks never came closer than 5.9 m)."""
+    best, pair = math.inf, None
+    ids = sorted(tracks)
+    for i, a in enumerate(ids):
+        for b in ids[i + 1:]:
+            ta, tb = tracks[a], tracks[b]
+            if len(ta["t"]) < 2 or len(tb["t"]) < 2:
+                continue
+            lo, hi = max(ta["t"][0], tb["t"][0]), min(ta["t"][-1], tb["t"][-1])
+            grid = np.arange(lo, hi, int(grid_dt_s * 1e9), dtype=np.int64)
+            ok = np.ones(len(grid), dtype=bool)
+            pos = []
+            for tr in (ta, tb):
+                j = np.clip(np.searchsorted(tr["t"], grid), 1, len(tr["t"]) - 1)
+                ok &= (tr["t"][j] - tr["t"][j - 1]) <= max_gap_s * 1e9
+                ok &= np.interp(grid, tr["t"], tr["in_air"].astype(float)) > 0.99
+                pos.append(np.stack([np.interp(grid, tr["t"], tr["enu"][:, c]) for c in range(3)], 1))
+            if ok.any():
+                d = float(np.linalg.norm(pos[0] - pos[1], axis=1)[ok].min())
+                if d < best:
+                    best, pair = d, (a, b)
+    return best, pair
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +111,8 @@ def _horizontal_deviation(extra, drone_id: int) -> float:
     return float(point_polyline_distance(flat(pts), flat(poly)).max())
 
 
-def _check_report(rep, extra, mj: dict) -> None:
+def _check_report(rep, extra, mj: dict) -> str:
+    """Check a flight report against missions.json; return a one-line summary."""
     assert not rep.truncated
     by = {r.drone_id: r for r in rep.drones}
     assert sorted(by) == [d["id"] for d in mj["drones"]]
@@ -85,18 +127,24 @@ def _check_report(rep, extra, mj: dict) -> None:
         assert _horizontal_deviation(extra, d["id"]) <= HORIZONTAL_TOL_M
         assert r.flight_time_s > 0.5 * d["sorties"][0]["flight_time_s"]
         assert r.battery_used_percent is not None and r.battery_used_percent > 0
-    required = mj["checks"]["separation"]["required_m"]
-    assert rep.min_separation_m >= required - SEPARATION_TRACKING_TOL_M
+    sep = mj["checks"]["separation"]
+    assert sep["min_separation_m"] >= sep["required_m"]
+    flown, pair = measured_separation(extra["tracks"])
+    assert flown >= sep["min_separation_m"] - SEPARATION_TOL_M, (flown, pair)
+    devs = [r.max_deviation_m for r in rep.drones]
+    return (f"max deviation {max(devs):.2f} m (per drone {', '.join(f'{x:.2f}' for x in devs)}), "
+            f"separation {flown:.2f} m sampled (uav{pair[0]}-uav{pair[1]}), {rep.min_separation_m:.2f} m replay, "
+            f"{sep['min_separation_m']:.2f} m planned")
 
 
 @pytest.mark.timeout(120)
-def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys):
+def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, udp_base_port):
     mission = load_fleet_mission(ardupilot_out)
     mj = json.loads((ardupilot_out / "missions.json").read_text())
     log_path = tmp_path / "flight.mcap"
     t0 = time.monotonic()
     with SimFleet(n=len(mission.drones), autopilot="ardupilot", speedup=SPEEDUP,
-                  homes=[d.launch for d in mission.drones], base_port=free_base_port(4), seed=0) as fleet:
+                  homes=[d.launch for d in mission.drones], base_port=udp_base_port(4), seed=0) as fleet:
         flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
                              params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=90, land_timeout_s=30),
                              log_path=log_path, expect_sysids=True,
@@ -125,19 +173,20 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys):
     assert {"missions.json", "uav1.plan", "model.ply"} <= set(flog.attachments)
 
     rep, extra = analyse_flight(flog, plan_dir=ardupilot_out)
-    _check_report(rep, extra, mj)
+    summary = _check_report(rep, extra, mj)
     assert replay_main([str(log_path), "--plan", str(ardupilot_out)]) == 0
     table = capsys.readouterr().out
     with capsys.disabled():
-        print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{table}")
+        print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n"
+              f"{summary}\n{table}")
 
 
 @pytest.mark.timeout(120)
-def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys):
+def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port):
     log_path = tmp_path / "px4.mcap"
     png = tmp_path / "px4.png"
     t0 = time.monotonic()
-    rc = fly_main([str(px4_out), "--sim", "--speedup", f"{SPEEDUP:g}", "--base-port", str(free_base_port(4)),
+    rc = fly_main([str(px4_out), "--sim", "--speedup", f"{SPEEDUP:g}", "--base-port", str(udp_base_port(4)),
                    "--log", str(log_path), "--no-live"])
     wall_s = time.monotonic() - t0
     assert rc == 0
@@ -151,6 +200,6 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     assert validate_flight_log(flog) == []
     rep, extra = analyse_flight(flog)  # the plan attached to the log
     assert rep.to_dict() == out
-    _check_report(rep, extra, mj)
+    summary = _check_report(rep, extra, mj)
     with capsys.disabled():
-        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}")
+        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}")

@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from mission.formation_paths import follower_waypoints
 from mission.gimbal import aim_along, camera_axis, look_pitch_deg
+from planner.formation import Camera, FormationSpec, formation_frames, make_formation
+
+FORMATION = make_formation(Camera(), FormationSpec())
 
 
 def _aimed_axes(look, **kw):
@@ -38,12 +42,35 @@ def test_sloped_faces_are_seen_perpendicularly(slope_deg):
     assert not aim.clamped.any()
 
 
-def test_roof_looks_straight_down_and_keeps_heading():
-    look = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+@pytest.mark.parametrize(("before", "roof_yaw"), [
+    ([0.0, 1.0, 0.0], 0.0),  # after a north-facing look: snapped to 0 (ties to 0)
+    ([0.3, -1.0, 0.0], 0.0),
+    ([-1.0, 0.4, 0.0], math.pi),  # after a west-ish look: snapped to pi
+], ids=["north", "south-east", "west"])
+def test_roof_looks_straight_down_at_the_snapped_previous_heading(before, roof_yaw):
+    look = np.array([before, [0.0, 0.0, -1.0]])
     aim, axis = _aimed_axes(look)
     assert aim.gimbal_pitch_deg[1] == pytest.approx(-90.0)
-    assert aim.yaw_rad[1] == pytest.approx(math.pi / 2)
+    assert aim.yaw_rad[0] == pytest.approx(math.atan2(before[1], before[0]))
+    assert aim.yaw_rad[1] == pytest.approx(roof_yaw)
     np.testing.assert_allclose(axis[1], [0, 0, -1], atol=1e-12)
+
+
+def test_vehicle_heading_is_the_flown_formation_frame():
+    # walls, slopes and roofs in a random order: the vehicle heading must be the heading
+    # of the formation frame the export flies (mission.formation_paths) and the
+    # coverage estimate assumes (planner.formation.formation_frames)
+    rng = np.random.default_rng(3)
+    look = rng.normal(size=(40, 3))
+    look[rng.random(40) < 0.3] = [0.0, 0.0, -1.0]
+    look /= np.linalg.norm(look, axis=1, keepdims=True)
+    for initial in (None, 2.5):
+        aim = aim_along(look, initial_yaw_rad=initial)
+        frames = formation_frames(look, initial_yaw_rad=initial)
+        np.testing.assert_array_equal(aim.yaw_rad, frames.yaw_rad)
+        np.testing.assert_array_equal(aim.wanted_pitch_deg, frames.pitch_deg)
+    flown = follower_waypoints(np.zeros((40, 3)), look, FORMATION.offsets_m)
+    np.testing.assert_array_equal(aim_along(look).yaw_rad, flown.yaw_rad)
 
 
 def test_looking_up_is_clamped_for_the_solo_gimbal():

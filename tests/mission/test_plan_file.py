@@ -13,6 +13,7 @@ from _mission_box import box_plan, box_scenario
 from mission.errors import PlanFileError
 from mission.export import build_missions
 from mission.plan_file import dumps_plan, items_for_upload, loads_plan, read_plan, write_plan
+from mission.waypoints_file import dumps_waypoints, read_waypoints, write_waypoints
 
 GOOD = {
     # file: (items after expanding survey items, firmwareType)
@@ -158,3 +159,21 @@ def test_mavsdk_accepts_our_plans(tmp_path, importer, box_files, name):
         for pa, pb in ((a.param1, b.param1), (a.param2, b.param2), (a.param4, b.param4), (a.z, b.z)):
             assert (math.isnan(pa) and math.isnan(pb)) or pa == pytest.approx(pb, abs=1e-3)
     assert len(fence) == len(plan.fence["polygons"][0]["polygon"]) and fence[0].command == 5001
+
+
+@pytest.mark.parametrize(("write", "read", "dumps", "kind"), [
+    (write_plan, read_plan, dumps_plan, "plan file"),
+    (write_waypoints, read_waypoints, dumps_waypoints, "waypoints file"),
+], ids=["plan", "waypoints"])
+def test_path_or_stream_alike_for_both_formats(tmp_path, box_files, write, read, dumps, kind):
+    plan = loads_plan(box_files["uav1.plan"])
+    buf = io.StringIO()
+    write(buf, plan)
+    path = tmp_path / "out.txt"
+    write(path, plan)
+    assert path.read_text(encoding="utf-8") == buf.getvalue() == dumps(plan)
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]  # atomic: no temporary left
+    assert read(path).items == read(io.StringIO(buf.getvalue())).items
+    missing = tmp_path / "missing"
+    with pytest.raises(PlanFileError, match=f"^{missing}: cannot read the {kind}: "):
+        read(missing)

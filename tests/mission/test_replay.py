@@ -252,3 +252,29 @@ def test_waypoint_hidden_by_a_sample_gap_counts_only_with_the_autopilots_progres
         assert (r.waypoints_reached, r.waypoints_by_progress, r.missed_waypoints) == (2, 1, [])
     else:
         assert (r.waypoints_reached, r.missed_waypoints) == (1, [0])
+
+
+@pytest.mark.parametrize("case", ["yaml-as-log", "empty-log", "bad-plan-in-folder"])
+def test_cli_error_names_each_file_once(synth, tmp_path, capsys, case):
+    log, plan = synth["log"], None
+    if case == "yaml-as-log":
+        log = tmp_path / "scenario.yaml"
+        log.write_text("name: x\n")
+    elif case == "empty-log":
+        log = tmp_path / "empty.mcap"
+        log.write_bytes(b"")
+    else:
+        plan = tmp_path / "out"
+        plan.mkdir()
+        (plan / "uav1.plan").write_text("{")
+    argv = [str(log)] + ([] if plan is None else ["--plan", str(plan)])
+    assert replay_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    named = plan if plan is not None else log
+    assert err.startswith(f"replay-flight: {named}: ")
+    assert err.count(str(named)) == 1
+    if plan is not None:
+        assert str(log) not in err and "uav1.plan" in err
+    else:
+        assert "MCAP" in err or "flight log" in err

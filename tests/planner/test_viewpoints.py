@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 import trimesh
 
+from planner.coverage import CoverageParams, estimate_coverage
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.mesh import clean_mesh
@@ -183,3 +185,20 @@ def test_followers_keep_their_clearance_at_a_concave_corner():
     assert rep["dropped_candidates"] + rep["moved_outward"] >= rep["without_check_failing"]
     # the corner is still inspected: moved, not simply emptied
     assert len(on) >= len(off) - rep["without_check_failing"]
+
+
+def test_roof_tiles_match_the_flown_formation_footprint():
+    # the roof formation lies flat at d with heading 0 or pi: h_f along x, w_f along y
+    block = box_union([(0, 60, 0, 90, 0, 30)])
+    params = ViewpointParams()
+    vps = generate_viewpoints(block, FORMATION, D, params, rng=np.random.default_rng(0))
+    roof = vps.roof
+    tile_x = FORMATION.h_f_m * (1 - params.overlap_h)
+    tile_y = FORMATION.w_f_m * (1 - params.overlap_w)
+    assert tile_x > 1.5 * FORMATION.footprint_h_m  # the case where one camera's footprint differs
+    assert roof.sum() == math.ceil(60 / tile_x) * math.ceil(90 / tile_y)
+    np.testing.assert_allclose(vps.positions_m[roof, 2], 30 + D, atol=1e-6)
+    # and the flown roof formation covers the whole roof from those tiles alone
+    cov = estimate_coverage(block, vps.positions_m[roof], vps.look[roof], FORMATION, Camera(distance_m=D),
+                            CoverageParams(samples=4000), rng=np.random.default_rng(1))
+    assert cov["upward"] >= 0.995

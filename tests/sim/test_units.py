@@ -82,12 +82,15 @@ def fly_leg(pm: PointMass, target, steps: int, dt: float = 0.05, **kw):
     [((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (0.0, 0.0)),   # climbs 30 m over 50 m
      ((0.0, 0.0, 10.0), (8.0, 0.0, 40.0), (0.0, 0.0)),     # steep: the climb rate binds
      ((0.0, 0.0, 45.0), (-30.0, 20.0, 15.0), (0.0, 0.0)),  # descends 30 m over 36 m
-     ((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (3.0, -2.0))],  # climbing in a steady wind
-    ids=["climb", "steep-climb", "descent", "climb-in-wind"],
+     ((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (3.0, -2.0)),  # climbing in a steady wind
+     ((0.0, 0.0, 10.0, 1.0, 0.0, 0.0), (0.0, 40.0, 30.0), (0.0, 0.0))],  # starts moving across it
+    ids=["climb", "steep-climb", "descent", "climb-in-wind", "moving-start"],
 )
 def test_pointmass_flies_the_straight_3d_line(start, target, wind):
     # AC_WPNav / PX4 fly the straight line between waypoints; a point mass whose
-    # horizontal and vertical channels ran independently would fly a dog-leg, metres off
+    # horizontal and vertical channels ran independently would fly a dog-leg, 4-14 m off
+    # on these legs (the cross-track correction also brings a vehicle that starts with a
+    # velocity across the line back to it)
     pm = PointMass(*start)
     dev, peak_h, peak_up, peak_dn = fly_leg(pm, target, 1600, wind_en_m_s=wind)
     assert dev <= 0.5
@@ -114,6 +117,21 @@ def test_pointmass_next_leg_starts_at_the_previous_waypoint():
             late.append(_line_distance((pm.e_m, pm.n_m, pm.u_m), a, b))
     assert late and max(late) < 0.05
     assert math.dist((pm.e_m, pm.n_m, pm.u_m), b) < 0.05
+
+
+def test_pointmass_descends_vertically_through_the_target_after_a_hold_nearby():
+    # LAND after a hold 1 m from the landing point: it moves over the point and
+    # descends vertically (not along a slant from the hold point to the ground)
+    pm = PointMass(e_m=1.0, u_m=30.0)
+    args = dict(speed_m_s=5.0, climb_m_s=2.5, descent_m_s=1.5, accel_m_s2=2.5, max_speed_m_s=12.0)
+    for _ in range(20):
+        pm.step(0.05, (1.0, 0.0, 30.0), **args)  # holding
+    worst = 0.0
+    for _ in range(800):
+        pm.step(0.05, (0.0, 0.0, -10.0), **args)
+        if pm.u_m < 25.0:
+            worst = max(worst, math.hypot(pm.e_m, pm.n_m))
+    assert pm.u_m == 0.0 and worst < 0.05
 
 
 def test_pointmass_heading_turns_at_yaw_rate():
