@@ -9,8 +9,13 @@ Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into O
 ``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
 ``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
 per-drone mission files of :func:`mission.export.export_missions`. Prints a summary like
-the paper's Table I. User mistakes exit with status 2 and one line
-``plan-mission: error: <message>``.
+the paper's Table I: per solver the paper's J (straight legs, as in Table I) and the J as
+flown (each run's order, BAF's too, routed around the structure; F along the final
+polylines), each with its improvement over BAF; the search's internal objective is only in
+report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower than the
+clearance (relaxed or unroutable) are counted in the summary and listed, with their least
+distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
+line ``plan-mission: error: <message>``.
 """
 
 from __future__ import annotations

@@ -239,6 +239,27 @@ class TransitRouter:
         r = self._route[key]
         return None if r is None else r.copy()
 
+    def prefetch(self, starts_m: np.ndarray, ends_m: np.ndarray) -> None:
+        """Route every ``starts_m[i] -> ends_m[i]`` ((m, 3) float each) at once (batched:
+        :meth:`planner.routing.RouteCache.route_many`) into the cache of :meth:`route`,
+        both ways (a route reversed is the route back). Pairs already cached are skipped."""
+        from planner.routing import segments_clear
+
+        a = np.asarray(starts_m, dtype=np.float64).reshape(-1, 3)
+        b = np.asarray(ends_m, dtype=np.float64).reshape(-1, 3)
+        todo = [i for i in range(len(a)) if self._key(a[i], b[i]) not in self._route]
+        if not todo:
+            return
+        a, b = a[todo], b[todo]
+        pts = self.cache.route_many(a, b)
+        clear = segments_clear(self.router.field, a, b)
+        for i in range(len(a)):
+            q = np.asarray(pts[i], dtype=np.float64).reshape(-1, 3)
+            fwd = None if len(q) == 0 and not clear[i] else q
+            self._route.setdefault(self._key(a[i], b[i]), fwd)
+            self._route.setdefault(self._key(b[i], a[i]), None if fwd is None else fwd[::-1].copy())
+        self.route_calls += len(a)
+
     def route_near(self, free_m: np.ndarray, vp_m: np.ndarray, offsets_m: np.ndarray | None = None, *,
                    candidates: int = 96, tries: int = 8) -> np.ndarray | None:
         """Points from ``free_m`` to a point c next to ``vp_m`` when no clear route reaches
@@ -447,6 +468,13 @@ def build_sortie(
     )
 
 
+def formup_leader(launch_m: np.ndarray, lead_m: np.ndarray) -> np.ndarray:
+    """The virtual leader's form-up (break-up) point: above the launch points' centre, at
+    the height of the leader ``lead_m`` ((3,) float) at the first (last) viewpoint."""
+    launch = np.asarray(launch_m, dtype=np.float64)
+    return np.array([launch[:, 0].mean(), launch[:, 1].mean(), float(np.asarray(lead_m, dtype=np.float64)[2])])
+
+
 def _transit_legs(
     slot_m: np.ndarray,
     lead_m: np.ndarray,
@@ -485,7 +513,7 @@ def _transit_legs(
     poly = np.stack([takeoff, *pts, slot_m] if inbound else [slot_m, *pts], axis=1)
     if transit.legs_clear(poly):
         return pts, False, False
-    s = np.array([lxy[:, 0].mean(), lxy[:, 1].mean(), float(lead_m[2])])  # leader above the launch row
+    s = formup_leader(launch, lead_m)  # leader above the launch row
     o = slot_m - np.asarray(lead_m, dtype=np.float64)[None, :]  # each drone's slot offset
     form = s[None, :] + o  # form-up (break-up) slots above the launch row
     layer = transit_layers(form[:, 2], lz, params)
@@ -509,6 +537,20 @@ def _transit_legs(
     if transit.min_distance(p_near) > transit.min_distance(poly):
         return near, True, True
     return pts, False, True
+
+
+def _transit_min_m(transit: TransitRouter, s: SortiePath) -> dict[str, float]:
+    """Least field distance of every drone along the unroutable approach ('in': take-off
+    to the first viewpoint) and return ('out': last viewpoint to above the launch)."""
+    k = np.array(s.kinds)
+    ins = np.flatnonzero(k == "inspect")
+    out = {}
+    for leg in s.unroutable:
+        part = slice(1, int(ins[0]) + 1) if leg == "in" else slice(int(ins[-1]), len(k) - 1)
+        p = s.points_m[:, part]
+        if p.shape[1] >= 2:
+            out[leg] = transit.min_distance(p)
+    return out
 
 
 def split_sorties(
@@ -548,6 +590,14 @@ def split_sorties(
     vp_idx = np.flatnonzero(is_vp)  # sorties start and end on viewpoints
     budget = profile.sortie_budget_s
     kw = dict(seq_vp=vp_all, leader_m=leader_m)
+    if transit is not None:
+        # the trial sorties below start and end on every viewpoint: route the leader's
+        # approach / return of each at once (one batch instead of one search per trial)
+        lead = (np.asarray(inspect_m, dtype=np.float64).mean(axis=0) if leader_m is None
+                else np.asarray(leader_m, dtype=np.float64).reshape(-1, 3))
+        launch = np.asarray(launch_m, dtype=np.float64)
+        ends = lead[vp_idx]
+        transit.prefetch(np.array([formup_leader(launch, e) for e in ends]).reshape(-1, 3), ends)
     whole = build_sortie(inspect_m, yaw_rad, pitch_deg, launch_m, int(vp_idx[0]), int(vp_idx[-1]) + 1, params, profile,
                          index=1, obstacles=obstacles, transit=transit, **kw)
     sorties: list[SortiePath] = []
@@ -598,7 +648,9 @@ def split_sorties(
             else "level legs raised over the structure (ObstacleTops)",
             "routed_approaches": [s.index for s in sorties if s.routed_in],
             "routed_returns": [s.index for s in sorties if s.routed_out],
-            "unroutable": [{"sortie": s.index, "legs": list(s.unroutable)} for s in sorties if s.unroutable],
+            "unroutable": [{"sortie": s.index, "legs": list(s.unroutable),
+                            **({} if transit is None else {"min_distance_m": _transit_min_m(transit, s)})}
+                           for s in sorties if s.unroutable],
         }
         if transit is not None:
             report["transit"]["route_calls"] = transit.route_calls
@@ -616,4 +668,4 @@ def split_sorties(
     return sorties, report
 
 
-__all__ = ["LAND_ALT_LOW_M", "SortiePath", "TransitRouter", "land_time_s", "transit_layers", "build_sortie", "split_sorties"]
+__all__ = ["LAND_ALT_LOW_M", "SortiePath", "TransitRouter", "formup_leader", "land_time_s", "transit_layers", "build_sortie", "split_sorties"]

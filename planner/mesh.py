@@ -140,8 +140,16 @@ def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
     return out / counts[:, None]
 
 
-def remove_outliers(points: np.ndarray, *, k: int = 16, std_ratio: float = 2.0) -> np.ndarray:
+def remove_outliers(points: np.ndarray, *, k: int = 16, std_ratio: float = 2.0,
+                    max_ratio: float = 2.0) -> np.ndarray:
     """Statistical outlier removal: drop points whose mean k-NN distance is far above the rest.
+
+    "Far above" is judged robustly: above ``median + std_ratio * sigma`` with sigma the
+    median absolute deviation scaled to a standard deviation (1.4826 MAD), and in any case
+    above ``max_ratio`` times the median. (The classic mean + 2 std lets outliers up to
+    a metre or so off a scan survive: a few per cent of far outliers inflate the std.
+    Edge and corner points of a scan have about 1.4 and 1.7 times the median spacing, so
+    ``max_ratio`` 2 keeps them.)
 
     Returns the boolean mask of the points kept.
     """
@@ -152,7 +160,9 @@ def remove_outliers(points: np.ndarray, *, k: int = 16, std_ratio: float = 2.0) 
         return np.ones(len(points), bool)
     dist, _ = NearestNeighbors(n_neighbors=k + 1).fit(points).kneighbors(points)
     mean = dist[:, 1:].mean(axis=1)
-    return mean <= mean.mean() + std_ratio * mean.std()
+    med = float(np.median(mean))
+    sigma = 1.4826 * float(np.median(np.abs(mean - med)))
+    return mean <= max(med + std_ratio * sigma, max_ratio * med)
 
 
 def estimate_normals(points: np.ndarray, *, k: int = 16) -> np.ndarray:
@@ -190,6 +200,32 @@ def estimate_normals(points: np.ndarray, *, k: int = 16) -> np.ndarray:
     away[:, 2] *= 0.25
     flip = np.einsum("ij,ij->i", normals, away) < 0
     normals[flip] *= -1
+    return _smooth_orientation(points, normals, idx[:, 1:])
+
+
+def _smooth_orientation(points: np.ndarray, normals: np.ndarray, nbr: np.ndarray, *, rounds: int = 10) -> np.ndarray:
+    """Flip normals that disagree with most of their neighbours on the same sheet.
+
+    The centroid rule fails where the surface is nearly parallel to the direction to
+    the centroid: on the roof of a low, wide building a roof normal tilted by 2 degrees
+    of noise near an edge 30 m from the centroid (and 4 m above it) points "towards" it
+    and is flipped down. A neighbour counts only if it lies near the point's tangent
+    plane (offset along the normal below half the distance), so the two faces of a thin
+    wall do not vote for each other. Repeated until nothing changes (at most ``rounds``).
+
+    points, normals : (n, 3) float; nbr : (n, k) int neighbour indices.
+    """
+    normals = normals.copy()
+    rel = points[nbr] - points[:, None, :]  # (n, k, 3)
+    dist = np.linalg.norm(rel, axis=2)
+    for _ in range(rounds):
+        along = np.abs(np.einsum("nkj,nj->nk", rel, normals))
+        same_sheet = along < 0.5 * dist
+        vote = (np.einsum("nkj,nj->nk", normals[nbr], normals) * same_sheet).sum(axis=1)
+        flip = vote < 0
+        if not flip.any():
+            break
+        normals[flip] *= -1
     return normals
 
 

@@ -12,17 +12,21 @@ only through linear passes and one sort.
 
 Routing and the solver (``routing: mode: detour``, the default): the distance field and
 the roadmap are built before the solvers run, and ``aco`` / ``aco-paper`` minimise J on
-:func:`planner.routing.routed_cost_matrix` (F of the straight leg where it is clear, of
-the roadmap detour where it is blocked: the legs as flown), so the order is chosen for
-the path that is actually flown; the blocked legs of the chosen order are then routed
-(:func:`planner.routing.route_legs`). ``baf`` keeps its geometric order (the paper's
-baseline). Every run still reports the paper's J (eq. 10 on straight legs, Table I)
-beside the objective it minimised. With ``mode: straight`` the solvers minimise the
-paper's J, as in the paper.
+:func:`planner.routing.routed_costs` (F of the straight leg where it is clear, of the
+shortcut roadmap detour where it is blocked, a bounded penalty where no clear route
+exists): an internal estimate of the legs as flown (median estimate / flown 1.00 on the
+Turtle and twin towers). ``baf`` keeps its geometric order (the paper's baseline).
 
-Choosing the path among runs: the run with the least objective actually minimised
-(:attr:`planner.solve.SolveResult.objective_j`: the routed J with detours, with both home
-legs for ``endpoints: home``), not the least paper J.
+Every run is then scored two ways (``solver_runs``): the paper's J (eq. 10 on straight
+legs, Table I: ``J_*``) and the J as flown (``J_flown_*``: each run's own order, BAF's
+too, routed by :func:`planner.routing.route_legs` and F summed along the final
+polylines), each with its improvement over BAF (``improvement_vs_baf_pct``,
+``improvement_vs_baf_flown_pct``). The search objective stays in ``objective_*``
+(``objective_note``: an internal estimate, not a J). With ``mode: straight`` the
+solvers minimise the paper's J, as in the paper, and J flown = J.
+
+Choosing the path among runs: the run with the least J as flown (with both straight home
+legs for ``endpoints: home``), not the least paper J nor the least estimate.
 """
 
 from __future__ import annotations
@@ -172,16 +176,25 @@ def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[st
     return out
 
 
-def add_flown(summary: dict[str, Any], flown_j: Sequence[float]) -> None:
+def add_flown(summary: dict[str, Any], flown_j: Sequence[float], runs: Sequence[SolveResult] | None = None) -> None:
     """Add the J as flown of each run (``flown_j``, same order as ``per_run``) to a
-    :func:`summarize_runs` summary: ``J_flown_mean/std/min/max``, ``J_flown_best`` (of
-    ``best_run``) and ``per_run[i]['J_flown']``; ``objective_note`` says that the
-    objective is the search's internal estimate."""
+    :func:`summarize_runs` summary: ``J_flown_mean/std/min/max`` and
+    ``per_run[i]['J_flown']``. ``best_run`` becomes the run with the least J as flown
+    (plus both straight home legs for ``endpoints: home``, as the objective has them; the
+    objective's choice stays in ``best_run_objective``), with ``J_flown_best`` and
+    ``length_m_best``; ``objective_note`` says that the objective is the search's
+    internal estimate."""
     x = np.asarray(flown_j, dtype=np.float64)
     summary.update(_stats(x, "J_flown"))
-    summary["J_flown_best"] = float(x[summary["best_run"]])
     for r, v in zip(summary["per_run"], x):
         r["J_flown"] = float(v)
+    summary["best_run_objective"] = summary["best_run"]
+    if runs is not None:
+        home = np.array([0.0 if r.cost_with_home_j is None else r.cost_with_home_j - r.cost_j for r in runs])
+        best = int(np.argmin(x + home))
+        summary["best_run"] = best
+        summary["length_m_best"] = float(runs[best].length_m)
+    summary["J_flown_best"] = float(x[summary["best_run"]])
     if summary.get("objective", "J").startswith("J_routed"):
         summary["objective_note"] = (
             "internal estimate minimised by the search (routed cost matrix: shortcut roadmap routes, a bounded "
@@ -455,7 +468,7 @@ def plan(
         results[name] = runs
         summaries[name] = summarize_runs(runs, run_seeds)
         t = time.perf_counter()
-        add_flown(summaries[name], [flown(r.order) for r in runs])
+        add_flown(summaries[name], [flown(r.order) for r in runs], runs)
         timings["flown_J"] = timings.get("flown_J", 0.0) + time.perf_counter() - t
     if "baf" in summaries:
         baf = summaries["baf"]
@@ -464,7 +477,7 @@ def plan(
                              ("improvement_vs_baf_flown_pct", "J_flown_mean")):
                 b = baf[ref]
                 s[key] = 100.0 * (b - s[ref]) / b if b > 0 else 0.0
-    best_run = results[chosen][best_run_index(results[chosen])]
+    best_run = results[chosen][summaries[chosen]["best_run"]]  # the least J as flown
     order = np.asarray(best_run.order, dtype=np.int64)
 
     t = time.perf_counter()

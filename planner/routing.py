@@ -56,9 +56,28 @@ Method (choices where the paper says nothing)
    least distance) if its straight leg breaks the margin and the route gains at least
    ``tol_m`` (``relaxed``); otherwise it stays straight (``unroutable``). Both are
    reported.
-6. The solver's order is kept (it minimised the paper's J with straight-leg costs);
-   :func:`routed_cost_matrix` gives the matrix a solver would need to order the
-   viewpoints by the cost of the legs as flown.
+6. **Solver costs** (:func:`routed_costs`): F of the straight leg where clear; for each
+   viewpoint's ``refine_k`` nearest blocked pairs the Dijkstra route string-pulled and
+   smoothed exactly as the flown legs are (batched, :func:`_shortcut_many`,
+   :func:`_smooth_many`): estimate / flown median 1.00 (Turtle Tower 0.83-1.04, twin
+   tower 0.88-1.13; the raw Dijkstra F was +8 % median, up to +70 %); other blocked pairs
+   Dijkstra x the median ratio; unroutable pairs a bounded search penalty
+   (5 F + the costliest flyable pair), never reported as a J.
+7. **Pockets** (viewpoints in a pocket narrower than the clearance, e.g. a concave corner
+   or a slot): no roadmap route reaches them at the full clearance. A blocked leg to
+   such a viewpoint is *relaxed* (rule 5: the widest route, keeping the largest least
+   distance tau, if the straight leg comes closer than the margin and the route gains
+   ``tol_m``) or stays *unroutable* (flown straight). On both the leader comes closer
+   than the clearance (never closer than the nearer viewpoint allows on relaxed
+   routes) and followers can come closer than the margin. The pipeline lists every such
+   leg in ``routing.tight_legs`` (report.json) with its least distance, the straight
+   one, and the distances of its two viewpoints; the mission's clearance check reports
+   each drone's leg that breaks the margin.
+8. :func:`route_segment` (take-off, transit, return): the straight segment if clear,
+   else the roadmap route between both ends joined by their clear edges; a
+   :class:`RouteCache` keeps one Dijkstra per distinct end point, so the mission's legs
+   that share the form-up point run one search (251 calls -> 38 searches on the twin
+   tower export).
 """
 
 from __future__ import annotations
@@ -270,15 +289,19 @@ def field_distance(field: DistanceField, points_m: np.ndarray) -> np.ndarray:
         i0 = np.minimum(np.floor(qi).astype(np.int64), shape - 2)
         f = qi - i0
         d = field.dist_m
-        x0, y0, z0 = i0[:, 0], i0[:, 1], i0[:, 2]
+        sy, sz = d.shape[1] * d.shape[2], d.shape[2]
+        base = i0[:, 0] * sy + i0[:, 1] * sz + i0[:, 2]
+        # the 8 corners in one gather: 000, 100, 010, 110, 001, 101, 011, 111
+        offs = np.array([0, sy, sz, sy + sz, 1, sy + 1, sz + 1, sy + sz + 1], dtype=np.int64)
+        v = d.reshape(-1)[base[:, None] + offs[None, :]]
         fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
-        c00 = d[x0, y0, z0] * (1 - fx) + d[x0 + 1, y0, z0] * fx
-        c10 = d[x0, y0 + 1, z0] * (1 - fx) + d[x0 + 1, y0 + 1, z0] * fx
-        c01 = d[x0, y0, z0 + 1] * (1 - fx) + d[x0 + 1, y0, z0 + 1] * fx
-        c11 = d[x0, y0 + 1, z0 + 1] * (1 - fx) + d[x0 + 1, y0 + 1, z0 + 1] * fx
+        c00 = v[:, 0] * (1 - fx) + v[:, 1] * fx
+        c10 = v[:, 2] * (1 - fx) + v[:, 3] * fx
+        c01 = v[:, 4] * (1 - fx) + v[:, 5] * fx
+        c11 = v[:, 6] * (1 - fx) + v[:, 7] * fx
         val = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
         # any inside corner -> inside (no interpolation across the wall)
-        mn = np.minimum.reduce([d[x0 + a, y0 + b, z0 + c] for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        mn = v.min(axis=1)
         out[in_grid] = np.where(mn < 0, -1.0, val)
     if (~in_grid).any():
         po = p[~in_grid]
@@ -628,14 +651,22 @@ def route_legs(router: Router, order: np.ndarray, *, relax_below_m: float = 5.0)
     srcs = np.unique(o[legs])
     if len(srcs):
         dist_all, pred_all = dijkstra(router.graph, directed=False, indices=srcs, return_predecessors=True)
+    # the roadmap routes of every blocked leg, string-pulled and smoothed together
+    found: dict[int, np.ndarray] = {}
+    raw = []
     for leg in legs:
         src, dst = int(o[leg]), int(o[leg + 1])
         row = int(np.searchsorted(srcs, src))
-        pts = None
         if np.isfinite(dist_all[row, dst]):
             path = _path(pred_all[row], src, dst)
             if path:
-                pts = _smooth(f, _shortcut(f, router.nodes_m[path]), router.w1, router.w2)[1:-1].copy()
+                raw.append((int(leg), router.nodes_m[path]))
+    if raw:
+        sm = _smooth_many(f, _shortcut_many(f, [q for _, q in raw]), router.w1, router.w2)
+        found = {leg: q[1:-1].copy() for (leg, _), q in zip(raw, sm)}
+    for leg in legs:
+        src, dst = int(o[leg]), int(o[leg + 1])
+        pts = found.get(int(leg))
         if pts is None and straight_min[leg] < relax_below_m:
             rg = _relaxed_graph(router, src, dst, float(straight_min[leg]))
             if rg is not None:
@@ -727,36 +758,50 @@ class RouteCache:
 
     def route(self, a_m: np.ndarray, b_m: np.ndarray) -> np.ndarray:
         """:func:`route_segment` with this cache."""
+        return self.route_many(np.asarray(a_m, float).reshape(1, 3), np.asarray(b_m, float).reshape(1, 3))[0]
+
+    def route_many(self, starts_m: np.ndarray, ends_m: np.ndarray) -> list[np.ndarray]:
+        """:func:`route_segment` of each ``starts_m[i] -> ends_m[i]`` ((m, 3) float each):
+        one clear test for all, one Dijkstra per source end point, and the routes
+        string-pulled and smoothed together (:func:`_shortcut_many`, :func:`_smooth_many`)."""
         r = self.router
         f = r.field
-        a = np.asarray(a_m, dtype=np.float64).reshape(3)
-        b = np.asarray(b_m, dtype=np.float64).reshape(3)
-        ka, kb = self.key(a), self.key(b)
-        self._seen[ka] += 1
-        self._seen[kb] += 1
-        if segments_clear(f, a[None], b[None])[0] or len(r.nodes_m) == 0:
-            return np.zeros((0, 3))
-        from_b = kb in self._search and ka not in self._search
-        if ka not in self._search and kb not in self._search:
-            from_b = self._seen[kb] > self._seen[ka]
-        s, t = (b, a) if from_b else (a, b)
-        dist, pred = self.search(s)
-        j, w = self.attach(t)
-        if len(j) == 0:
-            return np.zeros((0, 3))
-        tot = dist[j] + w
-        best = int(np.argmin(tot))
-        if not np.isfinite(tot[best]):
-            return np.zeros((0, 3))
-        k = len(r.nodes_m)
-        path = _path(pred, k, int(j[best]))
-        if not path:
-            return np.zeros((0, 3))
-        pts = np.vstack([s, r.nodes_m[path[1:]], t])
-        if from_b:
-            pts = pts[::-1]
-        pts = _smooth(f, _shortcut(f, pts), r.w1, r.w2)
-        return pts[1:-1].copy()
+        a = np.asarray(starts_m, dtype=np.float64).reshape(-1, 3)
+        b = np.asarray(ends_m, dtype=np.float64).reshape(-1, 3)
+        out = [np.zeros((0, 3)) for _ in range(len(a))]
+        if len(a) == 0:
+            return out
+        ka, kb = [self.key(x) for x in a], [self.key(x) for x in b]
+        for k in ka + kb:
+            self._seen[k] += 1
+        if len(r.nodes_m) == 0:
+            return out
+        clear = segments_clear(f, a, b)
+        k_nodes = len(r.nodes_m)
+        raw: list[tuple[int, bool, np.ndarray]] = []
+        for i in np.flatnonzero(~clear).tolist():
+            from_b = kb[i] in self._search and ka[i] not in self._search
+            if ka[i] not in self._search and kb[i] not in self._search:
+                from_b = self._seen[kb[i]] > self._seen[ka[i]]
+            s, t = (b[i], a[i]) if from_b else (a[i], b[i])
+            dist, pred = self.search(s)
+            j, w = self.attach(t)
+            if len(j) == 0:
+                continue
+            tot = dist[j] + w
+            best = int(np.argmin(tot))
+            if not np.isfinite(tot[best]):
+                continue
+            path = _path(pred, k_nodes, int(j[best]))
+            if not path:
+                continue
+            raw.append((i, from_b, np.vstack([s, r.nodes_m[path[1:]], t])))
+        if raw:
+            sm = _smooth_many(f, _shortcut_many(f, [q for _, _, q in raw]), r.w1, r.w2)
+            for (i, from_b, _), q in zip(raw, sm):
+                q = q[1:-1]
+                out[i] = (q[::-1] if from_b else q).copy()
+        return out
 
 
 def route_segment(router: Router, a_m: np.ndarray, b_m: np.ndarray, *,
@@ -779,10 +824,7 @@ def route_segments(router: Router, starts_m: np.ndarray, ends_m: np.ndarray, *,
     b = np.asarray(ends_m, dtype=np.float64).reshape(-1, 3)
     if len(a) != len(b):
         raise PlannerError(f"{len(a)} starts for {len(b)} ends")
-    c = cache if cache is not None else RouteCache(router)
-    for p in np.vstack([a, b]):  # count every end first: the shared ones become sources
-        c._seen[c.key(p)] += 1
-    return [c.route(p, q) for p, q in zip(a, b)]
+    return (cache if cache is not None else RouteCache(router)).route_many(a, b)
 
 
 def flown_path(points_m: np.ndarray, detours: tuple[np.ndarray, ...] | list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -952,7 +994,7 @@ def routed_costs(
     *,
     blocked: np.ndarray | None = None,
     refine_k: int = 10,
-    penalty_factor: float = 3.0,
+    penalty_factor: float = 5.0,
     max_bytes: int = ROUTED_ROWS_BYTES,
 ) -> RoutedCosts:
     """The solver's estimate of F of every viewpoint pair's leg as flown.
@@ -965,10 +1007,13 @@ def routed_costs(
     * other blocked legs: Dijkstra's F times the median shortcut/Dijkstra ratio of the
       refined pairs (never below the straight F);
     * no clear roadmap route (``unroutable``: a viewpoint in a pocket narrower than the
-      clearance): ``penalty_factor * F + penalty_m`` with ``penalty_m`` the median of the
-      viewpoints' nearest-neighbour F (a typical leg). A bounded search penalty, not a
-      cost: such legs are flown relaxed or straight (:func:`route_legs`) and their F as
-      flown is reported from the final polylines.
+      clearance): ``penalty_factor * F + penalty_m`` with ``penalty_m`` the largest
+      estimate of a flyable pair, so that a tour takes no more such legs than it must,
+      and the shortest ones. A bounded search penalty, not a cost: such legs are flown
+      relaxed or straight (:func:`route_legs`) and their F as flown is reported from the
+      final polylines. (Turtle Tower, 5 seeds, J as flown: 4403 with this penalty, 4553
+      with ``10 F + a typical leg``, 4420 with the former ``10 F + max F`` and Dijkstra
+      estimates; 5 tight legs against 6 with the typical-leg penalty.)
 
     Dijkstra rows are computed in blocks of at most ``max_bytes``.
     """
@@ -1028,8 +1073,8 @@ def routed_costs(
     other = blocked & ~refined & np.isfinite(est)
     est[other] = np.maximum(f[other], est[other] * ratio)
     unroutable = blocked & ~np.isfinite(est)
-    off = f + np.diag(np.full(n, np.inf))
-    penalty_m = float(np.median(off.min(axis=1))) if n > 1 else 0.0
+    fin = est[np.isfinite(est)]
+    penalty_m = float(fin.max()) if fin.size else 0.0
     est[unroutable] = penalty_factor * f[unroutable] + penalty_m
     est = 0.5 * (est + est.T)  # exactly symmetric (Dijkstra rows agree up to rounding)
     np.fill_diagonal(est, 0.0)

@@ -15,7 +15,9 @@ def slice_heights(z_min: float, z_max: float, h_f: float, delta_h: float, *, mod
     multiple of delta_h). ``full``: the same number of steps rounded up, spread evenly
     so the last plane is exactly at ``z_max - h_f/2`` (spacing <= delta_h).
     Both: a structure lower than h_f gets one plane at mid-height (the formation's
-    footprint then covers it whole, centred).
+    footprint then covers it whole, centred); its section is then taken at several
+    heights (:func:`band_cut_heights`), and the viewpoints may fly higher than the plane
+    (:mod:`planner.viewpoints`, ``min_drone_height_m``).
 
     Returns (k,) float, increasing.
     """
@@ -26,6 +28,67 @@ def slice_heights(z_min: float, z_max: float, h_f: float, delta_h: float, *, mod
         return np.arange(lo, hi + 1e-9, delta_h)
     n = int(math.ceil((hi - lo) / delta_h - 1e-9))
     return np.linspace(lo, hi, n + 1)
+
+
+def band_cut_heights(z_min: float, z_max: float, *, spacing_m: float = 2.0, max_cuts: int = 8) -> np.ndarray:
+    """Heights at which to cut a structure lower than h_f (one band covers it whole).
+
+    A single mid-height plane misses what only exists above or below it (the deck of a
+    bridge over the mid-height of its piers, a parapet, a plinth), although the
+    formation's footprint covers the whole height. So the band is cut at up to
+    ``max_cuts`` evenly spread heights (about ``spacing_m`` apart, at least 3, strictly
+    inside [z_min, z_max]) and the sections are merged (:func:`band_section_samples`).
+
+    Returns (k,) float, increasing.
+    """
+    height = float(z_max) - float(z_min)
+    k = int(np.clip(math.ceil(height / spacing_m), 3, max_cuts))
+    return float(z_min) + (np.arange(k) + 0.5) * height / k
+
+
+def band_section_samples(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    face_normals: np.ndarray,
+    z_cuts: np.ndarray,
+    z_plane: float,
+    spacing_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sections at every height of ``z_cuts`` merged into one, placed at ``z_plane``.
+
+    Points of the different cuts that fall in the same ``spacing_m`` grid cell with a
+    similar normal (same octant) are merged, as within one section
+    (:func:`section_samples`). Returns ``points (k, 3)`` (z = ``z_plane``) and unit
+    horizontal ``normals (k, 3)``.
+    """
+    pts, nrm = [], []
+    for z in np.asarray(z_cuts, float):
+        p, n = section_samples(vertices, faces, face_normals, float(z), spacing_m)
+        pts.append(p)
+        nrm.append(n)
+    p = np.concatenate(pts) if pts else np.zeros((0, 3))
+    n = np.concatenate(nrm) if nrm else np.zeros((0, 3))
+    if len(p) == 0:
+        return p, n
+    p = p.copy()
+    p[:, 2] = float(z_plane)
+    return _thin(p, n, spacing_m)
+
+
+def _thin(pts: np.ndarray, nn: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One point per (xy grid cell, normal octant), positions and normals averaged."""
+    cell = np.floor(pts[:, :2] / spacing_m).astype(np.int64)
+    # keep opposite-facing walls in the same cell apart (thin walls)
+    octant = np.floor((np.arctan2(nn[:, 1], nn[:, 0]) + math.pi) / (math.pi / 4)).astype(np.int64)
+    key = np.column_stack([cell, octant])
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    cnt = np.bincount(inv)
+    p_out = np.column_stack([np.bincount(inv, pts[:, c]) for c in range(3)]) / cnt[:, None]
+    n_out = np.column_stack([np.bincount(inv, nn[:, c]) for c in range(3)])
+    norm = np.linalg.norm(n_out, axis=1)
+    ok = norm > 1e-9
+    return p_out[ok], n_out[ok] / norm[ok, None]
 
 
 def section_segments(vertices: np.ndarray, faces: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
@@ -99,15 +162,4 @@ def section_samples(
     pts = seg[idx, 0] + (seg[idx, 1] - seg[idx, 0]) * t[:, None]
     nn = n[idx]
     # one point per grid cell, normals averaged (so coincident walls do not pile up)
-    cell = np.floor(pts[:, :2] / spacing_m).astype(np.int64)
-    # keep opposite-facing walls in the same cell apart (thin walls)
-    octant = np.floor((np.arctan2(nn[:, 1], nn[:, 0]) + math.pi) / (math.pi / 4)).astype(np.int64)
-    key = np.column_stack([cell, octant])
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    cnt = np.bincount(inv)
-    p_out = np.column_stack([np.bincount(inv, pts[:, c]) for c in range(3)]) / cnt[:, None]
-    n_out = np.column_stack([np.bincount(inv, nn[:, c]) for c in range(3)])
-    norm = np.linalg.norm(n_out, axis=1)
-    ok = norm > 1e-9
-    return p_out[ok], n_out[ok] / norm[ok, None]
+    return _thin(pts, nn, spacing_m)

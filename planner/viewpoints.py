@@ -37,8 +37,25 @@ Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
    to another clear point of the tile (as for a tile beside a taller part), or up by
    10 % / 20 % of d. ``Viewpoints.follower_report`` counts what happened.
 
+8. Minimum height (``min_drone_height_m``, default 3 m, above the mission's default
+   ``min_alt_m`` of 2 m): every drone of the formation, at its offset in the flown frame,
+   must be at least this high above the model's base (its lowest point, the ground
+   when ``model.ground``) at every viewpoint. A viewpoint whose lowest drone would be
+   lower is lifted straight up until it is not (before the clearance filter, so a lifted
+   viewpoint is checked where it is flown). The look stays horizontal: the virtual
+   leader of a 2 x 2 carries no camera, and the lower followers' cameras still see the
+   base as long as the lift is below half a footprint height. This matters for
+   structures lower than h_f (the paper's 2 x 2 at d = 20 m has h_f = 34 m and its lower
+   row 7.8 m below the leader: a low building's mid-height plane at 4 m would put them
+   under the ground) and for short working distances. ``Viewpoints.height_report``
+   counts the lifted viewpoints. Roof viewpoints (d above the roof, formation flat) are
+   checked the same way.
+
 Choices where the paper is vague: DBSCAN noise points are dropped; a structure lower
-than h_f gets one slice at mid-height; clearance is measured against a dense set of
+than h_f gets one slice at mid-height, whose section merges cuts at several heights
+through the structure (:func:`planner.slicing.band_cut_heights`: a bridge deck above
+the mid-height of its piers is still seen), flown at least ``min_drone_height_m`` high
+(step 8); clearance is measured against a dense set of
 surface samples (error below the sample spacing, a few tens of centimetres).
 """
 
@@ -54,7 +71,7 @@ from sklearn.cluster import DBSCAN
 
 from planner.coverage import SegmentIndex, sample_surface
 from planner.formation import Formation, follower_positions
-from planner.slicing import section_samples, slice_heights
+from planner.slicing import band_cut_heights, band_section_samples, section_samples, slice_heights
 from planner.validation import check_choice, check_number
 
 MODES = ("full", "paper")
@@ -76,6 +93,10 @@ class ViewpointParams:
     follower_clearance_m : every follower at its offset must be at least this far from
         the surface (step 7 of the module docstring; 0 turns the follower check off).
         The default is the mission's default safety margin.
+    min_drone_height_m : every drone at every viewpoint at least this high above the
+        model's base (step 8 of the module docstring; viewpoints are lifted). The default
+        3 m passes the mission's default ``min_alt_m`` of 2 m with a margin; 0 allows
+        drones down to the base itself.
     """
 
     overlap_w: float = 0.0
@@ -87,6 +108,7 @@ class ViewpointParams:
     clearance_frac: float = 0.9
     roof_max_tilt_deg: float = 25.0
     follower_clearance_m: float = 5.0
+    min_drone_height_m: float = 3.0
 
     def __post_init__(self) -> None:
         check_number("overlap_w", self.overlap_w, lo=0, hi=1, hi_open=True)
@@ -98,6 +120,7 @@ class ViewpointParams:
         check_number("clearance_frac", self.clearance_frac, lo=0, hi=1)
         check_number("roof_max_tilt_deg", self.roof_max_tilt_deg, lo=0, hi=89)
         check_number("follower_clearance_m", self.follower_clearance_m, lo=0, hi=1000)
+        check_number("min_drone_height_m", self.min_drone_height_m, lo=0, hi=1000)
 
 
 @dataclass(frozen=True)
@@ -116,6 +139,10 @@ class Viewpoints:
         ``moved_outward`` (viewpoints kept farther out), ``roof_moved`` (roof tiles
         moved within the tile), ``dropped_candidates`` (section candidates removed), or
         None when the check is off.
+    height_report : JSON-able figures of the minimum height (module docstring, step 8):
+        ``min_drone_height_m``, ``floor_z_m`` (the lowest z any drone may take),
+        ``lifted`` (viewpoints lifted), ``max_lift_m``, ``cut_heights_m`` (the heights
+        sectioned for a structure lower than h_f, else None).
     """
 
     positions_m: "np.ndarray"
@@ -125,6 +152,7 @@ class Viewpoints:
     roof: "np.ndarray | None" = None
     heights_m: "np.ndarray | None" = None
     follower_report: "dict | None" = None
+    height_report: "dict | None" = None
 
     def __len__(self) -> int:
         return int(len(self.positions_m))
@@ -171,6 +199,29 @@ def downsample_contour(points: np.ndarray, spacing_m: float, *, closed_tol_m: fl
     prev = np.clip(idx - 1, 0, len(s) - 1)
     idx = np.where(np.abs(s[prev] - targets) < np.abs(s[idx] - targets), prev, idx)
     return np.unique(order[idx])
+
+
+def lift_to_floor(cand: np.ndarray, look: np.ndarray, formation: Formation, floor_z_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lift viewpoints so that no drone of the formation is below ``floor_z_m``.
+
+    cand, look : (m, 3) float. The followers are placed as flown
+    (:func:`planner.formation.follower_positions`, tilted with the look); a vertical
+    lift does not change the frame, so one pass is exact.
+
+    Returns ``(lifted (m, 3) float, lift_m (m,) float >= 0)``.
+    """
+    cand = np.asarray(cand, float)
+    if len(cand) == 0:
+        return cand.copy(), np.zeros(0)
+    if formation.n_uav > 0:
+        low = follower_positions(cand, look, formation)[:, :, 2].min(axis=1)
+        low = np.minimum(low, cand[:, 2])
+    else:
+        low = cand[:, 2]
+    lift = np.maximum(floor_z_m - low, 0.0)
+    out = cand.copy()
+    out[:, 2] += lift
+    return out, lift
 
 
 def _filter(cand: np.ndarray, tree: cKDTree, index: SegmentIndex, min_clear: float) -> np.ndarray:
@@ -291,22 +342,31 @@ def generate_viewpoints(
     push_m = (0.1 * d, 0.2 * d)
     z_min, z_max = mesh.bounds[:, 2]
     heights = slice_heights(z_min, z_max, formation.h_f_m, delta_h, mode=params.mode)
+    floor_z = float(z_min) + params.min_drone_height_m
+    low_structure = float(z_max - z_min) <= formation.h_f_m + 1e-9
+    cuts = band_cut_heights(z_min, z_max) if low_structure else None
+    height_report = {"min_drone_height_m": params.min_drone_height_m, "floor_z_m": round(floor_z, 3),
+                     "lifted": 0, "max_lift_m": 0.0,
+                     "cut_heights_m": None if cuts is None else [round(float(c), 3) for c in cuts]}
     pos, look, layer, cluster, roof = [], [], [], [], []
     vertices, faces, normals = sm.vertices, sm.faces, sm.face_normals
     for j, z in enumerate(heights):
-        pts, nrm = section_samples(vertices, faces, normals, float(z), params.section_spacing_m)
+        if cuts is not None:
+            pts, nrm = band_section_samples(vertices, faces, normals, cuts, float(z), params.section_spacing_m)
+        else:
+            pts, nrm = section_samples(vertices, faces, normals, float(z), params.section_spacing_m)
         if len(pts) == 0:
             continue
         labels = DBSCAN(eps=params.dbscan_eps_m, min_samples=params.dbscan_min_samples).fit_predict(pts[:, :2])
         for k in range(labels.max() + 1):
             sel = labels == k
-            cand = pts[sel] + d * nrm[sel]
+            cand0, lift = lift_to_floor(pts[sel] + d * nrm[sel], -nrm[sel], formation, floor_z)
             closed_tol = max(delta_w, 5 * params.section_spacing_m)
             ok, cand, moved, lead_ok = _filter_with_followers(
-                cand, nrm[sel], -nrm[sel], tree, index, min_clear, followers, push_m)
+                cand0, nrm[sel], -nrm[sel], tree, index, min_clear, followers, push_m)
             if report is not None and lead_ok.any():
                 # what the leader-only filter would have kept, and how many of those fail
-                base_c = (pts[sel] + d * nrm[sel])[lead_ok]
+                base_c = cand0[lead_ok]
                 base_keep = downsample_contour(base_c, delta_w, closed_tol_m=closed_tol)
                 report["without_check"] += int(len(base_keep))
                 report["without_check_failing"] += int((~followers.ok(
@@ -314,8 +374,10 @@ def generate_viewpoints(
                 report["dropped_candidates"] += int((lead_ok & ~ok).sum())
             if not ok.any():
                 continue
-            cand, cn, moved = cand[ok], nrm[sel][ok], moved[ok]
+            cand, cn, moved, lift = cand[ok], nrm[sel][ok], moved[ok], lift[ok]
             keep = downsample_contour(cand, delta_w, closed_tol_m=closed_tol)
+            height_report["lifted"] += int((lift[keep] > 1e-9).sum())
+            height_report["max_lift_m"] = max(height_report["max_lift_m"], float(lift[keep].max(initial=0.0)))
             if report is not None:
                 report["moved_outward"] += int(moved[keep].sum())
             pos.append(cand[keep])
@@ -326,7 +388,8 @@ def generate_viewpoints(
     n_layers = len(heights)
     if params.mode == "full":
         for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, d, params, tree, index, rng,
-                                                         followers=followers, push_m=push_m, report=report)):
+                                                         followers=followers, push_m=push_m, report=report,
+                                                         floor_z_m=floor_z, height_report=height_report)):
             pos.append(p)
             look.append(lk)
             layer.append(np.full(len(p), n_layers + i))
@@ -334,7 +397,8 @@ def generate_viewpoints(
             roof.append(np.ones(len(p), dtype=bool))
     if not pos:
         empty = np.zeros((0, 3))
-        return Viewpoints(empty, empty, np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), heights, report)
+        return Viewpoints(empty, empty, np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), heights, report,
+                          height_report)
     return Viewpoints(
         positions_m=np.concatenate(pos),
         look=np.concatenate(look),
@@ -343,20 +407,26 @@ def generate_viewpoints(
         roof=np.concatenate(roof),
         heights_m=heights,
         follower_report=report,
+        height_report=height_report,
     )
 
 
 def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointParams,
                      tree: cKDTree, index: SegmentIndex, rng: np.random.Generator, *,
                      followers: "_FollowerCheck | None" = None, push_m: tuple[float, ...] = (),
-                     report: dict | None = None):
+                     report: dict | None = None, floor_z_m: float = -math.inf,
+                     height_report: dict | None = None):
     """Yield (positions, looks, cluster ids) per roof level, lowest level first.
 
     With ``followers``, a tile also needs every follower clear (module docstring, step 7);
-    ``report`` gets the roof counts.
+    ``report`` gets the roof counts. Every candidate is first lifted so that no drone is
+    below ``floor_z_m`` (module docstring, step 8; ``height_report`` counts them).
     """
     down = np.array([0.0, 0.0, -1.0])
     up = np.array([0.0, 0.0, 1.0])
+
+    def lifted(c: np.ndarray) -> np.ndarray:
+        return lift_to_floor(c, np.tile(down, (len(c), 1)), formation, floor_z_m)[0]
 
     def check(c: np.ndarray) -> np.ndarray:
         ok = _filter(c, tree, index, min_clear)
@@ -409,7 +479,8 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
         centre = 0.5 * (t_lo + t_hi)
         top = np.full(len(uk), -np.inf)
         np.maximum.at(top, inv, p[:, 2])
-        cand = np.column_stack([centre, top + d])
+        cand, tile_lift = lift_to_floor(np.column_stack([centre, top + d]), np.tile(down, (len(uk), 1)),
+                                        formation, floor_z_m)
         ok = check(cand)
         lead_ok = _filter(cand, tree, index, min_clear) if followers is not None else ok
         if report is not None:
@@ -420,7 +491,7 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
         # above it, nearest the centre; failing that (followers), a little higher
         for t in np.nonzero(~ok)[0]:
             mine = inv == t
-            alt = p[mine] + [0.0, 0.0, d]
+            alt = lifted(p[mine] + [0.0, 0.0, d])
             good = check(alt)
             if good.any():
                 alt = alt[good]
@@ -442,5 +513,9 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
         if not ok.any():
             continue
         cand = cand[ok]
+        if height_report is not None:  # tiles lifted by the floor (step 8)
+            rise = tile_lift[ok]
+            height_report["lifted"] += int((rise > 1e-9).sum())
+            height_report["max_lift_m"] = max(height_report["max_lift_m"], float(rise.max(initial=0.0)))
         look = np.tile([0.0, 0.0, -1.0], (len(cand), 1))
         yield cand, look, np.full(len(cand), ci)

@@ -14,14 +14,15 @@ is set when the target changes (by more than ``LEG_CHANGE_M``): the previous tar
 the vehicle is within ``LEG_JOIN_RADIUS_M`` of it (the previous waypoint, reached within
 its acceptance radius: the vehicle then tracks the planned polyline), otherwise the
 current position (a leg started from wherever the vehicle is, e.g. after a hold or a
-mode change); a nearly vertical leg (less than ``VERTICAL_LEG_M`` horizontally) is the
-vertical line through the target. The desired velocity is
+mode change); a target below the ground (a descent to touchdown) has the vertical
+line through it. The desired velocity is
 
 * along the line: ``min(v_line, sqrt_controller(r))`` with ``r`` the distance left
-  along the line (about ``sqrt(2 a r)``: it brakes to stop at the target) and ``v_line`` the largest speed whose
-  horizontal component is within the commanded horizontal speed and whose vertical
-  component is within the climb or descent rate (WPNAV_SPEED, WPNAV_SPEED_UP / _DN
-  applied to the 3D segment's components, as AC_WPNav does);
+  along the line (about ``sqrt(2 a r)``: it brakes to stop at the target) and
+  ``v_line`` the largest speed whose horizontal component is within the commanded
+  horizontal speed and whose vertical component is within the climb or descent rate
+  (WPNAV_SPEED, WPNAV_SPEED_UP / _DN applied to the 3D segment's components, as
+  AC_WPNav does);
 * plus a cross-track correction toward the closest point of the segment, from a
   square-root controller (gain ``CROSS_TRACK_GAIN_1_S``, braking at ``a``), like
   ArduCopter's ``sqrt_controller`` on the position error, using at most
@@ -30,19 +31,22 @@ vertical line through the target. The desired velocity is
 
 The along-line speed is reduced as far as needed for the sum to keep the horizontal
 and vertical limits (the correction has priority), and the components are finally
-clamped to their limits. The acceleration limit caps the change of the 3D velocity;
-when it binds, the part across the leg is served first (track keeping before speeding
-up or braking along the line). Targets that move every
-step (RTL's climb above the current point, LAND's reposition) become a new leg from
-the current position each step, i.e. direct pursuit: takeoff, land and RTL's climb and
-descent are vertical, RTL's return is level, as on the real autopilots (those phases
-are chosen by sim.vehicle, which sets the targets).
+clamped to their limits. The acceleration limit caps the change of the 3D velocity,
+scaled as a whole (giving the part across the leg priority tracks turns tighter but
+makes a fast drone lose ~1 s more than a slow one at every sharp non-stop turn, which
+desynchronises a formation that mission.sync timed rest to rest). Targets that move
+every step (RTL's climb above the current point, LAND's reposition) become a new leg
+from the current position each step, i.e. direct pursuit: takeoff, land and RTL's
+climb and descent are vertical, RTL's return is level, as on the real autopilots
+(those phases are chosen by sim.vehicle, which sets the targets).
 
 Differences from a real multicopter: one acceleration limit for all axes (no separate
-WPNAV_ACCEL_Z / jerk limit, so no S-curves), no drag model, no cornering (every
-waypoint is flown to and left on the straight line; a waypoint passed without a hold
-is turned at the acceptance radius), no terrain; the ground is the plane ``up = 0``
-through home.
+WPNAV_ACCEL_Z / jerk limit, so no S-curves), no drag model, no corner blending: at a
+waypoint passed without a hold the next leg starts at the acceptance radius with the
+vehicle still moving (about 3 m/s at 2 m for 5 m/s legs), so it swings out of the
+corner by up to ~v^2 / 2a = 2 m before the cross-track correction has it back on the
+line (ArduCopter 4.x's S-curves round the corner on the inside instead); no terrain;
+the ground is the plane ``up = 0`` through home.
 """
 
 from __future__ import annotations
@@ -58,9 +62,6 @@ LEG_CHANGE_M = 1e-3
 LEG_JOIN_RADIUS_M = 5.0
 # legs shorter than this are flown straight at the target (no line to track)
 MIN_LEG_M = 0.05
-# a leg that is mostly vertical and ends less than this far horizontally from its
-# origin is flown as a vertical line through the target (takeoff, land, RTL descent)
-VERTICAL_LEG_M = 1.5
 # gains of the square-root position controllers (ArduCopter's POS_XY_P is 1 /s; the
 # point mass has no attitude lag, so a stiffer loop is stable: e' = -k e, k dt = 0.1
 # at 50 ms): the cross-track correction, and the braking along the line (linear in the
@@ -199,7 +200,8 @@ class PointMass:
         dv = math.sqrt(dve * dve + dvn * dvn + dvu * dvu)
         lim = accel_m_s2 * dt_s
         if dv > lim:
-            dve, dvn, dvu = self._limit_accel((dve, dvn, dvu), dv, lim)
+            k = lim / dv
+            dve, dvn, dvu = dve * k, dvn * k, dvu * k
         self.ae_m_s2, self.an_m_s2 = dve / dt_s, dvn / dt_s
         cur_ae += dve
         cur_an += dvn
@@ -218,27 +220,6 @@ class PointMass:
         return math.hypot(cur_ae, cur_an)
 
     # --- straight-line guidance ------------------------------------------------
-    def _limit_accel(self, dv: tuple[float, float, float], norm: float,
-                     lim: float) -> tuple[float, float, float]:
-        """Cap the velocity change ``dv`` (norm ``norm``) at ``lim``, giving the part
-        across the current leg priority over the part along it (track keeping first,
-        then speeding up or braking along the line); without a leg, scale it."""
-        o, t = self.leg_origin, self.leg_target
-        seg = (t[0] - o[0], t[1] - o[1], t[2] - o[2]) if o is not None and t is not None else None
-        length = math.sqrt(sum(c * c for c in seg)) if seg else 0.0
-        if length < MIN_LEG_M:
-            k = lim / norm
-            return dv[0] * k, dv[1] * k, dv[2] * k
-        u = (seg[0] / length, seg[1] / length, seg[2] / length)
-        a = dv[0] * u[0] + dv[1] * u[1] + dv[2] * u[2]
-        perp = (dv[0] - a * u[0], dv[1] - a * u[1], dv[2] - a * u[2])
-        pn = math.sqrt(perp[0] ** 2 + perp[1] ** 2 + perp[2] ** 2)
-        if pn >= lim:
-            k = lim / pn
-            return perp[0] * k, perp[1] * k, perp[2] * k
-        a = math.copysign(min(abs(a), math.sqrt(lim * lim - pn * pn)), a)
-        return perp[0] + a * u[0], perp[1] + a * u[1], perp[2] + a * u[2]
-
     def _set_leg(self, target: tuple[float, float, float]) -> None:
         """Start a new leg toward ``target`` if it is not the current one."""
         prev = self.leg_target
@@ -250,11 +231,10 @@ class PointMass:
             origin = prev
         else:
             origin = here
-        dh = math.hypot(target[0] - origin[0], target[1] - origin[1])
-        if dh < VERTICAL_LEG_M and abs(target[2] - origin[2]) > dh:
-            # a (nearly) vertical leg: straight up or down through the target, the way
-            # takeoff and land hold the horizontal position (not a slant from a hold
-            # point a metre away down to the ground)
+        if target[2] < 0.0:
+            # a target below the ground is a descent to touchdown (LAND, RTL's last
+            # phase aim below it): straight down through the target's horizontal
+            # position, not along a slant from a hold point a metre away
             origin = (target[0], target[1], origin[2])
         self.leg_origin = origin
         self.leg_target = target
@@ -307,7 +287,7 @@ class PointMass:
         vx, vy, vz = ux * v + xx, uy * v + xy, uz * v + xz
         vh = math.hypot(vx, vy)
         if vh > speed_m_s:
-            vx, vy = (vx * speed_m_s / vh, vy * speed_m_s / vh) if vh > 0 else (0.0, 0.0)
+            vx, vy = vx * speed_m_s / vh, vy * speed_m_s / vh
         vz = min(climb_m_s, max(-descent_m_s, vz))
         return vx, vy, vz
 

@@ -37,7 +37,21 @@ def test_builtin_scenario_end_to_end(tmp_path, capsys):
     # the search minimised J on the routed legs (routing: detour, the default); J stays the paper's
     assert aco["objective"] == "J_routed" and report["routing"]["solver_cost"] == "routed"
     assert aco["objective_mean"] == pytest.approx(np.mean([r["J_routed"] for r in aco["per_run"]]))
-    assert aco["per_run"][aco["best_run"]]["J_routed"] == pytest.approx(aco["objective_min"])
+    assert aco["per_run"][aco["best_run_objective"]]["J_routed"] == pytest.approx(aco["objective_min"])
+    assert "internal estimate" in aco["objective_note"]
+    # the J as flown of every run (BAF's own order routed the same way), and the table shows it
+    flown = [r["J_flown"] for r in aco["per_run"]]
+    assert aco["J_flown_mean"] == pytest.approx(np.mean(flown)) and aco["best_run"] == int(np.argmin(flown))
+    assert baf["J_flown_mean"] >= baf["J_mean"] - 1e-6
+    assert aco["improvement_vs_baf_flown_pct"] == pytest.approx(
+        100 * (baf["J_flown_mean"] - aco["J_flown_mean"]) / baf["J_flown_mean"])
+    assert report["routing"]["J_routed"] == pytest.approx(aco["J_flown_best"])
+    header, aco_line = printed.splitlines()[0], next(l for l in printed.splitlines() if l.startswith("aco*"))
+    assert "J paper" in header and "J flown" in header and "minimised" not in header
+    assert f"{aco['J_mean']:.1f}" in aco_line and f"{aco['J_flown_mean']:.1f}" in aco_line
+    assert f"{aco['improvement_vs_baf_flown_pct']:.1f}" in aco_line
+    assert isinstance(report["routing"]["tight_legs"], list)
+    assert report["routing"]["cost_matrix"]["blocked_pairs"] == report["routing"]["blocked_pairs"]
     assert all(r["stop_reason"] != "time_limit" for r in aco["per_run"])
     assert 0 < report["coverage"]["overall"] <= 1
     assert set(report["coverage"]["by_mode"]) == {"full", "paper"}

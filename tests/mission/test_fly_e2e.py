@@ -29,21 +29,24 @@ GIMBAL_TOL_DEG = 2.0
 PHOTO_POS_TOL_M = 3.0
 # The simulator flies every leg along the straight 3D line between waypoints (as
 # AC_WPNav and PX4 do). What remains off the planned polyline is the turn at waypoints
-# passed without stopping: the vehicle starts the next leg at the 2 m acceptance radius
-# still moving at ~3 m/s and swings out by about v^2 / 2a = 2 m before the cross-track
-# correction brings it back. Measured on this scenario: 0.8-1.9 m (3D, in MISSION mode)
-# and up to 1.9 m top view (all in-air samples), for both autopilots; 3 m leaves ~1 m
-# for the host's load (a late tick is a late turn).
+# passed without stopping: the next leg starts at the 2 m acceptance radius with the
+# drone still moving at ~3 m/s, and it swings out by up to v^2 / 2a = 2 m before the
+# cross-track correction has it back on the line. Measured on this scenario in four
+# flights (two per autopilot): 0.7-1.7 m 3D in MISSION mode, the same top view over all
+# in-air samples (the simulator's old independent horizontal/vertical channels flew
+# climbing legs as dog-legs: 2.3-3.5 m 3D, and needed 8 m here). 3 m leaves ~1.3 m for
+# a loaded host (a late tick is a late turn).
 DEVIATION_3D_TOL_M = 3.0
 HORIZONTAL_TOL_M = 3.0
 # Separation: at least the plan's own minimum (missions.json checks.separation
-# .min_separation_m: the launch spacing in this scenario) less this tolerance. The plan
-# assumes every drone at "same index, same moment"; in flight the fleet's waypoint sync
-# leaves drones up to a few seconds apart (a drone that starts its landing while a
-# neighbour is still crossing beside it), which took 0.14 m off the planned 6 m in one
-# measured flight (5.86 m ArduCopter, 6.00 m PX4; the simulator's own tracking error is
-# below 0.1 m on these legs). 0.5 m covers that skew with margin; the required 5 m is
-# never at risk at that tolerance.
+# .min_separation_m; the 6 m launch spacing in this scenario) less this tolerance.
+# Measured: 5.99 m in all four flights (the 0.01 m is the 1e-7 deg rounding of the logged
+# positions). The plan assumes "same index, same moment"; in flight the fleet's
+# waypoint sync lets drones drift up to ~3 s apart (it pauses only a drone two
+# waypoints behind), and this plan has legs where one drone starts 3.5 m from where
+# another's leg on the same line ends, so a few seconds more skew than measured would
+# show as lost separation, not as a tracking error. 0.5 m is the margin for that skew
+# on a loaded host; the required 5 m is never at risk at this tolerance.
 SEPARATION_TOL_M = 0.5
 # The telemetry log has gaps (a loaded host stalls the whole process for ~0.2 s wall,
 # i.e. ~4 s simulated at SPEEDUP 20): the separation is measured only where both

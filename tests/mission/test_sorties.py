@@ -76,3 +76,22 @@ def test_transit_router_caches_and_reports_blocked_legs(routed_plan):
     assert not tr.legs_clear(through)
     around = np.stack([np.vstack([a, q1, b])])
     assert tr.legs_clear(around) and tr.min_distance(around) > 5.0 > tr.min_distance(through)
+
+
+def test_prefetch_routes_every_approach_with_one_search_per_form_up_point(routed_plan):
+    from mission.sorties import formup_leader
+
+    lead = routed_plan.leader_points_m
+    launch = np.array([[-70.0, y, 0.0] for y in (-6.0, -2.0, 2.0, 6.0)])
+    s = np.array([formup_leader(launch, p) for p in lead])
+    tr = TransitRouter(routed_plan.router, 5.0)
+    tr.prefetch(s, lead)
+    assert tr.route_calls == len(lead) and tr.route_searches == len({float(p[2]) for p in s})
+    one_by_one = TransitRouter(routed_plan.router, 5.0)
+    routed = 0
+    for a, b in zip(s, lead):
+        q = tr.route(a, b)
+        np.testing.assert_allclose(q, one_by_one.route(a, b), atol=1e-9)  # same as one call at a time
+        np.testing.assert_allclose(tr.route(b, a), q[::-1])  # the return is the approach reversed
+        routed += len(q) > 0
+    assert routed > 0 and tr.route_calls == len(lead)  # all served from the cache

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from planner.errors import ModelError, ParamError
-from planner.mesh import clean_mesh
+from planner.mesh import clean_mesh, remove_outliers
 from planner.model_io import ModelSpec, load_model, to_planning_frame
 
 
@@ -97,6 +97,20 @@ def test_point_cloud_ply(tmp_path):
     # normals of the splats point away from the box centre
     c = m.triangles_center - m.bounds.mean(axis=0)
     assert (np.einsum("ij,ij->i", m.face_normals, c) > 0).mean() > 0.95
+
+
+def test_outlier_removal_is_robust_to_many_outliers():
+    # a 0.25 m grid of a 40 m x 40 m wall, 2 % outliers 1.5 m to 10 m off it: the classic
+    # mean + 2 std lets the nearer ones through (the far ones inflate the std)
+    rng = np.random.default_rng(0)
+    g = np.arange(0.0, 40.0, 0.25)
+    wall = np.column_stack([np.repeat(g, len(g)), np.tile(g, len(g)), np.zeros(len(g) ** 2)])
+    n = len(wall) // 50
+    off = rng.uniform(1.5, 10.0, n) * rng.choice([-1.0, 1.0], n)
+    out = np.column_stack([rng.uniform(0, 40, (n, 2)), off])
+    keep = remove_outliers(np.vstack([wall, out]))
+    assert keep[: len(wall)].mean() > 0.995  # edges and corners kept
+    assert not keep[len(wall):].any()
 
 
 def _write(path, text):

@@ -76,6 +76,16 @@ def test_turtle_tower_plan(shared_dir):
     closest, _, _ = trimesh.proximity.closest_point(mesh, vp.positions_m)
     assert np.linalg.norm(closest - vp.positions_m, axis=1).min() > 0.9 * 20.0 - 1.0
     assert r.coverage["by_mode"]["paper"]["viewpoints"] < len(r.viewpoints)
+    # the tower's pockets: every relaxed or unroutable leg is listed with its least distance
+    routing = r.routing
+    tight = {t["leg"]: t for t in routing["tight_legs"]}
+    assert len(tight) == routing["relaxed"] + routing["blocked_after"] > 0
+    for b in routing["blocked_legs"]:
+        if b["relaxed"] or b["unroutable"]:
+            t = tight[b["leg"]]
+            assert t["min_distance_m"] == pytest.approx(b["flown_min_m"])
+            assert t["min_distance_m"] < t["clearance_m"] + routing["tol_m"]
+    assert r.solver_runs["baf"]["J_flown_mean"] > r.solver_runs["aco"]["J_flown_mean"]
 
 
 def test_point_cloud_without_normals_plans(tmp_path, small):
@@ -104,12 +114,25 @@ def test_detour_mode_solves_on_routed_costs_and_straight_mode_on_the_papers(smal
     assert s["J_mean"] == pytest.approx(np.mean([r["J"] for r in s["per_run"]]))
     assert s["objective_mean"] == pytest.approx(np.mean([r["J_routed"] for r in s["per_run"]]))
     assert all(r["J_routed"] >= r["J"] - 1e-6 for r in s["per_run"])  # detours never cost less
-    # the path is the run with the least routed J; its routed J is the roadmap's estimate
+    # the path is the run with the least J as flown; the objective (the search's estimate) is kept
+    assert routed.results["aco"][s["best_run_objective"]].cost_routed_j == pytest.approx(s["objective_min"])
+    flown = [r["J_flown"] for r in s["per_run"]]
+    assert s["best_run"] == int(np.argmin(flown)) and s["J_flown_best"] == pytest.approx(min(flown))
     best = routed.results["aco"][s["best_run"]]
-    assert best.cost_routed_j == pytest.approx(s["objective_min"])
     np.testing.assert_array_equal(routed.order, best.order)
     assert routed.routing["J_routed_matrix"] == pytest.approx(best.cost_routed_j)
-    assert routed.routing["J_routed"] <= best.cost_routed_j + 1e-6  # flown detours are shortcut
+    # the J as flown: F along the final polylines of each run's own order (BAF's too)
+    assert s["per_run"][s["best_run"]]["J_flown"] == pytest.approx(routed.routing["J_routed"])
+    assert s["J_flown_mean"] == pytest.approx(np.mean([r["J_flown"] for r in s["per_run"]]))
+    assert all(r["J_flown"] >= r["J"] - 1e-6 for r in s["per_run"])
+    b = routed.solver_runs["baf"]
+    assert b["J_flown_mean"] >= b["J_mean"] - 1e-6
+    assert s["improvement_vs_baf_flown_pct"] == pytest.approx(
+        100 * (b["J_flown_mean"] - s["J_flown_mean"]) / b["J_flown_mean"])
+    assert "internal estimate" in s["objective_note"]
+    assert straight.solver_runs["aco"]["J_flown_mean"] == pytest.approx(straight.solver_runs["aco"]["J_mean"])
+    for t in routed.routing["tight_legs"]:
+        assert t["kind"] in ("relaxed", "unroutable") and t["min_distance_m"] < t["clearance_m"]
 
 
 def _result(j, jh=None, jr=None, jrh=None):

@@ -160,6 +160,51 @@ def test_routed_cost_matrix_is_F_where_clear_and_more_where_blocked():
     assert np.all(m[blocked] > f[blocked])
 
 
+def test_routed_costs_estimate_the_flown_legs():
+    from planner.routing import RouteCache, route_segments, routed_costs
+
+    mesh = _box()
+    ring = [[30 * np.cos(t), 30 * np.sin(t), 10.0] for t in np.linspace(0, 2 * np.pi, 8, endpoint=False)]
+    pts = np.array(ring + [[0.0, 0.0, 34.0]])
+    router = _router(mesh, pts)
+    rc = routed_costs(router, refine_k=8)
+    f = cost_matrix(pts)
+    assert rc.refined.any() and not rc.unroutable.any()
+    np.testing.assert_allclose(rc.cost_m, rc.cost_m.T)
+    for i, j in zip(*np.nonzero(np.triu(rc.refined, 1))):
+        flown = route_legs(router, np.array([i, j]))["leg_cost"][0]
+        assert flown > f[i, j]
+        assert rc.cost_m[i, j] == pytest.approx(flown, rel=0.1), (i, j)  # the old Dijkstra estimate was +8..70 %
+    assert rc.summary()["refined_pairs"] == int(np.triu(rc.refined, 1).sum())
+    # one search per shared end point, same routes as one search per call
+    home = np.array([45.0, 0.0, 0.0])
+    cache = RouteCache(router)
+    batch = route_segments(router, np.repeat(home[None], len(ring), 0), np.array(ring), cache=cache)
+    for q, b in zip(batch, ring):
+        single = route_segment(router, home, np.array(b))
+        np.testing.assert_allclose(q, single, atol=1e-9)
+    assert any(len(q) for q in batch) and cache.searches == 1
+
+
+def test_unroutable_pairs_get_a_bounded_penalty():
+    from planner.routing import routed_costs
+
+    # a viewpoint deep in a slot narrower than the clearance: no clear route reaches it
+    slot = trimesh.util.concatenate([_box(centre=(0.0, -5.0, 10.0), extents=(40.0, 6.0, 20.0)),
+                                     _box(centre=(0.0, 5.0, 10.0), extents=(40.0, 6.0, 20.0))])
+    pts = np.array([[0.0, -20.0, 10.0], [0.0, 0.0, 10.0], [0.0, 20.0, 10.0]])
+    router = _router(slot, pts)
+    rc = routed_costs(router)
+    f = cost_matrix(pts)
+    assert rc.unroutable[0, 1] and rc.unroutable[1, 2] and not rc.unroutable[0, 2]  # 0 -> 2 goes over
+    u = rc.unroutable
+    np.testing.assert_allclose(rc.cost_m[u], rc.penalty_factor * f[u] + rc.penalty_m)
+    # bounded: the costliest flyable pair plus a multiple of F; above every flyable pair
+    flyable = ~u & ~np.eye(len(pts), dtype=bool)
+    assert rc.penalty_m == pytest.approx(rc.cost_m[flyable].max())
+    assert np.all(np.isfinite(rc.cost_m)) and rc.cost_m[u].min() > rc.cost_m[flyable].max()
+
+
 def test_formation_clearance_covers_the_followers():
     form = make_formation(Camera(), FormationSpec())
     c = formation_clearance_m(RoutingParams(), form.offsets_m)
@@ -213,11 +258,10 @@ def test_straight_mode_is_the_papers(small_plans):
     assert r["J_straight"] == pytest.approx(straight.results["aco"][0].cost_j)
 
 
-def test_detour_mode_same_order_higher_J_clear_legs(small_plans):
+def test_detour_mode_higher_J_clear_legs(small_plans):
+    # (the orders differ: detour mode's solver minimises the routed cost estimate)
     mesh, straight, detour = small_plans
-    np.testing.assert_array_equal(straight.order, detour.order)
     r = detour.routing
-    assert r["blocked_straight"] == straight.routing["blocked_straight"]
     assert r["detoured"] > 0 and r["blocked_after"] < r["blocked_straight"]
     assert r["J_routed"] >= r["J_straight"]
     assert r["min_distance_flown_m"] > r["min_distance_straight_m"]

@@ -11,7 +11,7 @@ import trimesh
 
 from planner.coverage import CoverageParams, estimate_coverage
 from planner.errors import ParamError
-from planner.formation import Camera, FormationSpec, make_formation
+from planner.formation import Camera, FormationSpec, follower_positions, make_formation
 from planner.mesh import clean_mesh
 from planner.model_io import ModelSpec, load_model
 from planner.procedural import box_union
@@ -103,7 +103,41 @@ def test_low_structure_gets_one_layer():
     low = box_union([(0, 30, 0, 20, 0, 8.0)])
     vps = generate_viewpoints(low, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     assert len(np.unique(vps.layer)) == 1 and len(vps) >= 4
-    assert np.allclose(vps.positions_m[:, 2], 4.0)
+    np.testing.assert_allclose(vps.heights_m, [4.0])  # the plane at mid-height...
+    # ...but flown high enough that the lower row (7.8 m below the leader) stays 3 m up
+    low_row = -FORMATION.offsets_m[:, 2].min()
+    assert low_row > 4.0
+    np.testing.assert_allclose(vps.positions_m[:, 2], 3.0 + low_row)
+    fol = follower_positions(vps.positions_m, vps.look, FORMATION)
+    assert fol[:, :, 2].min() == pytest.approx(3.0)
+    assert vps.height_report["lifted"] == len(vps) and vps.height_report["floor_z_m"] == 3.0
+    # and the lower cameras (footprint half-height h/2) still see the base and the top
+    h = FORMATION.footprint_h_m
+    assert fol[:, :, 2].min() - h / 2 < 0.0 and fol[:, :, 2].min() + h / 2 > 8.0
+    # a lower floor lifts less; the full mode's roof tiles are d above the roof
+    vps0 = generate_viewpoints(low, FORMATION, D, ViewpointParams(mode="paper", min_drone_height_m=0.0),
+                               rng=np.random.default_rng(0))
+    np.testing.assert_allclose(vps0.positions_m[:, 2], low_row)
+    full = generate_viewpoints(low, FORMATION, D, ViewpointParams(), rng=np.random.default_rng(0))
+    assert full.roof.any() and np.allclose(full.positions_m[full.roof, 2], 8.0 + D)
+    assert follower_positions(full.positions_m, full.look, FORMATION)[:, :, 2].min() >= 3.0 - 1e-9
+
+
+@pytest.mark.parametrize("value", [-1.0, 1e4, float("nan")])
+def test_min_drone_height_is_validated(value):
+    with pytest.raises(ParamError, match="min_drone_height_m"):
+        ViewpointParams(min_drone_height_m=value)
+
+
+def test_low_structure_section_merges_cuts_through_the_height():
+    # a deck on two piers, lower than h_f: the mid-height plane cuts only the piers
+    bridge = box_union([(0, 100, 0, 12, 20, 24), (10, 14, 4, 8, 0, 20), (86, 90, 4, 8, 0, 20)])
+    vps = generate_viewpoints(bridge, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+    assert vps.height_report["cut_heights_m"] is not None
+    side = vps.positions_m
+    # viewpoints along the deck's long sides, far from the piers, on both sides
+    mid = (side[:, 0] > 30) & (side[:, 0] < 70)
+    assert (mid & (side[:, 1] < 0)).any() and (mid & (side[:, 1] > 12)).any()
 
 
 def test_open_mesh_and_disjoint_parts():

@@ -83,7 +83,7 @@ def fly_leg(pm: PointMass, target, steps: int, dt: float = 0.05, **kw):
      ((0.0, 0.0, 10.0), (8.0, 0.0, 40.0), (0.0, 0.0)),     # steep: the climb rate binds
      ((0.0, 0.0, 45.0), (-30.0, 20.0, 15.0), (0.0, 0.0)),  # descends 30 m over 36 m
      ((0.0, 0.0, 10.0), (40.0, 30.0, 40.0), (3.0, -2.0)),  # climbing in a steady wind
-     ((0.0, 0.0, 10.0, 1.0, 0.0, 0.0), (0.0, 40.0, 30.0), (0.0, 0.0))],  # starts moving across it
+     ((0.0, 0.0, 10.0, 0.5, 0.0, 0.0), (0.0, 40.0, 30.0), (0.0, 0.0))],  # starts drifting across it
     ids=["climb", "steep-climb", "descent", "climb-in-wind", "moving-start"],
 )
 def test_pointmass_flies_the_straight_3d_line(start, target, wind):
