@@ -566,7 +566,8 @@ def _stops(checks: dict, mp) -> None:
             w = min(c["too_low"], key=lambda v: v["rel_alt_m"])
             raise CheckError(
                 f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point, below "
-                f"mission.min_alt_m = {c['min_alt_m']:g} m (a viewpoint near or under the ground)"
+                f"mission.min_alt_m = {c['min_alt_m']:g} m (a viewpoint near or under the ground); raise "
+                f"viewpoints.min_drone_height_m above mission.min_alt_m, or lower mission.min_alt_m"
             )
         if name == "geofence":
             raise CheckError(
