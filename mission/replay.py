@@ -21,10 +21,23 @@ folder (``--plan OUT``) — and measures per drone:
   then the waypoints, per sortie);
 * battery used (sum of the drops of the remaining percentage; a rise is a battery swap);
 
+* the largest telemetry gap: the longest interval between two position samples with the
+  drone in the air (a loaded host can stall the logging process for seconds);
+
 and for the fleet: the smallest separation between two drones both in the air (tracks
 interpolated on a common time grid of ``grid_dt_s``) and the smallest clearance to the
 structure flown, from ``model.ply`` (OUT's, or the one attached to the log) in the
 planning frame (:mod:`mission.geodetic`).
+
+Separation is measured only where it is known: a grid time counts for a pair only if
+each of the two drones has position samples on both sides of it at most
+``max_gap_s`` (:data:`SEPARATION_MAX_GAP_S`, 1 s) apart. Across a longer gap a straight
+chord says nothing about where the drone was (in the simulator's stalls, chords across
+4 s gaps gave 4.7 m where the sampled tracks never came closer than 5.9 m), so those
+times are left out and the flight time they cover is reported
+(``separation_excluded_s``: time with two or more drones in the air where some pair's
+separation is unknown). The logger asks for 10 Hz of position, so a 1 s gap is ten
+missed samples.
 """
 
 from __future__ import annotations
@@ -52,6 +65,11 @@ log = logging.getLogger(__name__)
 PHOTO_COMMANDS = (mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_IMAGE_START_CAPTURE)
 NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
 NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+
+#: Longest interval between two position samples of a drone across which its position
+#: is interpolated for the separation figure (seconds of log time). Longer gaps are left
+#: out of the separation and counted in ``FlightReport.separation_excluded_s``.
+SEPARATION_MAX_GAP_S = 1.0
 
 
 @dataclass
@@ -86,6 +104,7 @@ class DroneReport:
     min_clearance_m: float | None
     missed_waypoints: list[int] = field(default_factory=list)
     waypoints_by_progress: int = 0
+    max_telemetry_gap_s: float | None = None  # longest interval between samples in the air
 
 
 @dataclass
@@ -96,6 +115,8 @@ class FlightReport:
     min_clearance_m: float | None
     truncated: bool
     events: list[str]
+    separation_excluded_s: float = 0.0  # flight time left out of the separation (gaps)
+    separation_max_gap_s: float = SEPARATION_MAX_GAP_S
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -308,9 +329,13 @@ def analyse_flight(
     reach_tol_m: float = 3.0,
     grid_dt_s: float = 0.5,
     air_height_m: float = 0.5,
+    max_gap_s: float = SEPARATION_MAX_GAP_S,
 ) -> tuple[FlightReport, dict[str, Any]]:
     """Measure a flight log against its plan. Returns the report and the tracks used
-    (for plotting: ``tracks[drone_id]`` (m, 3) ENU, ``planned`` list of PlannedDrone)."""
+    (for plotting: ``tracks[drone_id]`` (m, 3) ENU, ``planned`` list of PlannedDrone).
+
+    ``max_gap_s``: the separation is computed only where both drones have position
+    samples at most this far apart around the grid time (see the module docstring)."""
     flog = source if isinstance(source, FlightLog) else read_flight_log(source)
     if plan_dir is not None:
         planned, origin = planned_from_out(plan_dir, flog)
@@ -359,6 +384,7 @@ def analyse_flight(
             state_ns = sum(max(0, int(times[i + 1]) - int(at[i])) for i, a in enumerate(air) if a)
             flight_ns = max(flight_ns, state_ns)
         seg_air = in_air[1:] & in_air[:-1] if len(t) > 1 else np.zeros(0, bool)
+        max_gap = float(np.diff(t)[seg_air].max() / 1e9) if seg_air.any() else None
         dist = float(np.linalg.norm(np.diff(enu, axis=0), axis=1)[seg_air].sum()) if len(t) > 1 else 0.0
 
         p = pmap.get(d)
@@ -430,31 +456,45 @@ def analyse_flight(
             drone_id=d, flight_time_s=flight_ns / 1e9, distance_flown_m=dist, waypoints_reached=reached,
             waypoints_planned=wp_planned, photos_taken=len(photos), photos_planned=photos_planned,
             max_gimbal_error_deg=gerr, max_deviation_m=max_dev, battery_used_percent=used, min_clearance_m=None,
-            missed_waypoints=missed, waypoints_by_progress=by_progress,
+            missed_waypoints=missed, waypoints_by_progress=by_progress, max_telemetry_gap_s=max_gap,
         ))
 
-    # separation
+    # separation: on one grid for the whole fleet, at times where both drones of a pair are
+    # in the air and each has samples at most max_gap_s apart around the grid time
     min_sep, pair = None, None
     grid_ns = int(grid_dt_s * 1e9)
-    for i, a in enumerate(ids):
-        for b in ids[i + 1:]:
-            ta, tb = tracks[a], tracks[b]
-            if len(ta["t"]) < 2 or len(tb["t"]) < 2:
-                continue
-            lo, hi = max(ta["t"][0], tb["t"][0]), min(ta["t"][-1], tb["t"][-1])
-            if hi <= lo:
-                continue
-            g = np.arange(lo, hi, grid_ns, dtype=np.int64)
-            pa = np.stack([np.interp(g, ta["t"], ta["enu"][:, c]) for c in range(3)], 1)
-            pb = np.stack([np.interp(g, tb["t"], tb["enu"][:, c]) for c in range(3)], 1)
-            aa = np.interp(g, ta["t"], ta["in_air"].astype(float)) > 0.99
-            bb = np.interp(g, tb["t"], tb["in_air"].astype(float)) > 0.99
-            both = aa & bb
-            if not both.any():
-                continue
-            dmin = float(np.linalg.norm(pa - pb, axis=1)[both].min())
-            if min_sep is None or dmin < min_sep:
-                min_sep, pair = dmin, (a, b)
+    gap_ns = int(max_gap_s * 1e9)
+    usable = [d for d in ids if len(tracks[d]["t"]) >= 2]
+    excluded_s = 0.0
+    if len(usable) >= 2:
+        lo = min(int(tracks[d]["t"][0]) for d in usable)
+        hi = max(int(tracks[d]["t"][-1]) for d in usable)
+        g = np.arange(lo, hi + 1, grid_ns, dtype=np.int64)
+        pos, air, known = {}, {}, {}
+        for d in usable:
+            tr = tracks[d]
+            tt = tr["t"]
+            pos[d] = np.stack([np.interp(g, tt, tr["enu"][:, c]) for c in range(3)], 1)
+            inside = (g >= tt[0]) & (g <= tt[-1])
+            air[d] = inside & (np.interp(g, tt, tr["in_air"].astype(float)) > 0.99)
+            # the sample interval around each grid time (a grid time on a sample is known)
+            j = np.clip(np.searchsorted(tt, g, side="right"), 1, len(tt) - 1)
+            on_sample = tt[j - 1] == g
+            known[d] = inside & (on_sample | (tt[j] - tt[j - 1] <= gap_ns))
+        unknown_any = np.zeros(len(g), bool)
+        for i, a in enumerate(usable):
+            for b in usable[i + 1:]:
+                both = air[a] & air[b]
+                ok = both & known[a] & known[b]
+                unknown_any |= both & ~ok
+                if not ok.any():
+                    continue
+                dmin = float(np.linalg.norm(pos[a] - pos[b], axis=1)[ok].min())
+                if min_sep is None or dmin < min_sep:
+                    min_sep, pair = dmin, (a, b)
+        excluded_s = float(unknown_any.sum()) * grid_dt_s
+        if excluded_s > 0:
+            log.info("separation: %.1f s of flight left out (telemetry gaps > %.1f s)", excluded_s, max_gap_s)
 
     # clearance to the structure
     min_clear = None
@@ -481,7 +521,8 @@ def analyse_flight(
         except Exception as e:  # noqa: BLE001 - a bad model must not hide the other figures
             log.warning("clearance not computed: %s", e)
     events = [m.data.get("message", "") for m in flog.messages.get("/events", [])]
-    report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events)
+    report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events,
+                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s))
     structure_enu = None
     if model_src is not None:
         try:
@@ -499,17 +540,23 @@ def format_report(rep: FlightReport) -> str:
     def f(x, fmt="{:.1f}"):
         return "-" if x is None else fmt.format(x)
 
-    head = f"{'drone':6s} {'time s':>8s} {'dist m':>8s} {'wp':>9s} {'photos':>9s} {'max dev m':>9s} {'gimbal err':>10s} {'clear m':>8s} {'batt %':>7s}"
+    head = f"{'drone':6s} {'time s':>8s} {'dist m':>8s} {'wp':>9s} {'photos':>9s} {'max dev m':>9s} {'gimbal err':>10s} {'clear m':>8s} {'batt %':>7s} {'max gap s':>9s}"
     lines = [head]
     for r in rep.drones:
         lines.append(
             f"uav{r.drone_id:<3d} {r.flight_time_s:8.1f} {r.distance_flown_m:8.1f} "
             f"{r.waypoints_reached:>4d}/{r.waypoints_planned:<4d} {r.photos_taken:>4d}/{r.photos_planned:<4d} "
             f"{f(r.max_deviation_m, '{:.2f}'):>9s} {f(r.max_gimbal_error_deg, '{:.2f}'):>10s} "
-            f"{f(r.min_clearance_m, '{:.2f}'):>8s} {f(r.battery_used_percent):>7s}"
+            f"{f(r.min_clearance_m, '{:.2f}'):>8s} {f(r.battery_used_percent):>7s} "
+            f"{f(r.max_telemetry_gap_s, '{:.2f}'):>9s}"
+            + ("  (telemetry gap)" if r.max_telemetry_gap_s is not None
+               and r.max_telemetry_gap_s > rep.separation_max_gap_s else "")
         )
     pair = f" (uav{rep.min_separation_pair[0]}-uav{rep.min_separation_pair[1]})" if rep.min_separation_pair else ""
     lines.append(f"smallest separation between drones: {f(rep.min_separation_m, '{:.2f}')} m{pair}")
+    if rep.separation_excluded_s > 0:
+        lines.append(f"  not measured over {rep.separation_excluded_s:.1f} s of flight "
+                     f"(telemetry gaps longer than {rep.separation_max_gap_s:.1f} s)")
     lines.append(f"smallest clearance to the structure: {f(rep.min_clearance_m, '{:.2f}')} m")
     if rep.truncated:
         lines.append("note: the log ends early (no footer): figures cover the flight up to the cut")
