@@ -164,6 +164,9 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
         lines.append(line + f" {s['length_m_mean']:>10.1f}")
     lines.append("(J paper: eq. 10 on straight legs, as in Table I; J flown: the same F along the legs as flown, "
                  "detours around the structure included; vs BAF: improvement over BAF's own order, same routing)")
+    if all("J_matlab_mean" in s for s in runs.values()):
+        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 10): "
+                     + ", ".join(f"{name} {s['J_matlab_mean']:.4g}" for name, s in runs.items()))
     vp = result.viewpoints
     f = result.formation
     lines.append(f"viewpoints: {len(vp)}   formation footprint: {f.w_f_m:.2f} m x {f.h_f_m:.2f} m")

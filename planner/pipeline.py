@@ -43,7 +43,7 @@ from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.mesh import face_components, vertex_cluster_proxy
-from planner.cost import pair_cost, path_cost
+from planner.cost import matlab_path_cost, pair_cost, path_cost
 from planner.routing import (
     RoutingParams, blocked_matrix, build_field, build_router, formation_clearance_m, route_legs,
     field_distance, segments_clear, segments_min_distance,
@@ -127,8 +127,14 @@ def best_run_index(runs: Sequence[SolveResult]) -> int:
     return int(np.argmin([r.objective_j for r in runs]))
 
 
-def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[str, Any]:
+def summarize_runs(
+    runs: Sequence[SolveResult], seeds: Sequence[int], *, points_m: np.ndarray | None = None
+) -> dict[str, Any]:
     """JSON-able summary of several runs of one solver.
+
+    With ``points_m`` ((n, 3) float, the viewpoints the orders index) the summary also has
+    ``J_matlab_*``: the authors' MATLAB cost of the same orders (:func:`planner.cost.
+    matlab_path_cost`), the scale on which the paper's Table I is printed.
 
     ``J_*``: the paper's J (eq. 10 on straight legs, Table I) over the runs;
     ``objective`` names what the solver minimised ('J', 'J_with_home', 'J_routed',
@@ -173,6 +179,8 @@ def summarize_runs(runs: Sequence[SolveResult], seeds: Sequence[int]) -> dict[st
         out.update(_stats(np.array([r.cost_with_home_j for r in runs]), "J_with_home"))
     if all(r.cost_routed_j is not None for r in runs):
         out.update(_stats(np.array([r.cost_routed_j for r in runs]), "J_routed"))
+    if points_m is not None:
+        out.update(_stats(np.array([matlab_path_cost(points_m, r.order) for r in runs]), "J_matlab"))
     return out
 
 
@@ -466,7 +474,7 @@ def plan(
             runs.append(res)
         timings[f"solve_{name}"] = time.perf_counter() - t
         results[name] = runs
-        summaries[name] = summarize_runs(runs, run_seeds)
+        summaries[name] = summarize_runs(runs, run_seeds, points_m=vps.positions_m)
         t = time.perf_counter()
         add_flown(summaries[name], [flown(r.order) for r in runs], runs)
         timings["flown_J"] = timings.get("flown_J", 0.0) + time.perf_counter() - t

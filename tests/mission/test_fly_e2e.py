@@ -84,6 +84,25 @@ def measured_separation(tracks: dict, *, max_gap_s: float = SEPARATION_MAX_GAP_S
     return best, pair
 
 
+def departure_skew_s(flog, planned) -> float:
+    """Largest spread, over the waypoints, of the log times at which the drones left the
+    same waypoint (the autopilot's mission progress moved past its seq). The plan has
+    every drone leave waypoint k at the same planned time (mission.sorties: "same index,
+    same moment"; sync holds equalise the arrivals), so this is the fleet's skew in
+    flight seconds, measured from the log independently of fleet_flight's estimate."""
+    left: dict[tuple[int, int], list[int]] = {}
+    for p in planned:
+        msgs = flog.drone(p.drone_id, "mission")
+        for s in p.sorties:
+            for j, seq in enumerate(s.seqs):
+                t = next((m.log_time_ns for m in msgs
+                          if m.data.get("sortie", 1) == s.index and m.data.get("current", -1) > seq), None)
+                if t is not None:
+                    left.setdefault((s.index, j), []).append(t)
+    spreads = [(max(v) - min(v)) / 1e9 for v in left.values() if len(v) == len(planned)]
+    return max(spreads) if spreads else math.nan
+
+
 @pytest.fixture(scope="module")
 def ardupilot_out(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("plan_ardupilot") / "out"
@@ -114,7 +133,7 @@ def _horizontal_deviation(extra, drone_id: int) -> float:
     return float(point_polyline_distance(flat(pts), flat(poly)).max())
 
 
-def _check_report(rep, extra, mj: dict) -> str:
+def _check_report(rep, extra, mj: dict, flog) -> str:
     """Check a flight report against missions.json; return a one-line summary."""
     assert not rep.truncated
     by = {r.drone_id: r for r in rep.drones}
@@ -135,9 +154,14 @@ def _check_report(rep, extra, mj: dict) -> str:
     flown, pair = measured_separation(extra["tracks"])
     assert flown >= sep["min_separation_m"] - SEPARATION_TOL_M, (flown, pair)
     devs = [r.max_deviation_m for r in rep.drones]
+    skew = departure_skew_s(flog, extra["planned"])
+    holds = sum(1 for m in flog.messages.get("/events", []) if "sync hold" in m.data.get("message", ""))
+    gaps = [r.max_telemetry_gap_s or 0.0 for r in rep.drones]
     return (f"max deviation {max(devs):.2f} m (per drone {', '.join(f'{x:.2f}' for x in devs)}), "
-            f"separation {flown:.2f} m sampled (uav{pair[0]}-uav{pair[1]}), {rep.min_separation_m:.2f} m replay, "
-            f"{sep['min_separation_m']:.2f} m planned")
+            f"separation {flown:.2f} m sampled (uav{pair[0]}-uav{pair[1]}), {rep.min_separation_m:.2f} m replay "
+            f"({rep.separation_excluded_s:.1f} s not measured, largest telemetry gap {max(gaps):.1f} s), "
+            f"{sep['min_separation_m']:.2f} m planned; max waypoint departure skew {skew:.2f} s, "
+            f"{holds} sync holds")
 
 
 @pytest.mark.timeout(120)
@@ -176,7 +200,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     assert {"missions.json", "uav1.plan", "model.ply"} <= set(flog.attachments)
 
     rep, extra = analyse_flight(flog, plan_dir=ardupilot_out)
-    summary = _check_report(rep, extra, mj)
+    summary = _check_report(rep, extra, mj, flog)
     assert replay_main([str(log_path), "--plan", str(ardupilot_out)]) == 0
     table = capsys.readouterr().out
     with capsys.disabled():
@@ -203,6 +227,6 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     assert validate_flight_log(flog) == []
     rep, extra = analyse_flight(flog)  # the plan attached to the log
     assert rep.to_dict() == out
-    summary = _check_report(rep, extra, mj)
+    summary = _check_report(rep, extra, mj, flog)
     with capsys.disabled():
         print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}")

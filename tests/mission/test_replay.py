@@ -4,6 +4,7 @@ checked against the geometry the flight was built from."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 import trimesh
 
 from mission.cli_replay import main as replay_main
-from mission.replay import analyse_flight, point_polyline_distance
+from mission.replay import analyse_flight, format_report, point_polyline_distance
 from mission.telemetry_log import FlightLogWriter
 
 ORIGIN = (47.397742, 8.545594, 488.0)
@@ -278,3 +279,41 @@ def test_cli_error_names_each_file_once(synth, tmp_path, capsys, case):
         assert str(log) not in err and "uav1.plan" in err
     else:
         assert "MCAP" in err or "flight log" in err
+
+
+def test_separation_is_not_interpolated_across_a_telemetry_gap(tmp_path):
+    """Drone 2 circles drone 1 (hovering) at RADIUS; its samples stop for GAP_S while it
+    flies an arc: the chord across the arc would pass well inside the circle, but the
+    separation flown (and sampled) never falls below RADIUS."""
+    radius, omega, gap = 6.0, 1.0 / 3.0, (3.0, 7.0)  # m, rad/s, gap start/end (s)
+    centre = np.array([0.0, 0.0, ALT])
+    circle = lambda t: centre + radius * np.array([math.cos(omega * t), math.sin(omega * t), 0.0])  # noqa: E731
+    chord_mid = (circle(gap[0]) + circle(gap[1])) / 2
+    assert np.linalg.norm(chord_mid - centre) < radius - 1.0  # the false close approach
+    launches = {1: np.zeros(3), 2: np.array([radius, 0.0, 0.0])}
+    wps = {1: np.array([centre]), 2: np.array([circle(0.0), circle(9.0)])}
+    mj = _missions_doc([(d, launches[d], wps[d], set()) for d in (1, 2)])
+    log_path = tmp_path / "gap_sep.mcap"
+    with FlightLogWriter(log_path) as w:
+        w.attach("missions.json", json.dumps(mj).encode())
+        for d in (1, 2):
+            w.attach(f"uav{d}.plan", json.dumps(_plan_doc(launches[d], wps[d], set())).encode())
+            w.armed(d, T0, True, True)
+            w.flight_mode(d, T0, "MISSION")
+            for i in range(91):  # 9 s at 10 Hz
+                t_s = i / 10
+                if d == 2 and gap[0] < t_s < gap[1]:
+                    continue
+                p = centre if d == 1 else circle(t_s)
+                w.location(d, T0 + i * 10**8, *_geo(p))
+    rep, _ = analyse_flight(log_path)
+    by = {r.drone_id: r for r in rep.drones}
+    assert rep.min_separation_m == pytest.approx(radius, abs=0.05)
+    assert rep.separation_excluded_s == pytest.approx(gap[1] - gap[0], abs=0.5)
+    assert by[2].max_telemetry_gap_s == pytest.approx(gap[1] - gap[0], abs=1e-6)
+    assert by[1].max_telemetry_gap_s == pytest.approx(0.1, abs=1e-6)
+    text = format_report(rep)
+    assert "not measured over" in text and "(telemetry gap)" in text
+    # interpolating straight across the gap (the old behaviour) finds the false approach
+    loose, _ = analyse_flight(log_path, max_gap_s=10.0)
+    assert loose.min_separation_m < radius - 1.0 and loose.separation_excluded_s == 0.0

@@ -153,3 +153,16 @@ def test_best_run_is_the_least_objective_minimised():
     assert best_run_index(routed) == 0
     s = summarize_runs(routed, [0, 1])
     assert s["objective"] == "J_routed_with_home" and s["J_routed_mean"] == pytest.approx(18.5)
+
+
+def test_summary_gives_the_authors_matlab_cost_of_the_same_orders():
+    # Table I is printed on the authors' MATLAB cost: 1.2|d| + |dxy| + 2|dz|, doubled
+    # between different heights (../shared/models/README.md). Points 0-1 on one level
+    # 10 m apart, point 2 30 m above point 1: 1.2*10 + 10 = 22, then 2*(1.2*30 + 2*30) = 192.
+    from planner.cost import matlab_path_cost
+
+    pts = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 0.0, 30.0]])
+    s = summarize_runs([_result(10.0)], [0], points_m=pts)
+    assert s["J_matlab_mean"] == pytest.approx(matlab_path_cost(pts, np.arange(3)))
+    assert s["J_matlab_mean"] == pytest.approx(22.0 + 192.0)
+    assert "J_matlab_mean" not in summarize_runs([_result(10.0)], [0])
