@@ -20,34 +20,11 @@ The flow of :meth:`FleetFlight.run`:
    (HOLD) and the user is told (logging warning, live view, ``/events`` in the log). A
    drone that was only behind and caught up resumes the fleet. A drone that stopped
    asks the operator (:attr:`FlightParams.on_stop` without one): hold, return or land.
-   Finer than the waypoint count, the fleet is kept together in *planned time*
-   (:meth:`FleetFlight.planned_time_s`, see "Planned-time sync" below); a drone ahead
-   by more than ``sync_skew_s`` is held (an INFO event, counted) until the others catch
-   up. Ctrl-C (:meth:`FleetFlight.interrupt`) pauses and asks the same; a second Ctrl-C
+   Ctrl-C (:meth:`FleetFlight.interrupt`) pauses and asks the same; a second Ctrl-C
    returns all home;
 7. when a sortie is flown (mission finished, landed, disarmed) the next sortie is
    uploaded and flown after a battery swap (``battery_swap`` callback; in the simulator
    a reset of the battery).
-
-Planned-time sync
------------------
-The plan's separation assumes every drone is at its waypoint k at the same moment
-(mission.sorties: "same index, same moment"; mission.sync gives each drone the per-leg
-speed that makes all legs last the same, and the export's hold times absorb the rest,
-to within about 1 s). From missions.json (waypoints, ``speed_m_s`` of the leg arriving
-at each, ``hold_s``) :func:`planned_arrival_times` gives each drone's planned arrival
-time at every waypoint with the planner's own timing model (:mod:`mission.sync`:
-trapezoidal speed profile, climb/descent limits, the default
-:class:`mission.vehicle_profile.VehicleProfile` rates). In flight a drone's progress in
-planned time is: flying leg k, the planned departure from waypoint k-1 plus the leg's
-planned duration times the fraction of the leg flown (the position projected on it);
-within ``arrived_m`` of waypoint k, its planned arrival plus the time it has hovered
-there (capped at the waypoint's hold). The skew is the largest minus the smallest
-progress of the drones still flying the sortie. Above ``sync_skew_s`` every drone
-ahead of the last by more than ``sync_resume_s`` is paused (MissionRaw pause, one
-command per vehicle); each resumes when the last one is within ``sync_resume_s`` of it.
-The waypoint-count rule (``lag_waypoints``) stays as the coarse back-stop, and a drone
-that stops still pauses everybody and asks the operator.
 
 Time base of the log: a :class:`FlightClock` that runs ``time_scale`` times the wall
 clock (``time_scale`` = the simulator's speedup, 1 for real drones), so durations in the
@@ -74,9 +51,6 @@ from mission.errors import CheckError, FlightError, MissionError, PlanFileError,
 from mission.plan_items import FRAME_GLOBAL, Plan, PlanItem
 from mission.telemetry_log import FlightLogWriter
 from mission.vehicles import Photo, Vehicle, compare_missions, configure_executor
-from mission.sync import trapezoid_time_s, vertical_time_s
-from mission.vehicle_profile import VehicleProfile
-from planner.errors import ParamError
 from planner.validation import check_choice, check_number
 
 log = logging.getLogger(__name__)
@@ -115,14 +89,6 @@ class FlightParams:
     download_attempts : verifying downloads tried after each upload.
     lag_waypoints : a drone this many waypoints behind the most advanced one pauses the
         fleet (the formation flies waypoint k together).
-    sync_skew_s : largest planned-time skew (seconds of planned flight, see the module
-        docstring) before the drones ahead are held; 0 turns the planned-time sync off.
-        1.5 s: the plan's own arrival spread after holds is ~1 s, and at the 5 m/s
-        cruise speed 1.5 s is 7.5 m along a leg, less on the slow inspection legs.
-    sync_resume_s : a held drone resumes when the last drone is within this much planned
-        time of it (hysteresis; below ``sync_skew_s``).
-    arrived_m : distance to a waypoint within which a drone counts as arrived (hovering
-        its hold time); ArduCopter's WPNAV_RADIUS is 2 m.
     link_timeout_s : wall seconds without telemetry after which a vehicle counts as lost
         (MAVSDK's own heartbeat timeout is about 3 s).
     takeoff_timeout_s, sortie_timeout_s, land_timeout_s : wall-clock limits.
@@ -141,9 +107,6 @@ class FlightParams:
     upload_attempts: int = 4
     download_attempts: int = 3
     lag_waypoints: int = 2
-    sync_skew_s: float = 1.5
-    sync_resume_s: float = 0.5
-    arrived_m: float = 2.0
     link_timeout_s: float = 3.0
     takeoff_timeout_s: float = 60.0
     sortie_timeout_s: float = 3600.0
@@ -162,11 +125,6 @@ class FlightParams:
         check_number("upload_attempts", self.upload_attempts, lo=1, hi=100)
         check_number("download_attempts", self.download_attempts, lo=1, hi=100)
         check_number("lag_waypoints", self.lag_waypoints, lo=1)
-        check_number("sync_skew_s", self.sync_skew_s, lo=0)
-        check_number("sync_resume_s", self.sync_resume_s, lo=0)
-        if self.sync_skew_s > 0 and self.sync_resume_s >= self.sync_skew_s:
-            raise ParamError("sync_resume_s", f"must be below sync_skew_s ({self.sync_skew_s:g}), got {self.sync_resume_s:g}")
-        check_number("arrived_m", self.arrived_m, lo=0, lo_open=True)
         check_number("link_timeout_s", self.link_timeout_s, lo=0, lo_open=True)
         check_number("takeoff_timeout_s", self.takeoff_timeout_s, lo=0, lo_open=True)
         check_number("sortie_timeout_s", self.sortie_timeout_s, lo=0, lo_open=True)
@@ -252,8 +210,6 @@ class Waypoint:
     gimbal_pitch_deg: float = math.nan
     gimbal_yaw_deg: float = math.nan
     heading_deg: float = math.nan
-    speed_m_s: float = math.nan  # horizontal speed of the leg arriving here
-    hold_s: float = 0.0  # planned hover on arrival
 
 
 @dataclass(frozen=True)
@@ -265,27 +221,6 @@ class Sortie:
     plan: Plan
     waypoints: tuple[Waypoint, ...]
     items: tuple[PlanItem, ...] = ()
-    planned_arrival_s: tuple[float, ...] = ()  # per waypoint, from the first (empty: unknown)
-
-
-def planned_arrival_times(waypoints: Sequence[Waypoint], profile: VehicleProfile = VehicleProfile()) -> tuple[float, ...]:
-    """Planned arrival time (s, from the first waypoint) at every waypoint, with the
-    planner's timing model (:mod:`mission.sync`: rest to rest on every leg, trapezoidal
-    horizontal profile at the leg's ``speed_m_s``, vertical rate limits) plus the hold
-    times. Empty if a waypoint has no speed (a plan without missions.json)."""
-    if not waypoints or any(not (w.speed_m_s > 0) for w in waypoints[1:]):
-        return ()
-    w0 = waypoints[0]
-    enu = np.array([pymap3d.geodetic2enu(w.lat_deg, w.lon_deg, w.rel_alt_m, w0.lat_deg, w0.lon_deg, 0.0)
-                    for w in waypoints], dtype=float).reshape(-1, 3)
-    out = [0.0]
-    for k in range(1, len(waypoints)):
-        d = enu[k] - enu[k - 1]
-        horiz = float(np.hypot(d[0], d[1]))
-        leg = max(float(trapezoid_time_s(horiz, waypoints[k].speed_m_s, profile.accel_m_s2)),
-                  float(vertical_time_s(d[2], profile.climb_rate_m_s, profile.descent_rate_m_s)))
-        out.append(out[-1] + waypoints[k - 1].hold_s + leg)
-    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -345,12 +280,10 @@ def load_fleet_mission(out_dir: Path) -> FleetMission:
                             int(w["plan_seq"]) + seq_offset if "plan_seq" in w else -1,
                             bool(w.get("photo", False)), float(w.get("gimbal_pitch_deg", math.nan)),
                             float(w.get("gimbal_yaw_deg", math.nan)), float(w.get("heading_deg", math.nan)),
-                            float(w.get("speed_m_s", math.nan)), float(w.get("hold_s", 0.0)),
                         )
                         for w in s.get("waypoints", [])
                     ) or _waypoints_from_items(items)
-                    sorties.append(Sortie(int(s.get("index", len(sorties) + 1)), p, plan, wps, items,
-                                          planned_arrival_times(wps)))
+                    sorties.append(Sortie(int(s.get("index", len(sorties) + 1)), p, plan, wps, items))
                     attachments.append(p)
                 drones.append(DroneMission(int(d["id"]), (float(la["lat_deg"]), float(la["lon_deg"]), float(la["alt_amsl_m"])), tuple(sorties)))
         except PlanFileError:
@@ -483,9 +416,6 @@ class DroneRun:
     wp_enu: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     last_gimbal_log: float = 0.0
     stop_reason: str = ""
-    hover_wp: int = -1  # waypoint the drone is hovering at (planned-time sync)
-    hover_s: float = 0.0  # flight seconds hovered there, not paused
-    sync_held: bool = False  # paused by the planned-time sync
 
     @property
     def name(self) -> str:
@@ -538,8 +468,6 @@ class FleetFlight:
         self.writer: FlightLogWriter | None = None
         self.events: list[tuple[str, str]] = []
         self.paused_by: set[str] = set()
-        self.sync_holds = 0  # drones held by the planned-time sync (each hold counted)
-        self.max_skew_s = 0.0  # largest planned-time skew seen
         self._interrupts = 0
         self._interrupt_event = asyncio.Event()
         self.outcome = "not flown"
@@ -606,85 +534,6 @@ class FleetFlight:
         if run.vehicle.state.mission_total and cur >= run.vehicle.state.mission_total:
             return len(seqs)
         return sum(1 for s in seqs if s < cur)
-
-    def planned_time_s(self, run: DroneRun) -> float:
-        """The drone's progress in planned time (s from its sortie's first waypoint; see
-        the module docstring), or NaN when unknown (no planned times, no position)."""
-        s = run.sortie
-        st = run.vehicle.state
-        if s is None or not s.planned_arrival_s or len(run.wp_enu) != len(s.planned_arrival_s):
-            return math.nan
-        if not math.isfinite(st.lat_deg):
-            return math.nan
-        arr = s.planned_arrival_s
-        k = self.waypoint_index(run)
-        if k >= len(arr):
-            return arr[-1] + s.waypoints[-1].hold_s
-        here = np.array(self._enu(st.lat_deg, st.lon_deg, st.alt_amsl_m))
-        if np.linalg.norm(run.wp_enu[k] - here) <= self.params.arrived_m:
-            hovered = run.hover_s if run.hover_wp == k else 0.0
-            return arr[k] + min(hovered, s.waypoints[k].hold_s)
-        if k == 0:
-            return 0.0
-        a, b = run.wp_enu[k - 1], run.wp_enu[k]
-        ab = b - a
-        L2 = float(ab @ ab)
-        frac = float(np.clip((here - a) @ ab / L2, 0.0, 1.0)) if L2 > 1e-9 else 1.0
-        depart = arr[k - 1] + s.waypoints[k - 1].hold_s
-        return depart + frac * (arr[k] - depart)
-
-    def _track_hover(self, runs: Sequence[DroneRun], dt_s: float) -> None:
-        """Count the flight seconds each drone hovers at its next waypoint (not paused)."""
-        for r in runs:
-            st = r.vehicle.state
-            if r.sortie is None or not len(r.wp_enu) or not math.isfinite(st.lat_deg):
-                continue
-            k = self.waypoint_index(r)
-            if k >= len(r.wp_enu):
-                continue
-            here = np.array(self._enu(st.lat_deg, st.lon_deg, st.alt_amsl_m))
-            if np.linalg.norm(r.wp_enu[k] - here) <= self.params.arrived_m:
-                if r.hover_wp != k:
-                    r.hover_wp, r.hover_s = k, 0.0
-                elif r.status == "flying":
-                    r.hover_s += dt_s
-
-    async def _sync_planned_time(self, active: Sequence[DroneRun]) -> None:
-        """Hold the drones ahead in planned time; resume them when the last catches up."""
-        p = self.params
-        live = [r for r in active if not self._finished(r)]
-        tau = {r.name: self.planned_time_s(r) for r in live}
-        known = [r for r in live if math.isfinite(tau[r.name])]
-        if len(known) < 2:
-            held = [r for r in active if r.sync_held]
-            if held:
-                await self._release(held, "the sync has no estimate")
-            return
-        last = min(tau[r.name] for r in known)
-        skew = max(tau[r.name] for r in known) - last
-        self.max_skew_s = max(self.max_skew_s, skew)
-        release = [r for r in active if r.sync_held and (r not in known or tau[r.name] - last <= p.sync_resume_s)]
-        if release:
-            await self._release(release, f"the others caught up (skew {skew:.1f} s)")
-        if skew > p.sync_skew_s:
-            ahead = [r for r in known if r.status == "flying" and not r.sync_held
-                     and tau[r.name] - last > p.sync_resume_s]
-            if ahead:
-                lag = min(known, key=lambda r: tau[r.name])
-                self.sync_holds += len(ahead)
-                self.event("INFO", f"sync hold: {', '.join(r.name for r in ahead)} wait for {lag.name} "
-                                   f"(planned-time skew {skew:.1f} s > {p.sync_skew_s:g} s)")
-                await self._all("hold", ahead)
-                for r in ahead:
-                    r.status = "paused"
-                    r.sync_held = True
-
-    async def _release(self, runs: Sequence[DroneRun], why: str) -> None:
-        log.info("sync resume: %s (%s)", ", ".join(r.name for r in runs), why)
-        await self._all("resume", [r for r in runs if not self._finished(r)])
-        for r in runs:
-            r.status = "flying"
-            r.sync_held = False
 
     def distance_to_go_m(self, run: DroneRun) -> float:
         if run.sortie is None or len(run.wp_enu) == 0:
@@ -998,12 +847,8 @@ class FleetFlight:
         behind_since: dict[str, float] = {}
         aborted = False
         holding = False
-        last_tick = time.monotonic()
         while True:
             self._refresh()
-            tick = time.monotonic()
-            self._track_hover(runs, (tick - last_tick) * p.time_scale)
-            last_tick = tick
             if time.monotonic() > deadline:
                 self.event("ERROR", f"sortie {k} took longer than {p.sortie_timeout_s:g} s; all return home")
                 await self._all("return", runs)
@@ -1017,7 +862,6 @@ class FleetFlight:
                     await self._handle_decision(runs, "return", "second Ctrl-C")
                     aborted = True
                     break
-                self._clear_sync(runs)
                 self.event("WARNING", "Ctrl-C: pausing the fleet")
                 await self._all("hold", [r for r in runs if r.status in ("flying", "behind")])
                 for r in runs:
@@ -1037,7 +881,6 @@ class FleetFlight:
             stopped = [(r, self._stopped_reason(r)) for r in runs if r.status in ("flying", "behind", "paused")]
             stopped = [(r, why) for r, why in stopped if why]
             if stopped:
-                self._clear_sync(runs)
                 for r, why in stopped:
                     r.status = "stopped"
                     r.stop_reason = why
@@ -1068,7 +911,6 @@ class FleetFlight:
                     else:
                         behind_since.pop(r.name, None)
                 if laggards and not self.paused_by:
-                    self._clear_sync(runs)
                     names = ", ".join(f"{r.name} (wp {idx[r.name]}, lead {lead})" for r in laggards)
                     self.event("WARNING", f"{names} fell behind; the others hold until it catches up")
                     ahead = [r for r in active if r not in laggards and r.status == "flying"]
@@ -1085,8 +927,6 @@ class FleetFlight:
                     for r in active:
                         r.status = "flying"
                     self.paused_by.clear()
-                elif not self.paused_by and p.sync_skew_s > 0:
-                    await self._sync_planned_time(active)
             # finished drones: make sure they come home
             for r in runs:
                 if r.status == "flying" and self._finished(r):
@@ -1113,13 +953,6 @@ class FleetFlight:
             await self._wait_landed(runs)
             raise FlightError(self.outcome)
         await self._wait_landed(runs)
-
-    @staticmethod
-    def _clear_sync(runs: Sequence[DroneRun]) -> None:
-        """Forget the sync holds (a stop, Ctrl-C or the waypoint rule takes over; the
-        held drones stay paused under that rule)."""
-        for r in runs:
-            r.sync_held = False
 
     async def _wait_landed(self, runs: Sequence[DroneRun]) -> None:
         """Wait for the connected drones to be on the ground and disarmed (disarm them
@@ -1198,8 +1031,7 @@ class FleetFlight:
                     await self.preflight()  # the fresh batteries, nothing left armed
                 await self.fly_sortie(k)
             self.outcome = "completed"
-            self.event("INFO", f"all {n} sortie(s) flown; {self.sync_holds} sync hold(s), "
-                               f"largest planned-time skew {self.max_skew_s:.1f} s")
+            self.event("INFO", f"all {n} sortie(s) flown")
         finally:
             self._refresh(force=True)
             for r in self.runs:

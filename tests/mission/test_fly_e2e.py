@@ -58,9 +58,10 @@ def measured_separation(tracks: dict, *, max_gap_s: float = SEPARATION_MAX_GAP_S
                         grid_dt_s: float = 0.1) -> tuple[float, tuple[int, int] | None]:
     """Smallest distance between two drones both in the air, on a common time grid,
     counting only grid times where each drone's bracketing position samples are at most
-    ``max_gap_s`` apart (mission.replay's figure interpolates across telemetry gaps, a
-    straight chord over several simulated seconds, which can invent a close approach:
-    4.7 m was seen where the sampled tracks never came closer than 5.9 m)."""
+    ``max_gap_s`` apart (a straight chord over a gap of several simulated seconds can
+    invent a close approach: 4.7 m was seen where the sampled tracks never came closer
+    than 5.9 m). mission.replay applies the same rule (SEPARATION_MAX_GAP_S) on a 0.5 s
+    grid; this is the 0.1 s cross-check, written independently of it."""
     best, pair = math.inf, None
     ids = sorted(tracks)
     for i, a in enumerate(ids):
@@ -89,12 +90,13 @@ def departure_skew_s(flog, planned) -> float:
     same waypoint (the autopilot's mission progress moved past its seq). The plan has
     every drone leave waypoint k at the same planned time (mission.sorties: "same index,
     same moment"; sync holds equalise the arrivals), so this is the fleet's skew in
-    flight seconds, measured from the log independently of fleet_flight's estimate."""
+    flight seconds, measured from the log independently of fleet_flight's estimate. The
+    last waypoint (landing) is left out: the plan lets the drones land at their own pace."""
     left: dict[tuple[int, int], list[int]] = {}
     for p in planned:
         msgs = flog.drone(p.drone_id, "mission")
         for s in p.sorties:
-            for j, seq in enumerate(s.seqs):
+            for j, seq in enumerate(s.seqs[:-1]):  # the landing is not synchronised
                 t = next((m.log_time_ns for m in msgs
                           if m.data.get("sortie", 1) == s.index and m.data.get("current", -1) > seq), None)
                 if t is not None:
@@ -155,13 +157,11 @@ def _check_report(rep, extra, mj: dict, flog) -> str:
     assert flown >= sep["min_separation_m"] - SEPARATION_TOL_M, (flown, pair)
     devs = [r.max_deviation_m for r in rep.drones]
     skew = departure_skew_s(flog, extra["planned"])
-    holds = sum(1 for m in flog.messages.get("/events", []) if "sync hold" in m.data.get("message", ""))
     gaps = [r.max_telemetry_gap_s or 0.0 for r in rep.drones]
     return (f"max deviation {max(devs):.2f} m (per drone {', '.join(f'{x:.2f}' for x in devs)}), "
             f"separation {flown:.2f} m sampled (uav{pair[0]}-uav{pair[1]}), {rep.min_separation_m:.2f} m replay "
             f"({rep.separation_excluded_s:.1f} s not measured, largest telemetry gap {max(gaps):.1f} s), "
-            f"{sep['min_separation_m']:.2f} m planned; max waypoint departure skew {skew:.2f} s, "
-            f"{holds} sync holds")
+            f"{sep['min_separation_m']:.2f} m planned; max waypoint departure skew {skew:.2f} s")
 
 
 @pytest.mark.timeout(120)
