@@ -411,9 +411,10 @@ def plan(
     timings["ray_index"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    vp_rng = rng.spawn(1)[0]
+    vp_seed = int(rng.integers(2**63))  # both viewpoint modes draw the same surface samples
     cov_seed = int(rng.integers(2**63))  # both modes' coverage use the same samples
-    vps = generate_viewpoints(mesh, formation, camera.distance_m, viewpoint_params, rng=vp_rng, index=index)
+    vps = generate_viewpoints(mesh, formation, camera.distance_m, viewpoint_params,
+                              rng=np.random.default_rng(vp_seed), index=index)
     timings["viewpoints"] = time.perf_counter() - t
     if len(vps) == 0:
         raise PlannerError(
@@ -518,7 +519,7 @@ def plan(
             other = "paper" if viewpoint_params.mode == "full" else "full"
             ovp = generate_viewpoints(
                 mesh, formation, camera.distance_m,
-                dataclasses.replace(viewpoint_params, mode=other), rng=vp_rng, index=index,
+                dataclasses.replace(viewpoint_params, mode=other), rng=np.random.default_rng(vp_seed), index=index,
             )
             ocov = estimate_coverage(
                 mesh, ovp.positions_m, ovp.look, formation, camera, coverage_params,

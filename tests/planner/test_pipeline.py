@@ -166,3 +166,14 @@ def test_summary_gives_the_authors_matlab_cost_of_the_same_orders():
     assert s["J_matlab_mean"] == pytest.approx(matlab_path_cost(pts, np.arange(3)))
     assert s["J_matlab_mean"] == pytest.approx(22.0 + 192.0)
     assert "J_matlab_mean" not in summarize_runs([_result(10.0)], [0])
+
+
+def test_the_other_mode_shown_side_by_side_is_the_mode_planned_on_its_own(small):
+    # report.json's coverage.by_mode compares both viewpoint modes: the one not planned
+    # must be exactly what planning in that mode gives (same samples, same seed).
+    solver = SolverParams(name="baf")
+    full = _plan(small, solver, mode="full")
+    paper = _plan(small, solver, mode="paper")
+    assert full.coverage["by_mode"]["paper"]["viewpoints"] == len(paper.viewpoints)
+    assert paper.coverage["by_mode"]["full"]["viewpoints"] == len(full.viewpoints)
+    assert full.coverage["by_mode"]["paper"]["overall"] == pytest.approx(paper.coverage["overall"])
