@@ -22,7 +22,12 @@ when nothing stopped, each one atomically):
    :func:`planner.routing.route_segment` route plus each drone's offset
    (:class:`mission.sorties.TransitRouter`); without a router (hand-made plans) the
    level legs are raised over the structure as before. ``route_over: false``: direct
-   legs, only checked;
+   legs, only checked. With a router, each drone's inspection leg that passes closer
+   than the margin (pockets narrower than the formation clearance, where the planner
+   leaves the leader's leg straight) is routed for that drone alone at the margin and
+   the other drones get as many extra points along their own legs
+   (:func:`mission.formation_paths.route_drone_legs`; kept only where the drones stay
+   ``min_separation_m`` apart; summary ``drone_leg_routes``);
 4. :mod:`mission.checks`: clearance, separation, altitude, geofence;
 5. :func:`mission.dialects.sortie_items`: the items in the autopilot's dialect;
 6. files: ``uav{i}.plan`` and ``uav{i}.waypoints`` (``uav{i}_s{k}.*`` with several
@@ -52,7 +57,7 @@ import numpy as np
 from mission.checks import ObstacleTops, SurfaceIndex, check_altitude, check_clearance, check_geofence, check_separation, fence_polygon
 from mission.dialects import sortie_items
 from mission.errors import CheckError, MissionError
-from mission.formation_paths import apply_slots, assign_slots, follower_waypoints
+from mission.formation_paths import apply_slots, assign_slots, follower_waypoints, route_drone_legs
 from mission.geodetic import model_to_geodetic
 from mission.gimbal import aim_along
 from mission.plan_file import dumps_plan, write_atomic
@@ -247,11 +252,29 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
     else:
         slot = np.broadcast_to(np.arange(n_uav), (len(seq_vp), n_uav))
         inspect_m = slots_m
+    # route_over with a router: each drone's leg closer than the margin to the structure
+    # (pockets narrower than the formation clearance) is routed at the margin
+    router = getattr(plan, "router", None)
+    leg_routes = None
+    if mp.route_over and router is not None and inspect_m.shape[1] > 1:
+        leg_routes = route_drone_legs(inspect_m, router, mp.safety_margin_m, min_separation_m=mp.min_separation_m)
+        if leg_routes.report["points_inserted"]:
+            src = leg_routes.source
+            lead_shift = (seq_lead - inspect_m.mean(axis=0))[src]
+            inspect_m = leg_routes.points_m
+            seq_lead = inspect_m.mean(axis=0) + lead_shift
+            seq_frame, seq_yaw, seq_pitch = seq_frame[src], seq_yaw[src], seq_pitch[src]
+            seq_vp = np.where(leg_routes.inserted, -1, seq_vp[src])
+            slot = np.asarray(slot)[src]
+            log.info(
+                "drone legs: %d leg(s) routed at the %.1f m margin (%d drone legs, %d points added)",
+                leg_routes.report["legs_routed"], mp.safety_margin_m, leg_routes.report["drone_legs_routed"],
+                leg_routes.report["points_inserted"],
+            )
     rng = np.random.default_rng(int(getattr(scenario.solver, "seed", 0)))
     surf = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
     # route_over: around the structure with the planner's router when the plan has one,
     # else over it (level legs raised, the behaviour without a router)
-    router = getattr(plan, "router", None)
     transit = TransitRouter(router, mp.safety_margin_m) if mp.route_over and router is not None else None
     obstacles = ObstacleTops(surf.points, mp.safety_margin_m) if mp.route_over and transit is None else None
     sorties, endurance = split_sorties(
@@ -449,6 +472,7 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
         "clearance_violations": len(clearance["violations"]),
         "clearance_violations_by_phase": clearance["violations_by_phase"],
         "transit": endurance.get("transit"),
+        "drone_leg_routes": None if leg_routes is None else leg_routes.report,
         "viewpoint_followers": getattr(getattr(plan, "viewpoints", None), "follower_report", None),
         "min_separation_m": separation["min_separation_m"],
         "separation_violations": len(separation["violations"]),
