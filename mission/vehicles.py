@@ -32,7 +32,7 @@ import logging
 import math
 import re
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, Awaitable, Callable, Sequence
 
 import mavsdk
@@ -96,42 +96,21 @@ def normalize_url(url: str) -> str:
 # ---------------------------------------------------------------------------------
 # Mission items
 # ---------------------------------------------------------------------------------
+#: PlanItem's fields with the Python type MAVSDK's ``MissionRaw.MissionItem`` takes for
+#: each (the two share MAVLink MISSION_ITEM_INT's names).
+_ITEM_FIELDS: tuple[tuple[str, type], ...] = tuple(
+    (f.name, int if f.type == "int" else float) for f in fields(PlanItem)
+)
+
+
 def to_mavsdk_item(item: PlanItem) -> MissionItem:
     """A :class:`mission.plan_items.PlanItem` as MAVSDK's ``MissionRaw.MissionItem``."""
-    return MissionItem(
-        seq=int(item.seq),
-        frame=int(item.frame),
-        command=int(item.command),
-        current=int(item.current),
-        autocontinue=int(item.autocontinue),
-        param1=float(item.param1),
-        param2=float(item.param2),
-        param3=float(item.param3),
-        param4=float(item.param4),
-        x=int(item.x),
-        y=int(item.y),
-        z=float(item.z),
-        mission_type=int(item.mission_type),
-    )
+    return MissionItem(**{name: kind(getattr(item, name)) for name, kind in _ITEM_FIELDS})
 
 
 def from_mavsdk_item(item: Any) -> PlanItem:
     """MAVSDK's ``MissionRaw.MissionItem`` as a :class:`mission.plan_items.PlanItem`."""
-    return PlanItem(
-        seq=int(item.seq),
-        frame=int(item.frame),
-        command=int(item.command),
-        current=int(item.current),
-        autocontinue=int(item.autocontinue),
-        param1=float(item.param1),
-        param2=float(item.param2),
-        param3=float(item.param3),
-        param4=float(item.param4),
-        x=int(item.x),
-        y=int(item.y),
-        z=float(item.z),
-        mission_type=int(item.mission_type),
-    )
+    return PlanItem(**{name: kind(getattr(item, name)) for name, kind in _ITEM_FIELDS})
 
 
 def _same_float(a: float, b: float, tol: float) -> bool:
