@@ -132,6 +132,73 @@ def work_budget_iterations(
 
 
 @numba.njit(cache=True)
+def _weight(tau, eta_b, i, j, alpha):
+    """The ant rule's weight tau_ij^alpha * eta_ij^beta (``eta_b`` holds eta^beta)."""
+    t = tau[i, j]
+    return eta_b[i, j] * (t ** alpha if alpha != 1.0 else t)
+
+
+@numba.njit(cache=True)
+def _pick_candidate(tau, eta_b, cand, cur, mask, want, alpha, w, r_u):
+    """Roulette over ``cur``'s candidate list, restricted to nodes with ``mask[c] == want``.
+
+    ``w`` : (k,) scratch; ``r_u`` : a uniform in [0, 1). Returns -1 if no candidate is allowed.
+    """
+    total = 0.0
+    for t in range(cand.shape[1]):
+        c = cand[cur, t]
+        if mask[c] == want:
+            x = _weight(tau, eta_b, cur, c, alpha)
+            w[t] = x
+            total += x
+        else:
+            w[t] = 0.0
+    nxt = -1
+    if total > 0.0:
+        r = r_u * total
+        acc = 0.0
+        for t in range(cand.shape[1]):
+            if w[t] > 0.0:
+                acc += w[t]
+                nxt = cand[cur, t]
+                if acc > r:
+                    break
+    return nxt
+
+
+@numba.njit(cache=True)
+def _pick_roulette(tau, eta_b, cur, pool, m, alpha, r_u):
+    """Roulette over the nodes ``pool[:m]``."""
+    total = 0.0
+    for q in range(m):
+        total += _weight(tau, eta_b, cur, pool[q], alpha)
+    r = r_u * total
+    acc = 0.0
+    nxt = -1
+    for q in range(m):
+        c = pool[q]
+        acc += _weight(tau, eta_b, cur, c, alpha)
+        nxt = c
+        if acc > r:
+            break
+    return nxt
+
+
+@numba.njit(cache=True)
+def _pick_best(tau, eta_b, cur, pool, m, alpha):
+    """The node of ``pool[:m]`` with the largest weight (first on ties)."""
+    best = -1.0
+    nxt = -1
+    for q in range(m):
+        c = pool[q]
+        x = _weight(tau, eta_b, cur, c, alpha)
+        if x > best:
+            best = x
+            nxt = c
+    return nxt
+
+
+@numba.njit(cache=True)
 def _construct(tau, eta_b, cost, cand, alpha, u, tours):
     """One closed tour per ant, all starting at the depot (last node).
 
@@ -157,49 +224,12 @@ def _construct(tau, eta_b, cost, cand, alpha, u, tours):
         for step in range(1, n):
             nxt = -1
             if cur != depot:
-                total = 0.0
-                for t in range(k):
-                    c = cand[cur, t]
-                    if visited[c]:
-                        w[t] = 0.0
-                    else:
-                        x = eta_b[cur, c]
-                        if alpha != 0.0:
-                            x *= tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c]
-                        w[t] = x
-                        total += x
-                if total > 0.0:
-                    r = u[a, step] * total
-                    acc = 0.0
-                    for t in range(k):
-                        if w[t] > 0.0:
-                            acc += w[t]
-                            nxt = cand[cur, t]
-                            if acc > r:
-                                break
+                nxt = _pick_candidate(tau, eta_b, cand, cur, visited, False, alpha, w, u[a, step])
             if nxt < 0:
                 if cur == depot:  # first step: roulette over all viewpoints
-                    total = 0.0
-                    for q in range(m):
-                        c = unvisited[q]
-                        x = eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        total += x
-                    r = u[a, step] * total
-                    acc = 0.0
-                    for q in range(m):
-                        c = unvisited[q]
-                        acc += eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        nxt = c
-                        if acc > r:
-                            break
+                    nxt = _pick_roulette(tau, eta_b, cur, unvisited, m, alpha, u[a, step])
                 else:  # all candidates visited: best unvisited by tau^a eta^b
-                    best = -1.0
-                    for q in range(m):
-                        c = unvisited[q]
-                        x = eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        if x > best:
-                            best = x
-                            nxt = c
+                    nxt = _pick_best(tau, eta_b, cur, unvisited, m, alpha)
             # remove nxt from the unvisited list (swap with the last)
             q = where[nxt]
             last = unvisited[m - 1]
@@ -249,46 +279,12 @@ def _construct_window(tau, eta_b, cand, alpha, best, starts, window, u, tours, a
         for step in range(window):
             nxt = -1
             if cur != depot:
-                total = 0.0
-                for t in range(k):
-                    c = cand[cur, t]
-                    if not inwin[c]:
-                        w[t] = 0.0
-                    else:
-                        x = eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        w[t] = x
-                        total += x
-                if total > 0.0:
-                    r = u[a, step] * total
-                    acc = 0.0
-                    for t in range(k):
-                        if w[t] > 0.0:
-                            acc += w[t]
-                            nxt = cand[cur, t]
-                            if acc > r:
-                                break
+                nxt = _pick_candidate(tau, eta_b, cand, cur, inwin, True, alpha, w, u[a, step])
             if nxt < 0:
                 if cur == depot:
-                    total = 0.0
-                    for q in range(m):
-                        c = free[q]
-                        total += eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                    r = u[a, step] * total
-                    acc = 0.0
-                    for q in range(m):
-                        c = free[q]
-                        acc += eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        nxt = c
-                        if acc > r:
-                            break
+                    nxt = _pick_roulette(tau, eta_b, cur, free, m, alpha, u[a, step])
                 else:
-                    bestv = -1.0
-                    for q in range(m):
-                        c = free[q]
-                        x = eta_b[cur, c] * (tau[cur, c] ** alpha if alpha != 1.0 else tau[cur, c])
-                        if x > bestv:
-                            bestv = x
-                            nxt = c
+                    nxt = _pick_best(tau, eta_b, cur, free, m, alpha)
             q = where[nxt]
             last = free[m - 1]
             free[q] = last
