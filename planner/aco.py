@@ -296,6 +296,20 @@ def _construct_window(tau, eta_b, cand, alpha, best, starts, window, u, tours, a
 
 
 @numba.njit(cache=True)
+def _deposit(tau, tour, amount, tau_max):
+    """Deposit ``amount`` on the closed tour's edges (both directions), capped at ``tau_max``."""
+    n = tour.shape[0]
+    for s in range(n):
+        i = tour[s]
+        j = tour[(s + 1) % n]
+        v = tau[i, j] + amount
+        if v > tau_max:
+            v = tau_max
+        tau[i, j] = v
+        tau[j, i] = v
+
+
+@numba.njit(cache=True)
 def _update(tau, tour, amount, rho, tau_min, tau_max):
     """Evaporate everywhere, deposit ``amount`` on the tour's edges, clamp to the bounds."""
     n = tau.shape[0]
@@ -305,14 +319,7 @@ def _update(tau, tour, amount, rho, tau_min, tau_max):
             if v < tau_min:
                 v = tau_min
             tau[i, j] = v
-    for s in range(n):
-        i = tour[s]
-        j = tour[(s + 1) % n]
-        v = tau[i, j] + amount
-        if v > tau_max:
-            v = tau_max
-        tau[i, j] = v
-        tau[j, i] = v
+    _deposit(tau, tour, amount, tau_max)
 
 
 @numba.njit(cache=True)
@@ -336,14 +343,7 @@ def _update_lists(tau, cand, tour, amount, rho, tau_min, tau_max):
     for j in range(n):
         v = tau[depot, j] * f
         tau[depot, j] = v if v > tau_min else tau_min
-    for s in range(n):
-        i = tour[s]
-        j = tour[(s + 1) % n]
-        v = tau[i, j] + amount
-        if v > tau_max:
-            v = tau_max
-        tau[i, j] = v
-        tau[j, i] = v
+    _deposit(tau, tour, amount, tau_max)
 
 
 @numba.njit(cache=True)
