@@ -63,7 +63,7 @@ def authors_viewpoints() -> np.ndarray | None:
 def generated_viewpoints(scenario: str):
     """Viewpoints of our generator for a scenario file, or None if that part fails."""
     try:
-        from mission.scenario import load_scenario
+        from mission.config.scenario import load_scenario
         from planner.formation import make_formation
         from planner.model_io import load_model
         from planner.pipeline import ray_index

@@ -30,7 +30,7 @@ from __future__ import annotations
 import logging
 from typing import Callable
 
-from mission.plan_items import PlanItem
+from mission.formats.plan_items import PlanItem
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 log = logging.getLogger(__name__)

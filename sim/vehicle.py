@@ -57,7 +57,7 @@ import time
 import numpy as np
 import pymap3d
 
-from mission.plan_items import PlanItem
+from mission.formats.plan_items import PlanItem
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim.battery import Battery
 from sim.camera import Camera, Photo

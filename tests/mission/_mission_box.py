@@ -12,7 +12,7 @@ import math
 import numpy as np
 import trimesh
 
-from mission.scenario import scenario_from_dict
+from mission.config.scenario import scenario_from_dict
 from planner.formation import Formation
 from planner.pipeline import PlanResult
 from planner.viewpoints import Viewpoints

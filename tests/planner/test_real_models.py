@@ -23,7 +23,7 @@ import pytest
 import trimesh
 import yaml
 
-from mission.cli_plan import main as plan_main
+from mission.cli.plan import main as plan_main
 from planner.coverage import CoverageParams
 from planner.formation import Camera, FormationSpec, follower_positions, formation_frames, make_formation
 from planner.model_io import ModelSpec, load_model

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from mission.errors import ScenarioError
-from mission.scenario import scenario_from_dict
+from mission.config.scenario import scenario_from_dict
 from planner.cost import cost_matrix, pair_cost
 from planner.coverage import CoverageParams
 from planner.errors import ParamError
@@ -278,7 +278,7 @@ def test_detour_mode_higher_J_clear_legs(small_plans):
 
 
 def test_summary_table_shows_both_modes(small_plans):
-    from mission.cli_plan import summary_table
+    from mission.cli.plan import summary_table
 
     _, straight, detour = small_plans
     s = summary_table(detour, chosen="aco")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mission.plan_items import PlanItem
+from mission.formats.plan_items import PlanItem
 from planner.errors import ParamError
 from sim.battery import Battery
 from sim.config import VehicleConfig

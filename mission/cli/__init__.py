@@ -1,0 +1,1 @@
+"""The command-line entry points (thin: parse, call, one line per error)."""

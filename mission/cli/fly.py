@@ -1,0 +1,151 @@
+"""``fly-mission OUT``: fly the missions ``plan-mission`` exported into OUT.
+
+Exit status: 0 flown; 1 the flight stopped (aborted, upload or take-off failure);
+2 a user mistake (missing folder or file, bad option); 3 pre-flight checks failed
+(nothing took off).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Sequence
+
+from mission.errors import CheckError, MissionError, PlanFileError
+from mission.flight.fleet_flight import FleetFlight, FlightParams, LiveView, load_fleet_mission
+from planner.errors import ParamError
+
+log = logging.getLogger("fly-mission")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="fly-mission", description=__doc__.splitlines()[0])
+    ap.add_argument("out", type=Path, help="the OUT folder of plan-mission (missions.json, uavN.plan)")
+    ap.add_argument("--connect", action="append", metavar="URL", default=[],
+                    help="MAVSDK URL of one vehicle, once per drone in id order "
+                         "(default udpin://0.0.0.0:14540+i)")
+    ap.add_argument("--sim", action="store_true", help="start the simulator fleet (sim-fleet) and fly it")
+    ap.add_argument("--speedup", type=float, default=1.0, help="simulator time warp (with --sim)")
+    ap.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
+                    help="simulator personality (with --sim; default: missions.json's autopilot)")
+    ap.add_argument("--base-port", type=int, default=14540,
+                    help="first UDP port of the simulator fleet (with --sim; vehicle i uses base+i)")
+    ap.add_argument("--drop", type=float, default=0.0, help="simulated packet loss, both ways (with --sim)")
+    ap.add_argument("--log", type=Path, default=None, metavar="FLIGHT.mcap",
+                    help="flight log (default OUT/flight-<time>.mcap)")
+    ap.add_argument("--force", action="store_true", help="take off although pre-flight checks failed")
+    ap.add_argument("--min-battery", type=float, default=FlightParams.min_battery_percent, metavar="PERCENT")
+    ap.add_argument("--on-stop", choices=("hold", "return", "land"), default="return",
+                    help="without an operator at a terminal: what the fleet does when a drone stops")
+    ap.add_argument("--no-live", action="store_true", help="no live view")
+    ap.add_argument("-v", "--verbose", action="count", default=0)
+    return ap
+
+
+async def _ask_terminal(question: str, choices: Sequence[str]) -> str:
+    """Ask on the terminal. A daemon thread reads the answer, so an unanswered question
+    (the flight went on, a second Ctrl-C) never keeps the process alive."""
+    loop = asyncio.get_running_loop()
+    fut: asyncio.Future = loop.create_future()
+
+    def read() -> None:
+        try:
+            ans = input(f"{question} [{'/'.join(choices)}] ")
+        except (EOFError, OSError):
+            ans = ""
+        try:
+            loop.call_soon_threadsafe(lambda: fut.done() or fut.set_result(ans))
+        except RuntimeError:  # the flight is over and its loop closed
+            pass
+
+    threading.Thread(target=read, name="fly-mission-ask", daemon=True).start()
+    return (await fut).strip().lower()
+
+
+async def _fly(flight: FleetFlight) -> None:
+    loop = asyncio.get_running_loop()
+    try:
+        loop.add_signal_handler(signal.SIGINT, flight.interrupt)
+    except (NotImplementedError, RuntimeError):
+        pass
+    await flight.run()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose > 1 else logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    logging.getLogger("mavsdk").setLevel(logging.DEBUG if args.verbose > 1 else logging.WARNING)
+    try:
+        mission = load_fleet_mission(args.out)
+        params = FlightParams(
+            min_battery_percent=args.min_battery,
+            force=args.force,
+            time_scale=args.speedup if args.sim else 1.0,
+            on_stop=args.on_stop,
+        )
+        if args.speedup <= 0:
+            raise ParamError("--speedup", f"must be > 0, got {args.speedup}")
+    except (PlanFileError, ParamError) as e:
+        print(f"fly-mission: {e}", file=sys.stderr)
+        return 2
+    n = len(mission.drones)
+    if args.connect and len(args.connect) != n:
+        print(f"fly-mission: --connect: {n} drones planned in {args.out}, {len(args.connect)} URLs given", file=sys.stderr)
+        return 2
+    if args.connect and args.sim:
+        print("fly-mission: --connect and --sim exclude each other", file=sys.stderr)
+        return 2
+    log_path = args.log or (args.out / f"flight-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    live = None if args.no_live else LiveView()
+    ask = _ask_terminal if sys.stdin.isatty() else None
+
+    def run(urls: Sequence[str], battery_swap=None) -> int:
+        flight = FleetFlight(mission, urls, params=params, log_path=log_path, battery_swap=battery_swap,
+                             ask=ask, live=live, expect_sysids=args.sim)
+        try:
+            asyncio.run(_fly(flight))
+        except CheckError as e:
+            print(f"fly-mission: {e}", file=sys.stderr)
+            return 3
+        except MissionError as e:
+            print(f"fly-mission: {e}", file=sys.stderr)
+            return 1
+        finally:
+            print(f"flight log: {log_path}")
+        print(f"flight {flight.outcome}: {n} drones, {max(len(d.sorties) for d in mission.drones)} sortie(s)")
+        return 0
+
+    if not args.sim:
+        urls = args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(n)]
+        return run(urls)
+    if args.autopilot and args.autopilot != mission.autopilot:
+        print(f"fly-mission: --autopilot {args.autopilot}: {args.out}/missions.json was exported for "
+              f"{mission.autopilot} (plan again with vehicle.autopilot: {args.autopilot})", file=sys.stderr)
+        return 2
+    try:
+        from sim.fleet import SimFleet
+    except ImportError as e:
+        print(f"fly-mission: --sim: the simulator is not available ({e})", file=sys.stderr)
+        return 2
+    homes = [d.launch for d in mission.drones]
+    try:
+        with SimFleet(n=n, autopilot=args.autopilot or mission.autopilot, speedup=args.speedup, homes=homes,
+                      base_port=args.base_port, drop=args.drop, seed=0) as fleet:
+            urls = [fleet.connection_url(i) for i in range(n)]
+            return run(urls, battery_swap=lambda drone_id: fleet.vehicles[drone_id - 1].reset_battery())
+    except (ParamError, ValueError) as e:
+        print(f"fly-mission: --sim: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,299 @@
+"""``plan-mission``: plan a formation inspection from a scenario file.
+
+::
+
+    plan-mission [SCENARIO] [-o OUT] [--seed N] [--runs K] [--solver NAME] [--compare]
+
+Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into OUT
+(default ``out/<scenario name>``), atomically: ``report.json``, ``leader_path.csv``,
+``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
+``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
+per-drone mission files of :func:`mission.formats.export.export_missions`. Prints a summary like
+the paper's Table I: per solver the paper's J (straight legs, as in Table I) and the J as
+flown (each run's order, BAF's too, routed around the structure; F along the final
+polylines), each with its improvement over BAF; the search's internal objective is only in
+report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower than the
+clearance (relaxed or unroutable) are counted in the summary and listed, with their least
+distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
+line ``plan-mission: error: <message>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from mission.errors import MissionError
+from mission.formats.export import export_missions
+from mission.formats.outputs import staged_output, write_json, write_leader_csv
+from mission.config.scenario import Scenario, load_scenario
+from planner.errors import ParamError, PlannerError
+from planner.model_io import load_model
+from planner.pipeline import PlanResult, plan
+from planner.solve import SOLVERS
+
+log = logging.getLogger("plan-mission")
+PROG = "plan-mission"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Plan a cooperative UAV inspection mission.")
+    p.add_argument("scenario", nargs="?", help="scenario YAML (default: the built-in small_tower)")
+    p.add_argument("-o", "--out", help="output folder (default: out/<scenario name>)")
+    p.add_argument("--seed", type=int, help="base seed (runs use seed, seed+1, ...)")
+    p.add_argument("--runs", type=int, help="runs of the stochastic solvers (paper: 10)")
+    p.add_argument("--solver", choices=SOLVERS, help="solver whose path is used")
+    p.add_argument("--compare", action="store_true", help="run aco, aco-paper and baf")
+    p.add_argument("-v", "--verbose", action="store_true", help="log each stage")
+    return p
+
+
+class _Bar:
+    """tqdm progress bar fed by the pipeline's progress callback.
+
+    ``total`` is the solver's iteration cap, but ``aco`` usually stops earlier (on
+    stagnation or its work budget): the pipeline then calls once more with
+    ``done == total == iterations run``, and the bar is completed and closed.
+    """
+
+    def __init__(self, *, file: Any = None, disable: bool | None = None) -> None:
+        """file : stream (default sys.stderr); disable : tqdm's (None: off unless a TTY)."""
+        from tqdm import tqdm
+
+        self._tqdm = tqdm
+        self._file = file
+        self._disable = disable
+        self.bar = None
+        self.stage = None
+
+    def __call__(self, stage: str, done: int, total: int, best: float) -> None:
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = self._tqdm(total=total, desc=stage, unit="it", leave=False,
+                                  file=self._file if self._file is not None else sys.stderr,
+                                  disable=self._disable, mininterval=0.25)
+        if self.bar is None:  # a stage that already finished reports again
+            return
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.set_postfix(best=f"{best:.1f}", refresh=False)
+        self.bar.update(done - self.bar.n)
+        if done >= total:  # the run is over (early stop or last iteration)
+            self.bar.refresh()
+            self.close()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: list[int],
+                 timings: dict[str, float]) -> dict[str, Any]:
+    """The JSON-able report.json content."""
+    mesh = result.mesh
+    f = result.formation
+    vp = result.viewpoints
+    return {
+        "scenario": {"name": scenario.name, "source": scenario.source, "description": scenario.description},
+        "model": {
+            "source": scenario.model.label,
+            "faces": int(len(mesh.faces)),
+            "vertices": int(len(mesh.vertices)),
+            "extents_m": [float(x) for x in mesh.extents],
+            "bounds_m": mesh.bounds.tolist(),
+            "watertight": bool(mesh.is_watertight),
+            "area_m2": float(mesh.area),
+        },
+        "formation": {
+            "footprint_h_m": f.footprint_h_m,
+            "footprint_w_m": f.footprint_w_m,
+            "h_f_m": f.h_f_m,
+            "w_f_m": f.w_f_m,
+            "offsets_m": f.offsets_m.tolist(),
+            "n_uav": f.n_uav,
+        },
+        "viewpoints": {
+            "count": len(vp),
+            "mode": scenario.viewpoints.mode,
+            "layers": int(len(np.unique(vp.layer))),
+            "roof": int(vp.roof.sum()) if vp.roof is not None else 0,
+            "slice_heights_m": [] if vp.heights_m is None else [float(z) for z in vp.heights_m],
+        },
+        "solver": {"chosen": chosen, "seeds": seeds, "w1": scenario.solver.w1, "w2": scenario.solver.w2,
+                   "endpoints": scenario.solver.endpoints},
+        "solvers": result.solver_runs,
+        "home_m": None if result.home_m is None else [float(x) for x in result.home_m],
+        "coverage": result.coverage,
+        "routing": result.routing,
+        "timings_s": timings,
+    }
+
+
+def _m(x: float | None) -> str:
+    return "n/a" if x is None else ("inside" if x < 0 else f"{x:.1f} m")
+
+
+def summary_table(result: PlanResult, *, chosen: str) -> str:
+    """A Table-I-like summary: per solver, runs, the paper's J (straight legs, Table I:
+    mean, std, improvement vs BAF), the J as flown (the routed legs after shortcutting,
+    F along the final polylines; BAF's own order routed the same way: mean, std,
+    improvement vs BAF) and the path length. The search's internal objective is only in
+    report.json (``objective_*``, labelled ``objective_note``)."""
+    runs = result.solver_runs
+    flown = all("J_flown_mean" in s for s in runs.values())
+    lines = [f"{'solver':<10} {'runs':>4} {'J paper':>10} {'std':>8} {'vs BAF %':>9}"
+             + (f" {'J flown':>10} {'std':>8} {'vs BAF %':>9}" if flown else "") + f" {'length m':>10}"]
+    for name, s in runs.items():
+        imp = s.get("improvement_vs_baf_pct")
+        mark = "*" if name == chosen else " "
+        line = (f"{name + mark:<10} {s['runs']:>4} {s['J_mean']:>10.1f} {s['J_std']:>8.1f} "
+                f"{'' if imp is None else f'{imp:.1f}':>9}")
+        if flown:
+            fimp = s.get("improvement_vs_baf_flown_pct")
+            line += (f" {s['J_flown_mean']:>10.1f} {s['J_flown_std']:>8.1f} "
+                     f"{'' if fimp is None else f'{fimp:.1f}':>9}")
+        lines.append(line + f" {s['length_m_mean']:>10.1f}")
+    lines.append("(J paper: eq. 10 on straight legs, as in Table I; J flown: the same F along the legs as flown, "
+                 "detours around the structure included; vs BAF: improvement over BAF's own order, same routing)")
+    if all("J_matlab_mean" in s for s in runs.values()):
+        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 10): "
+                     + ", ".join(f"{name} {s['J_matlab_mean']:.4g}" for name, s in runs.items()))
+    vp = result.viewpoints
+    f = result.formation
+    lines.append(f"viewpoints: {len(vp)}   formation footprint: {f.w_f_m:.2f} m x {f.h_f_m:.2f} m")
+    c = result.coverage
+    if c:
+        def pct(x):
+            return "n/a" if x is None else f"{100 * x:.1f}%"
+        lines.append(
+            f"coverage ({c['mode']}): overall {pct(c['overall'])}, vertical {pct(c['vertical'])}, "
+            f"upward {pct(c['upward'])}, downward {pct(c['downward'])}"
+            + (f"; reachable head-on {pct(c['reachable'])}" if c.get("reachable") is not None else "")
+        )
+        for mode, m in c.get("by_mode", {}).items():
+            if mode != c["mode"]:
+                lines.append(f"coverage ({mode}, {m['viewpoints']} viewpoints): overall {pct(m['overall'])}, "
+                             f"vertical {pct(m['vertical'])}, upward {pct(m['upward'])}")
+    r = result.routing
+    if r:
+        lines.append(
+            f"legs ({r['legs']}): straight (paper) {r['blocked_straight']} blocked "
+            f"({r['through_structure_straight']} through the structure), J {r['J_straight']:.1f}, "
+            f"{r['length_straight_m']:.1f} m, min distance {_m(r['min_distance_straight_m'])}"
+        )
+        if r["mode"] == "detour":
+            lines.append(
+                f"legs routed (clearance {r['clearance_m']:.1f} m): {r['detoured']} detoured, "
+                f"{r['blocked_after']} still blocked, J {r['J_routed']:.1f} ({r['J_increase_pct']:+.1f}%), "
+                f"{r['length_routed_m']:.1f} m, min distance {_m(r['min_distance_flown_m'])}, "
+                f"{r['wall_s']['total']:.1f} s"
+            )
+            tight = r.get("tight_legs") or []
+            if tight:
+                n_rel = sum(t["kind"] == "relaxed" for t in tight)
+                worst = min(tight, key=lambda t: t["min_distance_m"])
+                lines.append(
+                    f"tight legs (pockets narrower than the clearance): {n_rel} relaxed, {len(tight) - n_rel} "
+                    f"unroutable, least distance {_m(worst['min_distance_m'])} (leg {worst['leg']}); "
+                    "listed in report.json routing.tight_legs"
+                )
+        else:
+            lines.append("legs flown straight (routing.mode: straight, the paper's)")
+    lines.append("(* = path written to leader_path.csv)")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    t_all = time.perf_counter()
+    scenario = load_scenario(args.scenario)
+    try:
+        solver = scenario.solver
+        changes: dict[str, Any] = {}
+        if args.seed is not None:
+            changes["seed"] = args.seed
+        if args.runs is not None:
+            changes["runs"] = args.runs
+        if args.solver is not None:
+            changes["name"] = args.solver
+        solver = dataclasses.replace(solver, **changes)
+    except ParamError as e:
+        raise MissionError(f"--{e.field}: {e.reason}") from e
+    scenario = dataclasses.replace(scenario, solver=solver)
+    names = list(SOLVERS) if args.compare else [solver.name] + ([] if solver.name == "baf" else ["baf"])
+    seeds = [solver.seed + i for i in range(solver.runs)]
+
+    t = time.perf_counter()
+    mesh = load_model(scenario.model)
+    timings = {"load_model": time.perf_counter() - t}
+    log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
+    bar = _Bar()
+    try:
+        result = plan(
+            mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
+            rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
+            home_m=scenario.mission.home_m, progress=bar, routing=scenario.routing,
+        )
+    finally:
+        bar.close()
+    timings.update(result.timings_s)
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    with staged_output(out) as stage:
+        t = time.perf_counter()
+        write_leader_csv(stage / "leader_path.csv", result.leader_points_m, result.leader_look)
+        mesh.export(stage / "model.ply", file_type="ply")
+        from mission.formats import plots
+
+        plots.plot_viewpoints(mesh, result.viewpoints, stage / "viewpoints.png",
+                              title=f"{scenario.name}: {len(result.viewpoints)} viewpoints")
+        plots.plot_path(mesh, result.leader_points_m, stage / "inspection_path.png",
+                        home_m=result.home_m if solver.endpoints == "home" else None,
+                        title=f"{scenario.name}: {solver.name} path")
+        if result.routing and result.routing["detoured"]:
+            from planner.routing import flown_path
+
+            flown, _ = flown_path(result.leader_points_m, result.leader_detours)
+            r = result.routing
+            plots.plot_path(mesh, flown, stage / "inspection_path_routed.png",
+                            home_m=result.home_m if solver.endpoints == "home" else None,
+                            title=f"{scenario.name}: {solver.name} path, {r['detoured']} of {r['legs']} legs "
+                                  f"routed around the structure (J {r['J_straight']:.0f} -> {r['J_routed']:.0f})")
+        plots.plot_convergence(result.results, stage / "convergence.png")
+        timings["outputs"] = time.perf_counter() - t
+        t = time.perf_counter()
+        missions = export_missions(result, scenario, stage)
+        timings["export_missions"] = time.perf_counter() - t
+        timings["total"] = time.perf_counter() - t_all
+        report = build_report(scenario, result, solver.name, seeds, timings)
+        report["missions"] = missions
+        write_json(stage / "report.json", report)
+    print(summary_table(result, chosen=solver.name))
+    print(f"wrote {out}/ in {timings['total']:.1f} s")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(name)s: %(message)s")
+    try:
+        return run(args)
+    except (MissionError, PlannerError) as e:
+        msg = " ".join(str(e).split())
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""``replay-flight FLIGHT.mcap``: what each drone flew, against the plan.
+
+Exit status: 0 done; 2 a user mistake (missing or unreadable log, bad --plan folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from mission.errors import MissionError, PlanFileError
+from mission.replay.analysis import analyse_flight, format_report, plot_flight
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="replay-flight", description=__doc__.splitlines()[0])
+    ap.add_argument("log", type=Path, metavar="FLIGHT.mcap", help="flight log written by fly-mission")
+    ap.add_argument("--plan", type=Path, default=None, metavar="OUT",
+                    help="plan-mission's OUT folder (default: the plan attached to the log)")
+    ap.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="draw flown over planned paths")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--reach-tol", type=float, default=3.0, metavar="M",
+                    help="a waypoint is reached within this distance (default 3 m)")
+    ap.add_argument("-v", "--verbose", action="count", default=0)
+    return ap
+
+
+def error_line(e: MissionError, log: Path, plan: Path | None = None) -> str:
+    """The one line for a MissionError: the file it is about, then the reason.
+
+    Errors of the log reader already start with the log's path (``LogError``), those of
+    a ``--plan`` folder with the folder or are about its files; others are about the
+    log (its attached plan, its messages): each gets its file named once.
+    """
+    msg = str(e)
+    where = plan if plan is not None and isinstance(e, PlanFileError) else log
+    if msg.startswith(f"{where}:") or msg.startswith(f"{log}:"):
+        return f"replay-flight: {msg}"
+    return f"replay-flight: {where}: {msg}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not args.log.is_file():
+        print(f"replay-flight: {args.log}: no such file", file=sys.stderr)
+        return 2
+    if args.plan is not None and not args.plan.is_dir():
+        print(f"replay-flight: --plan: {args.plan}: no such folder", file=sys.stderr)
+        return 2
+    if args.reach_tol <= 0:
+        print(f"replay-flight: --reach-tol must be > 0, got {args.reach_tol}", file=sys.stderr)
+        return 2
+    try:
+        report, extra = analyse_flight(args.log, plan_dir=args.plan, reach_tol_m=args.reach_tol)
+        if args.plot is not None:
+            plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"))
+    except MissionError as e:
+        print(error_line(e, args.log, args.plan), file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"replay-flight: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(format_report(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Scenario files and the validated settings they load into (scenario, mission, vehicle)."""

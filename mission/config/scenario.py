@@ -1,0 +1,159 @@
+"""Scenario files: YAML -> one validated, frozen parameter object per section.
+
+The loader is generic: each section maps to a frozen dataclass owned by the module of
+its concept, whose ``__post_init__`` validates it and raises
+:class:`planner.errors.ParamError`. This module adds the file and the field path, so a
+user reads ``scenarios/x.yaml: formation.overlap_w: must be in [0, 1), got 1.2``.
+
+Sections (all optional except ``model``; every field has a default):
+
+=============  ==========================================
+``model``      :class:`planner.model_io.ModelSpec`
+``camera``     :class:`planner.formation.Camera`
+``formation``  :class:`planner.formation.FormationSpec`
+``viewpoints`` :class:`planner.viewpoints.ViewpointParams`
+``coverage``   :class:`planner.coverage.CoverageParams`
+``solver``     :class:`planner.solve.SolverParams`
+``origin``     :class:`mission.paths.geodetic.GeoOrigin`
+``vehicle``    :class:`mission.config.vehicle_profile.VehicleProfile`
+``mission``    :class:`mission.config.params.MissionParams`
+``routing``    :class:`planner.routing.RoutingParams`
+=============  ==========================================
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from mission.errors import ScenarioError
+from mission.paths.geodetic import GeoOrigin
+from mission.config.params import MissionParams
+from mission.config.vehicle_profile import VehicleProfile
+from planner.coverage import CoverageParams
+from planner.errors import ParamError
+from planner.formation import Camera, FormationSpec
+from planner.model_io import ModelSpec
+from planner.routing import RoutingParams
+from planner.solve import SolverParams
+from planner.viewpoints import ViewpointParams
+
+SECTIONS: dict[str, type] = {
+    "model": ModelSpec,
+    "camera": Camera,
+    "formation": FormationSpec,
+    "viewpoints": ViewpointParams,
+    "coverage": CoverageParams,
+    "solver": SolverParams,
+    "origin": GeoOrigin,
+    "vehicle": VehicleProfile,
+    "mission": MissionParams,
+    "routing": RoutingParams,
+}
+TOP_LEVEL = {"name", "description", *SECTIONS}
+
+#: The built-in scenario used when ``plan-mission`` gets no file: a small procedural
+#: building that plans in a few seconds. Kept in code so an installed package has it.
+BUILTIN_NAME = "builtin:small_tower"
+BUILTIN_SCENARIO: dict[str, Any] = {
+    "name": "small_tower",
+    "description": "Built-in default: a small procedural L-shaped building, 4 drones in 2 x 2.",
+    "model": {"procedural": "small_tower"},
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole validated scenario. ``raw`` is the parsed YAML (attached to flight logs)."""
+
+    name: str
+    source: str
+    model: ModelSpec
+    camera: Camera = field(default_factory=Camera)
+    formation: FormationSpec = field(default_factory=FormationSpec)
+    viewpoints: ViewpointParams = field(default_factory=ViewpointParams)
+    coverage: CoverageParams = field(default_factory=CoverageParams)
+    solver: SolverParams = field(default_factory=SolverParams)
+    origin: GeoOrigin = field(default_factory=GeoOrigin)
+    vehicle: VehicleProfile = field(default_factory=VehicleProfile)
+    mission: MissionParams = field(default_factory=MissionParams)
+    routing: RoutingParams = field(default_factory=RoutingParams)
+    description: str = ""
+    raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+
+def _freeze(value: Any) -> Any:
+    """YAML lists become tuples so that the frozen dataclasses stay hashable."""
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _freeze(v) for k, v in value.items()}
+    return value
+
+
+def build_section(cls: type, data: Any, section: str, source: str) -> Any:
+    """Build one section's dataclass from a mapping, naming ``source`` and the field on error."""
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{source}: {section}: must be a mapping of fields, got {data!r}")
+    allowed = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(map(str, data)) - allowed)
+    if unknown:
+        raise ScenarioError(
+            f"{source}: {section}.{unknown[0]}: unknown field (allowed: {', '.join(sorted(allowed))})"
+        )
+    try:
+        return cls(**{k: _freeze(v) for k, v in data.items()})
+    except ParamError as e:
+        raise ScenarioError(f"{source}: {section}.{e.field}: {e.reason}") from e
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(f"{source}: {section}: {e}") from e
+
+
+def scenario_from_dict(data: Any, *, source: str, base_dir: Path | None = None) -> Scenario:
+    """Validate a parsed scenario mapping. Relative model paths resolve against ``base_dir``."""
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{source}: the scenario must be a YAML mapping of sections, got {type(data).__name__}")
+    unknown = sorted(set(map(str, data)) - TOP_LEVEL)
+    if unknown:
+        raise ScenarioError(f"{source}: {unknown[0]}: unknown section (allowed: {', '.join(sorted(TOP_LEVEL))})")
+    if "model" not in data:
+        raise ScenarioError(f"{source}: model: missing (give model.path or model.procedural)")
+    raw = copy.deepcopy(dict(data))
+    sections: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        section_data = data.get(name)
+        if name == "model" and isinstance(section_data, Mapping) and section_data.get("path") and base_dir:
+            p = Path(str(section_data["path"])).expanduser()
+            if not p.is_absolute():
+                section_data = {**section_data, "path": str((base_dir / p).resolve())}
+        sections[name] = build_section(cls, section_data, name, source)
+    scenario_name = data.get("name", Path(source).stem)
+    if not isinstance(scenario_name, str) or not scenario_name:
+        raise ScenarioError(f"{source}: name: must be a non-empty string, got {scenario_name!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ScenarioError(f"{source}: description: must be a string, got {description!r}")
+    return Scenario(name=scenario_name, source=source, description=description, raw=raw, **sections)
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Load and validate a scenario YAML file; ``None`` gives the built-in default."""
+    if path is None:
+        return scenario_from_dict(BUILTIN_SCENARIO, source=BUILTIN_NAME)
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{p}: scenario file not found")
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{p}: cannot read the scenario: {e}") from e
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{p}: not valid YAML: {e}") from e
+    return scenario_from_dict(data, source=str(p), base_dir=p.parent)

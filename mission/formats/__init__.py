@@ -1,0 +1,1 @@
+"""Files: raw mission items, QGroundControl .plan, Mission Planner .waypoints, dialects, outputs."""

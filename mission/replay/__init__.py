@@ -1,0 +1,1 @@
+"""Replaying a flight log against the plan."""

@@ -1,0 +1,1 @@
+"""The flight log: MCAP writer, reader and the JSON schemas of its channels."""

@@ -1,0 +1,168 @@
+"""plan-mission end to end: outputs, the summary, bad inputs (exit 2, one line, no files)."""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from mission.cli.plan import _Bar, main
+from mission.formats.outputs import read_leader_csv, staged_output
+
+
+def test_builtin_scenario_end_to_end(tmp_path, capsys):
+    out = tmp_path / "out" / "small"
+    assert main(["-o", str(out), "--runs", "2", "--seed", "4"]) == 0
+    printed = capsys.readouterr().out
+    assert "aco*" in printed and "baf" in printed and "viewpoints:" in printed
+    for name in ("report.json", "leader_path.csv", "model.ply", "viewpoints.png",
+                 "inspection_path.png", "convergence.png"):
+        assert (out / name).is_file(), name
+    for png in out.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = json.loads((out / "report.json").read_text())
+    n = report["viewpoints"]["count"]
+    assert report["formation"]["w_f_m"] == pytest.approx(48.0, abs=0.05)
+    assert report["formation"]["h_f_m"] == pytest.approx(34.0, abs=0.05)
+    assert report["solver"]["seeds"] == [4, 5]
+    aco, baf = report["solvers"]["aco"], report["solvers"]["baf"]
+    assert [r["seed"] for r in aco["per_run"]] == [4, 5]
+    assert aco["improvement_vs_baf_pct"] == pytest.approx(100 * (baf["J_mean"] - aco["J_mean"]) / baf["J_mean"])
+    # the search minimised J on the routed legs (routing: detour, the default); J stays the paper's
+    assert aco["objective"] == "J_routed" and report["routing"]["solver_cost"] == "routed"
+    assert aco["objective_mean"] == pytest.approx(np.mean([r["J_routed"] for r in aco["per_run"]]))
+    assert aco["per_run"][aco["best_run_objective"]]["J_routed"] == pytest.approx(aco["objective_min"])
+    assert "internal estimate" in aco["objective_note"]
+    # the J as flown of every run (BAF's own order routed the same way), and the table shows it
+    flown = [r["J_flown"] for r in aco["per_run"]]
+    assert aco["J_flown_mean"] == pytest.approx(np.mean(flown)) and aco["best_run"] == int(np.argmin(flown))
+    assert baf["J_flown_mean"] >= baf["J_mean"] - 1e-6
+    assert aco["improvement_vs_baf_flown_pct"] == pytest.approx(
+        100 * (baf["J_flown_mean"] - aco["J_flown_mean"]) / baf["J_flown_mean"])
+    assert report["routing"]["J_routed"] == pytest.approx(aco["J_flown_best"])
+    header, aco_line = printed.splitlines()[0], next(l for l in printed.splitlines() if l.startswith("aco*"))
+    assert "J paper" in header and "J flown" in header and "minimised" not in header
+    assert f"{aco['J_mean']:.1f}" in aco_line and f"{aco['J_flown_mean']:.1f}" in aco_line
+    assert f"{aco['improvement_vs_baf_flown_pct']:.1f}" in aco_line
+    assert isinstance(report["routing"]["tight_legs"], list)
+    assert report["routing"]["cost_matrix"]["blocked_pairs"] == report["routing"]["blocked_pairs"]
+    assert all(r["stop_reason"] != "time_limit" for r in aco["per_run"])
+    assert 0 < report["coverage"]["overall"] <= 1
+    assert set(report["coverage"]["by_mode"]) == {"full", "paper"}
+    assert "missions" in report and "total" in report["timings_s"]
+    pts, look = read_leader_csv(out / "leader_path.csv")
+    assert (out / "leader_path.csv").read_text().splitlines()[0] == "x,y,z,lx,ly,lz"
+    assert len(pts) == n
+    np.testing.assert_allclose(np.linalg.norm(look, axis=1), 1.0, atol=1e-5)
+    model = trimesh.load(out / "model.ply", process=False)
+    np.testing.assert_allclose(model.extents, report["model"]["extents_m"], atol=1e-6)
+    # the viewpoints are outside the model they were planned on
+    assert not model.contains(pts).any()
+    assert not list(out.parent.glob(".*staging*"))
+
+
+def _scenario(tmp_path: Path, model_file: str | None = None, extra: str = "") -> Path:
+    model = f"model:\n  path: {model_file}\n" if model_file else "model:\n  procedural: small_tower\n"
+    p = tmp_path / "s.yaml"
+    p.write_text(f"name: bad\n{model}{extra}")
+    return p
+
+
+def _obj(tmp_path: Path, name: str, text: str) -> str:
+    (tmp_path / name).write_text(text)
+    return name
+
+
+BAD = {
+    "missing scenario": lambda t: t / "nope.yaml",
+    "missing model": lambda t: _scenario(t, "nope.stl"),
+    "unknown format": lambda t: _scenario(t, _obj(t, "m.xyz", "0 0 0\n")),
+    "empty mesh": lambda t: _scenario(t, _obj(t, "e.obj", "# empty\n")),
+    "flat mesh": lambda t: _scenario(t, _obj(t, "f.obj", "v 0 0 0\nv 9 0 0\nv 0 9 0\nf 1 2 3\n")),
+    "nan": lambda t: _scenario(t, _obj(t, "n.obj", "v 0 0 0\nv nan 0 0\nv 0 9 0\nv 0 0 9\nf 1 2 3\nf 1 3 4\n")),
+    "overlap": lambda t: _scenario(t, extra="formation:\n  overlap_w: 1.2\n"),
+    "viewpoint overlap": lambda t: _scenario(t, extra="viewpoints:\n  overlap_h: -0.5\n"),
+    "d <= 0": lambda t: _scenario(t, extra="camera:\n  distance_m: 0\n"),
+    "millimetres": lambda t: _scenario(t, _obj(t, "mm.obj", "v 0 0 0\nv 40000 0 0\nv 0 20000 0\nv 0 0 60000\n"
+                                                "f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")),
+}
+NEEDLES = {
+    "missing scenario": "scenario file not found", "missing model": "not found",
+    "unknown format": "unknown model format", "empty mesh": "empty", "flat mesh": "flat",
+    "nan": "NaN", "overlap": "formation.overlap_w: must be in [0, 1), got 1.2",
+    "viewpoint overlap": "viewpoints.overlap_h: must be in [0, 1)",
+    "d <= 0": "camera.distance_m: must be in (0, inf), got 0", "millimetres": "set model.units: mm",
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_inputs_exit_2_with_one_line_and_no_files(tmp_path, capsys, case):
+    scenario = BAD[case](tmp_path)
+    out = tmp_path / "results" / "run"
+    assert main([str(scenario), "-o", str(out), "--solver", "baf"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("plan-mission: error: ")
+    assert NEEDLES[case] in err[0]
+    assert "Traceback" not in err[0]
+    assert not (tmp_path / "results").exists()
+
+
+def test_bad_seed_is_a_user_error(capsys, tmp_path):
+    assert main(["--seed", "-1", "-o", str(tmp_path / "o")]) == 2
+    assert "--seed: must be in [0, inf), got -1" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_console_script_has_no_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mission.cli.plan", str(tmp_path / "missing.yaml")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"plan-mission: error: {tmp_path / 'missing.yaml'}: scenario file not found"]
+
+
+def test_staged_output_is_atomic(tmp_path):
+    out = tmp_path / "a" / "b"
+    with pytest.raises(RuntimeError):
+        with staged_output(out) as stage:
+            (stage / "report.json").write_text("{}")
+            raise RuntimeError("boom")
+    assert not (tmp_path / "a").exists()
+    out.mkdir(parents=True)
+    (out / "report.json").write_text("old")
+    (out / "keep.txt").write_text("mine")
+    with pytest.raises(RuntimeError):
+        with staged_output(out) as stage:
+            (stage / "report.json").write_text("new")
+            raise RuntimeError("boom")
+    assert (out / "report.json").read_text() == "old"
+    with staged_output(out) as stage:
+        (stage / "report.json").write_text("new")
+        (stage / "sub").mkdir()
+        (stage / "sub" / "x.txt").write_text("x")
+    assert (out / "report.json").read_text() == "new"
+    assert (out / "keep.txt").read_text() == "mine" and (out / "sub" / "x.txt").is_file()
+    assert sorted(p.name for p in out.parent.iterdir()) == ["b"]
+
+
+def test_progress_bar_completes_when_the_run_stops_early():
+    stream = io.StringIO()
+    bar = _Bar(file=stream, disable=False)
+    bar("aco run 1/1", 1, 5000, 10.0)
+    bar("aco run 1/1", 40, 5000, 9.0)
+    assert bar.bar is not None and bar.bar.n == 40
+    inner = bar.bar
+    bar("aco run 1/1", 40, 40, 9.0)  # the pipeline's call when solve returns
+    assert bar.bar is None and inner.n == inner.total == 40
+    bar("aco run 1/1", 40, 40, 9.0)  # a late report of a finished stage is ignored
+    assert bar.bar is None
+    bar("baf run 1/1", 1, 1, 12.0)  # a one-step solver opens and completes its bar
+    assert bar.bar is None
+    bar.close()
+    assert "40/40" in stream.getvalue()
