@@ -19,8 +19,8 @@ import signal
 import sys
 import threading
 
-from planner.errors import ParamError
 from sim.errors import SimError
+from sim.personality import AUTOPILOTS
 
 log = logging.getLogger("sim-fleet")
 
@@ -36,7 +36,7 @@ def _home(text: str) -> tuple[float, float, float]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sim-fleet", description=__doc__.split("\n\n")[0])
     p.add_argument("-n", type=int, default=4, help="number of vehicles (default 4)")
-    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated s per wall s")
     p.add_argument("--home", type=_home, default=None, help="LAT,LON,ALT_AMSL of vehicle 1")
     p.add_argument("--drop", type=float, default=0.0, help="packet loss both ways, [0, 1]")
@@ -59,10 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         fleet = SimFleet(n=args.n, autopilot=args.autopilot, speedup=args.speedup,
                          home=args.home, base_port=args.base_port, bind=args.bind,
                          gcs_host=args.gcs_host, drop=args.drop, seed=args.seed)
-    except ParamError as e:
-        print(f"sim-fleet: error: {e}", file=sys.stderr)
-        return 2
-    except SimError as e:
+    except SimError as e:  # ConfigError (a bad option), LinkError (a port in use)
         print(f"sim-fleet: error: {e}", file=sys.stderr)
         return 2
     stop = threading.Event()

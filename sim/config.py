@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from planner.validation import check_choice, check_number
-
-AUTOPILOTS = ("ardupilot", "px4")
+from sim.personality import AUTOPILOTS
+from sim.validation import check_choice, check_number
 
 
 @dataclass(frozen=True)

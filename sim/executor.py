@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from sim.mission_item import FRAME_MISSION, MissionItem
 from sim.pointmass import wrap_deg
 
 if TYPE_CHECKING:
@@ -73,7 +74,7 @@ class MissionExecutor:
     def __init__(self, vehicle: "SimVehicle", *, ardupilot: bool) -> None:
         self.v = vehicle
         self.apm = ardupilot
-        self.items: list = []
+        self.items: list[MissionItem] = []
         self.first = 1 if ardupilot else 0
         self.reset()
 
@@ -91,7 +92,7 @@ class MissionExecutor:
         self.current = self.first
         self._start_at: int | None = None
 
-    def load(self, items: list) -> None:
+    def load(self, items: list[MissionItem]) -> None:
         self.items = items
         self.reset()
 
@@ -139,7 +140,7 @@ class MissionExecutor:
         """Horizontal distance and altitude above home of every positional nav item."""
         for it in self.items[self.first:]:
             if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_TAKEOFF,
-                              NAV_LAND) and it.frame != 2:
+                              NAV_LAND) and it.frame != FRAME_MISSION:
                 if it.command == NAV_TAKEOFF or (it.x == 0 and it.y == 0):
                     yield it.seq, 0.0, self.v.item_up_m(it)
                 else:
@@ -243,7 +244,7 @@ class MissionExecutor:
             self.nav_loaded = False
 
     # --- individual commands ----------------------------------------------------
-    def _start(self, it, st: dict) -> None:
+    def _start(self, it: MissionItem, st: dict) -> None:
         v = self.v
         c = it.command
         st["t0"] = v.sim_time_s
@@ -274,7 +275,7 @@ class MissionExecutor:
             v.do_command(c, (it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z),
                          seq=it.seq)
 
-    def _verify(self, it, st: dict) -> bool:
+    def _verify(self, it: MissionItem, st: dict) -> bool:
         v = self.v
         c = it.command
         if c == NAV_TAKEOFF:

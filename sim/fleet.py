@@ -27,8 +27,10 @@ import math
 
 import numpy as np
 
-from planner.validation import check_choice, check_number
 from sim.config import VehicleConfig
+from sim.errors import ConfigError
+from sim.personality import AUTOPILOTS
+from sim.validation import check_choice, check_number
 from sim.vehicle import SimVehicle
 
 log = logging.getLogger(__name__)
@@ -69,7 +71,7 @@ class SimFleet:
                  gcs_host: str = "127.0.0.1", drop: float = 0.0, seed: int = 0,
                  spacing_m: float = 5.0, config: VehicleConfig | None = None) -> None:
         check_number("n", n, lo=1, hi=250, integer=True)
-        check_choice("autopilot", autopilot, ("ardupilot", "px4"))
+        check_choice("autopilot", autopilot, AUTOPILOTS)
         check_number("base_port", base_port, lo=1024, hi=65535 - n, integer=True)
         check_number("drop", drop, lo=0, hi=1)
         check_number("spacing_m", spacing_m, lo=0)
@@ -80,8 +82,7 @@ class SimFleet:
             dlon = spacing_m / (111_320.0 * math.cos(math.radians(lat0)))
             homes = [(lat0, lon0 + i * dlon, alt0) for i in range(n)]
         if len(homes) != n:
-            from planner.errors import ParamError
-            raise ParamError("homes", f"must have {n} entries, got {len(homes)}")
+            raise ConfigError("homes", f"must have {n} entries, got {len(homes)}")
         for i, h in enumerate(homes):
             check_number(f"homes[{i}].lat", h[0], lo=-90, hi=90)
             check_number(f"homes[{i}].lon", h[1], lo=-180, hi=180)

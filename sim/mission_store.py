@@ -30,19 +30,12 @@ from __future__ import annotations
 import logging
 from typing import Callable
 
-from mission.formats.plan_items import PlanItem
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.mission_item import (MISSION_TYPE_ALL, MISSION_TYPE_MISSION, MISSION_TYPES,
+                              SUPPORTED_FRAMES, MissionItem)
+
 log = logging.getLogger(__name__)
-
-SUPPORTED_FRAMES = (0, 2, 3, 5, 6, 10, 11)
-
-
-def item_from_msg(m) -> PlanItem:
-    return PlanItem(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
-                    autocontinue=m.autocontinue, param1=m.param1, param2=m.param2,
-                    param3=m.param3, param4=m.param4, x=m.x, y=m.y, z=m.z,
-                    mission_type=getattr(m, "mission_type", 0))
 
 
 class MissionStore:
@@ -54,7 +47,7 @@ class MissionStore:
     """
 
     def __init__(self, mav: mavlink.MAVLink, send: Callable, *,
-                 home_item: Callable[[], PlanItem] | None,
+                 home_item: Callable[[], MissionItem] | None,
                  on_change: Callable[[int], None], retry_wall_s: float = 0.1,
                  max_retries: int = 10) -> None:
         self._mav = mav
@@ -63,7 +56,7 @@ class MissionStore:
         self._on_change = on_change
         self._retry_s = retry_wall_s
         self._max_retries = max_retries
-        self.lists: dict[int, list[PlanItem]] = {0: [], 1: [], 2: []}
+        self.lists: dict[int, list[MissionItem]] = {mt: [] for mt in MISSION_TYPES}
         self._up: dict | None = None
         self._last_done: tuple[int, int, int, int] | None = None  # type, count, sys, comp
         self.upload_count = 0
@@ -88,16 +81,18 @@ class MissionStore:
     MAX_RETRY_S = 0.45
 
     # --- views -----------------------------------------------------------------
-    def download_view(self, mission_type: int) -> list[PlanItem]:
+    def download_view(self, mission_type: int) -> list[MissionItem]:
         items = list(self.lists.get(mission_type, []))
-        if mission_type == 0 and self._home_item is not None:
+        if mission_type == MISSION_TYPE_MISSION and self._home_item is not None:
             home = self._home_item()
             if items:
-                items[0] = PlanItem(seq=0, frame=home.frame, command=items[0].command,
-                                    current=items[0].current, autocontinue=items[0].autocontinue,
-                                    param1=items[0].param1, param2=items[0].param2,
-                                    param3=items[0].param3, param4=items[0].param4,
-                                    x=home.x, y=home.y, z=home.z, mission_type=0)
+                items[0] = MissionItem(seq=0, frame=home.frame, command=items[0].command,
+                                       current=items[0].current,
+                                       autocontinue=items[0].autocontinue,
+                                       param1=items[0].param1, param2=items[0].param2,
+                                       param3=items[0].param3, param4=items[0].param4,
+                                       x=home.x, y=home.y, z=home.z,
+                                       mission_type=MISSION_TYPE_MISSION)
             else:
                 items = [home]
         return items
@@ -114,12 +109,12 @@ class MissionStore:
         elif t == "MISSION_ITEM_INT":
             self._item(m, now)
         elif t == "MISSION_REQUEST_LIST":
-            mt = getattr(m, "mission_type", 0)
+            mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
             items = self.download_view(mt)
             self._send(self._mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(),
                                                       len(items), mt))
         elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            mt = getattr(m, "mission_type", 0)
+            mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
             items = self.download_view(mt)
             if 0 <= m.seq < len(items):
                 it = items[m.seq]
@@ -131,8 +126,8 @@ class MissionStore:
                 self._ack(m.get_srcSystem(), m.get_srcComponent(),
                           mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
         elif t == "MISSION_CLEAR_ALL":
-            mt = getattr(m, "mission_type", 0)
-            if mt == mavlink.MAV_MISSION_TYPE_ALL:
+            mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
+            if mt == MISSION_TYPE_ALL:
                 for k in self.lists:
                     self.lists[k] = []
                     self._on_change(k)
@@ -151,7 +146,7 @@ class MissionStore:
         self._send(self._mav.mission_ack_encode(sysid, compid, result, mission_type))
 
     def _start_upload(self, m, now: float) -> None:
-        mt = getattr(m, "mission_type", 0)
+        mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
         src = (m.get_srcSystem(), m.get_srcComponent())
         if mt not in self.lists:
             self._ack(*src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
@@ -181,7 +176,7 @@ class MissionStore:
                                                          up["type"]))
 
     def _item(self, m, now: float) -> None:
-        mt = getattr(m, "mission_type", 0)
+        mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
         up = self._up
         if up is None:
             done = self._last_done
@@ -196,7 +191,7 @@ class MissionStore:
             self._up = None
             self._ack(*up["src"], mavlink.MAV_MISSION_UNSUPPORTED_FRAME, mt)
             return
-        up["items"].append(item_from_msg(m))
+        up["items"].append(MissionItem.from_msg(m))
         # round-trip estimate from clean round trips; the first estimate may come from a
         # re-requested item (time since the latest request: an under-estimate)
         if up["retries"] == 0:

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from sim.validation import check_choice
+
 PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6,
             "STABILIZED": 7}
 PX4_SUB = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
@@ -233,5 +235,13 @@ class PX4(Personality):
         return float(raw)
 
 
+#: autopilot name -> personality class: the one table of the autopilots the simulator knows
+PERSONALITIES: dict[str, type[Personality]] = {p.name: p for p in (ArduCopter, PX4)}
+#: the names ``VehicleConfig.autopilot``, ``SimFleet`` and ``sim-fleet`` accept
+AUTOPILOTS: tuple[str, ...] = tuple(PERSONALITIES)
+
+
 def make_personality(autopilot: str) -> Personality:
-    return {"ardupilot": ArduCopter, "px4": PX4}[autopilot]()
+    """A new personality for ``autopilot`` (one of :data:`AUTOPILOTS`)."""
+    check_choice("autopilot", autopilot, AUTOPILOTS)
+    return PERSONALITIES[autopilot]()

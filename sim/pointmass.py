@@ -34,7 +34,7 @@ and vertical limits (the correction has priority), and the components are finall
 clamped to their limits. The acceleration limit caps the change of the 3D velocity,
 scaled as a whole (giving the part across the leg priority tracks turns tighter but
 makes a fast drone lose ~1 s more than a slow one at every sharp non-stop turn, which
-desynchronises a formation that mission.paths.sync timed rest to rest). Targets that move
+desynchronises a formation whose legs were timed rest to rest). Targets that move
 every step (RTL's climb above the current point, LAND's reposition) become a new leg
 from the current position each step, i.e. direct pursuit: takeoff, land and RTL's
 climb and descent are vertical, RTL's return is level, as on the real autopilots

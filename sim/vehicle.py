@@ -57,16 +57,19 @@ import time
 import numpy as np
 import pymap3d
 
-from mission.formats.plan_items import PlanItem
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from sim.battery import Battery
 from sim.camera import Camera, Photo
 from sim.config import VehicleConfig
+from sim.errors import ConfigError
 from sim.executor import (ACTIVE, COMPLETE, DO_CHANGE_SPEED, DO_DIGICAM_CONTROL,
                           DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL, IMAGE_START_CAPTURE,
                           IMAGE_STOP_CAPTURE, MissionExecutor)
 from sim.gimbal import Gimbal
 from sim.link import Link
+from sim.mission_item import (AMSL_FRAMES, FRAME_GLOBAL, MISSION_TYPE_MISSION, TERRAIN_FRAMES,
+                              MissionItem)
 from sim.mission_store import MissionStore
 from sim.personality import Settings, make_personality
 from sim.pointmass import PointMass, heading_to_deg, wrap_deg
@@ -255,10 +258,10 @@ class SimVehicle:
             return self.pm.landed
 
     @property
-    def mission_items(self) -> list[PlanItem]:
+    def mission_items(self) -> list[MissionItem]:
         """The mission the vehicle holds, as uploaded (ArduPilot: item 0 as uploaded)."""
         with self._lock:
-            return list(self.store.lists[0])
+            return list(self.store.lists[MISSION_TYPE_MISSION])
 
     @property
     def mission_state(self) -> int:
@@ -286,8 +289,7 @@ class SimVehicle:
         """Packet-loss probability per direction (up: GCS->vehicle, down: vehicle->GCS)."""
         for name, p in (("up", up), ("down", down)):
             if p is not None and not 0.0 <= p <= 1.0:
-                from planner.errors import ParamError
-                raise ParamError(f"drop {name}", f"must be in [0, 1], got {p}")
+                raise ConfigError(f"drop {name}", f"must be in [0, 1], got {p}")
         self._link.set_drop(up, down)
 
     def set_latency(self, latency_s: float) -> None:
@@ -329,9 +331,9 @@ class SimVehicle:
 
     def item_up_m(self, it) -> float:
         """Altitude above the ENU origin of a mission item."""
-        if it.frame in (0, 5):  # global, AMSL
+        if it.frame in AMSL_FRAMES:
             return it.z - self._origin[2]
-        if it.frame in (10, 11):  # terrain: flat ground at home
+        if it.frame in TERRAIN_FRAMES:  # flat ground at home
             return it.z + self._home_up()
         return it.z + self._home_up()
 
@@ -352,10 +354,11 @@ class SimVehicle:
     def distance_to(self, target) -> float:
         return math.dist((self.pm.e_m, self.pm.n_m, self.pm.u_m), target)
 
-    def _home_item(self) -> PlanItem:
-        return PlanItem(seq=0, frame=0, command=16, current=0, autocontinue=1,
-                        x=int(round(self.home[0] * 1e7)), y=int(round(self.home[1] * 1e7)),
-                        z=float(np.float32(self.home[2])))
+    def _home_item(self) -> MissionItem:
+        """ArduPilot's mission item 0: home (frame MAV_FRAME_GLOBAL, z AMSL metres)."""
+        return MissionItem(seq=0, frame=FRAME_GLOBAL, command=16, current=0, autocontinue=1,
+                           x=int(round(self.home[0] * 1e7)), y=int(round(self.home[1] * 1e7)),
+                           z=float(np.float32(self.home[2])))
 
     # ------------------------------------------------------------------ guidance API
     def guide_goto(self, target, *, yaw_deg: float | None = None, wp_start: bool = False) -> None:
@@ -568,8 +571,8 @@ class SimVehicle:
         self._send(self._mav.mission_item_reached_encode(seq))
 
     def _on_list_changed(self, mission_type: int) -> None:
-        if mission_type == 0:
-            self.executor.load(list(self.store.lists[0]))
+        if mission_type == MISSION_TYPE_MISSION:
+            self.executor.load(list(self.store.lists[MISSION_TYPE_MISSION]))
             if self.mode == "AUTO" and self.armed and not self.pm.landed:
                 self.mode = "LOITER"  # a new mission while flying one: hold
                 self.guide_hold()
@@ -817,8 +820,8 @@ class SimVehicle:
         elif t == "SET_POSITION_TARGET_GLOBAL_INT":
             if self.armed and not self.pm.landed and self.mode in ("GUIDED", "LOITER"):
                 e, n = self._enu(m.lat_int / 1e7, m.lon_int / 1e7)
-                up = m.alt if m.coordinate_frame in (0, 5) else m.alt + self._home_up()
-                if m.coordinate_frame in (0, 5):
+                up = m.alt if m.coordinate_frame in AMSL_FRAMES else m.alt + self._home_up()
+                if m.coordinate_frame in AMSL_FRAMES:
                     up = m.alt - self._origin[2]
                 self.guide_goto((e, n, up))
 
@@ -896,7 +899,7 @@ class SimVehicle:
             lat = p[4] / 1e7 if m.get_type() == "COMMAND_INT" else p[4]
             lon = p[5] / 1e7 if m.get_type() == "COMMAND_INT" else p[5]
             e, n = self._enu(lat, lon)
-            up = (p[6] - self._origin[2]) if frame in (0, 5) else p[6] + self._home_up()
+            up = (p[6] - self._origin[2]) if frame in AMSL_FRAMES else p[6] + self._home_up()
             self.mode = "GUIDED" if apm else "LOITER"
             yaw = math.degrees(p[3]) % 360 if math.isfinite(p[3]) else None
             self.guide_goto((e, n, up), yaw_deg=yaw)

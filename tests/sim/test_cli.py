@@ -28,11 +28,17 @@ def test_sim_fleet_runs_and_stops_on_sigint():
     assert "Traceback" not in out
 
 
-@pytest.mark.parametrize("args, field", [(["--drop", "2"], "drop"), (["-n", "0"], "n"),
-                                         (["--home", "1,2"], "--home"),
-                                         (["--home", "95,0,10"], "lat")])
-def test_sim_fleet_bad_arguments_exit_2_with_one_line(args, field):
+@pytest.mark.parametrize("args, field, ours", [
+    (["--drop", "2"], "drop", True), (["-n", "0"], "n", True),
+    (["--home", "1,2"], "--home", False), (["--home", "95,0,10"], "lat", True),
+    (["--speedup", "0"], "speedup", True), (["--autopilot", "inav"], "--autopilot", False),
+])
+def test_sim_fleet_bad_arguments_exit_2_with_one_line(args, field, ours):
     r = subprocess.run([sys.executable, "-m", "sim.cli", *args], capture_output=True,
                        text=True, timeout=20)
     assert r.returncode == 2
     assert field in r.stderr and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert lines[-1].startswith("sim-fleet: error: ") and field in lines[-1]
+    if ours:  # the simulator's own ConfigError: that one line only (argparse adds its usage)
+        assert len(lines) == 1

@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mission.formats.plan_items import PlanItem
-from planner.errors import ParamError
 from sim.battery import Battery
 from sim.config import VehicleConfig
+from sim.errors import ConfigError, SimError
 from sim.fleet import SimFleet
 from sim.gimbal import Gimbal
+from sim.mission_item import MissionItem
+from sim.personality import AUTOPILOTS, make_personality
 from sim.pointmass import PointMass
 from sim.vehicle import SimVehicle
 from sim_testkit import next_base_port, offset
@@ -171,18 +172,87 @@ def test_gimbal_slews_and_clamps():
     ("autopilot", "inav"), ("speedup", 0.0), ("cruise_speed_m_s", 50.0),
     ("battery_start_percent", 120.0), ("gimbal_pitch_max_deg", -100.0),
     ("link_loss_action", "explode"), ("cells", 2.5), ("sim_dt_s", 0.0),
+    ("speedup", 1001.0), ("tick_wall_s", 0.6), ("max_speed_m_s", -1.0),
+    ("rtl_alt_m", -1.0), ("auto_disarm_wall_s", 0.0), ("wind_n_m_s", 31.0),
+    ("gps_noise_m", float("nan")), ("cells", float("nan")), ("cells", True),
+    ("gimbal_yaw_max_deg", -200.0), ("mission_max_retries", 0), ("speedup", "fast"),
 ])
 def test_config_rejects_bad_values(field, value):
-    with pytest.raises(ParamError, match=field):
+    with pytest.raises(ConfigError, match=field) as ei:
         VehicleConfig(**{field: value})
+    assert ei.value.field == field and str(ei.value).startswith(f"{field} must be")
 
 
-@pytest.mark.parametrize("kw", [{"n": 0}, {"autopilot": "apm"}, {"drop": 1.5},
-                                {"homes": [(0.0, 0.0, 0.0)], "n": 2},
-                                {"homes": [(95.0, 0.0, 0.0)], "n": 1}])
-def test_fleet_rejects_bad_arguments(kw):
-    with pytest.raises(ParamError):
-        SimFleet(base_port=next_base_port(), **kw)
+def test_config_error_names_the_field_the_range_and_the_value():
+    with pytest.raises(ConfigError) as ei:
+        VehicleConfig(speedup=0)
+    assert str(ei.value) == "speedup must be in (0, 1000], got 0"
+    assert (ei.value.field, ei.value.reason) == ("speedup", "must be in (0, 1000], got 0")
+    # a simulator error, and a ValueError as before (fly-mission --sim catches ValueError)
+    assert isinstance(ei.value, SimError) and isinstance(ei.value, ValueError)
+    with pytest.raises(ConfigError) as ei:
+        VehicleConfig(autopilot="inav")
+    assert str(ei.value) == "autopilot must be one of 'ardupilot', 'px4', got 'inav'"
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"n": 0}, "n"), ({"n": 2.5}, "n"), ({"autopilot": "apm"}, "autopilot"),
+    ({"drop": 1.5}, "drop"), ({"spacing_m": -1.0}, "spacing_m"),
+    ({"base_port": 80}, "base_port"),
+    ({"homes": [(0.0, 0.0, 0.0)], "n": 2}, "homes"),
+    ({"homes": [(95.0, 0.0, 0.0)], "n": 1}, "homes[0].lat"),
+    ({"homes": [(0.0, 0.0, 0.0), (0.0, 181.0, 0.0)], "n": 2}, "homes[1].lon"),
+    ({"homes": [(0.0, 0.0, 9500.0)], "n": 1}, "homes[0].alt"),
+    ({"speedup": 0.0}, "speedup"),
+])
+def test_fleet_rejects_bad_arguments(kw, field):
+    kw.setdefault("base_port", next_base_port())
+    with pytest.raises(ConfigError) as ei:
+        SimFleet(**kw)
+    assert ei.value.field == field and str(ei.value).startswith(f"{field} must")
+
+
+def test_vehicle_rejects_a_bad_drop_probability():
+    v = SimVehicle(1, home=(47.0, 8.0, 400.0), gcs_port=next_base_port(1))
+    try:
+        with pytest.raises(ConfigError, match=r"^drop down must be in \[0, 1\], got 1.5$"):
+            v.set_drop(up=0.1, down=1.5)
+        assert v._link.drop_up == 0.0  # nothing applied
+        v.set_drop(up=0.25)
+        assert (v._link.drop_up, v._link.drop_down) == (0.25, 0.0)
+    finally:
+        v.stop()
+
+
+def test_autopilots_are_the_personalities():
+    assert AUTOPILOTS == ("ardupilot", "px4")
+    for name in AUTOPILOTS:
+        assert make_personality(name).name == name
+        assert VehicleConfig(autopilot=name).autopilot == name
+    with pytest.raises(ConfigError, match="autopilot must be one of 'ardupilot', 'px4'"):
+        make_personality("inav")
+
+
+@pytest.mark.parametrize("field, value", [
+    ("seq", -1), ("seq", 65536), ("frame", 256), ("command", 1.5), ("current", -1),
+    ("autocontinue", 256), ("x", 2**31), ("y", -2**31 - 1), ("mission_type", 256),
+])
+def test_mission_item_rejects_what_mission_item_int_cannot_carry(field, value):
+    kw = {"seq": 0, "frame": 3, "command": 16, field: value}
+    with pytest.raises(ConfigError, match=f"^mission item {field} must be"):
+        MissionItem(**kw)
+
+
+def test_mission_item_from_a_mission_item_int_message():
+    mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+    msg = mav.mission_item_int_encode(1, 1, 7, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 16, 0,
+                                      1, 2.0, 0.5, 0.0, float("nan"), 470000000, -80000000,
+                                      12.5, mavlink.MAV_MISSION_TYPE_MISSION)
+    parsed = mavlink.MAVLink(None).parse_buffer(msg.pack(mav))[0]
+    it = MissionItem.from_msg(parsed)
+    assert (it.seq, it.frame, it.command, it.current, it.autocontinue) == (7, 6, 16, 0, 1)
+    assert (it.param1, it.param2, it.param3) == (2.0, 0.5, 0.0) and math.isnan(it.param4)
+    assert (it.x, it.y, it.z, it.mission_type) == (470000000, -80000000, 12.5, 0)
 
 
 # --- the mission protocol, vehicle side, against a bare pymavlink ground station ----
@@ -235,6 +305,7 @@ def test_vehicle_drives_upload_retries_and_repeats_its_ack():
                                                  470000002, 80000000, 10.0, 0))
         assert len(gcs.collect(0.3, {"MISSION_ACK"})) == 1  # last item again: ACK again
         assert [it.x for it in v.mission_items] == [470000000, 470000001, 470000002]
+        assert all(type(it) is MissionItem for it in v.mission_items)  # sim's own items
     finally:
         v.stop()
         gcs.close()
@@ -279,25 +350,25 @@ def run_mission(v: SimVehicle, max_sim_s: float = 600.0) -> None:
 
 def apm_items(home, *, photo_after: bool):
     """ArduPilot: home, takeoff, then [yaw, mount] WP1 [photo] ... RTL."""
-    items = [PlanItem(0, 0, 16, x=int(home[0] * 1e7), y=int(home[1] * 1e7), z=home[2]),
-             PlanItem(1, 3, 22, z=10.0)]
+    items = [MissionItem(0, 0, 16, x=int(home[0] * 1e7), y=int(home[1] * 1e7), z=home[2]),
+             MissionItem(1, 3, 22, z=10.0)]
     for k, (north, heading, pitch) in enumerate([(30.0, 90.0, -30.0), (60.0, 200.0, -60.0)]):
         lat, lon = offset(home, north, 0.0)
         seq = len(items)
-        pre = [PlanItem(seq, 2, 115, param1=heading, param3=1),
-               PlanItem(seq + 1, 2, 205, param1=pitch)]
-        wp = PlanItem(seq + 2, 3, 16, param1=1.0, x=int(lat * 1e7), y=int(lon * 1e7), z=12.0)
+        pre = [MissionItem(seq, 2, 115, param1=heading, param3=1),
+               MissionItem(seq + 1, 2, 205, param1=pitch)]
+        wp = MissionItem(seq + 2, 3, 16, param1=1.0, x=int(lat * 1e7), y=int(lon * 1e7), z=12.0)
         if photo_after:
             items += pre + [wp]
-            items.append(PlanItem(len(items), 2, 203, param1=0.0, x=1))  # p5 (x) = shoot
+            items.append(MissionItem(len(items), 2, 203, param1=0.0, x=1))  # p5 (x) = shoot
         else:  # the photo before the waypoint: taken when the previous leg ends
-            items.append(PlanItem(len(items), 2, 203, x=1))
-            items += [PlanItem(len(items), 2, 115, param1=heading, param3=1),
-                      PlanItem(len(items) + 1, 2, 205, param1=pitch)]
-            items.append(PlanItem(len(items), 3, 16, param1=1.0, x=int(lat * 1e7),
+            items.append(MissionItem(len(items), 2, 203, x=1))
+            items += [MissionItem(len(items), 2, 115, param1=heading, param3=1),
+                      MissionItem(len(items) + 1, 2, 205, param1=pitch)]
+            items.append(MissionItem(len(items), 3, 16, param1=1.0, x=int(lat * 1e7),
                                   y=int(lon * 1e7), z=12.0))
-    items.append(PlanItem(len(items), 3, 20))
-    return [PlanItem(i, it.frame, it.command, param1=it.param1, param2=it.param2,
+    items.append(MissionItem(len(items), 3, 20))
+    return [MissionItem(i, it.frame, it.command, param1=it.param1, param2=it.param2,
                      param3=it.param3, param4=it.param4, x=it.x, y=it.y, z=it.z)
             for i, it in enumerate(items)]
 
