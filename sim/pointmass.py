@@ -38,7 +38,7 @@ desynchronises a formation whose legs were timed rest to rest). Targets that mov
 every step (RTL's climb above the current point, LAND's reposition) become a new leg
 from the current position each step, i.e. direct pursuit: takeoff, land and RTL's
 climb and descent are vertical, RTL's return is level, as on the real autopilots
-(those phases are chosen by sim.vehicle, which sets the targets).
+(those phases are chosen by sim.guidance, which sets the targets).
 
 Differences from a real multicopter: one acceleration limit for all axes (no separate
 WPNAV_ACCEL_Z / jerk limit, so no S-curves), no drag model, no corner blending: at a

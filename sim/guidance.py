@@ -1,0 +1,152 @@
+"""Where the vehicle flies: the guidance targets, the yaw modes and one simulation step.
+
+Modes, commands and the mission executor say what to do by setting a guidance target
+(``guide_goto``, ``guide_takeoff``, ``guide_land``, ``guide_rtl``, ``guide_hold``) and a
+yaw mode (``set_fixed_yaw``; by default the vehicle faces the next waypoint). Every
+``sim_dt_s`` of simulated time ``_step`` runs the mission (in AUTO), turns the target
+into a point-mass step (speed, climb, descent, acceleration and yaw-rate limits, wind),
+steps the gimbal and the battery, touches down (LAND/RTL: disarm), ends a PX4
+take-off (AUTO.TAKEOFF -> AUTO.LOITER), checks the per-step failsafes and runs an
+interval capture.
+
+RTL climbs to RTL altitude above home (or keeps a higher altitude), flies home at that
+altitude, then lands; LAND descends at the descent rate above 10 m and at the land
+speed below.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sim.pointmass import heading_to_deg
+
+M = mavlink
+
+
+class GuidanceMixin:
+    """Guidance of :class:`sim.vehicle.SimVehicle`.
+
+    Owns ``_guide`` (the current target: a dict with ``kind`` idle, goto, hold,
+    takeoff, land or rtl), ``_yaw_mode``, ``_yaw_fixed`` and ``_yaw_rate_override``;
+    reads ``settings``, ``config``, ``mode``, ``armed``, ``crashed``, ``_speed_m_s``
+    and steps ``pm``, ``gimbal``, ``battery`` and ``executor``.
+    """
+
+    def guide_goto(self, target, *, yaw_deg: float | None = None, wp_start: bool = False) -> None:
+        self._guide = {"kind": "goto", "target": tuple(target), "yaw": yaw_deg}
+        if wp_start and self.personality.name == "ardupilot":
+            if self._yaw_mode == "fixed" and self.settings.wp_yaw_behavior != 0:
+                self._yaw_mode = "next_wp"
+            elif self._yaw_mode != "fixed":
+                self._yaw_mode = "next_wp" if self.settings.wp_yaw_behavior else "hold"
+
+    def guide_takeoff(self, alt_m: float) -> None:
+        self._guide = {"kind": "takeoff", "target": (self.pm.e_m, self.pm.n_m,
+                                                     self._home_up() + alt_m)}
+
+    def guide_land(self, target=None) -> None:
+        self._guide = {"kind": "land", "xy": target[:2] if target else None}
+
+    def guide_rtl(self) -> None:
+        self._guide = {"kind": "rtl", "phase": "climb"}
+
+    def guide_hold(self) -> None:
+        self._guide = {"kind": "hold", "target": self.here_enu()}
+
+    def set_fixed_yaw(self, yaw_deg: float, *, rate_deg_s: float | None = None,
+                      keep: bool = False) -> None:
+        self._yaw_mode = "fixed"
+        self._yaw_fixed = yaw_deg % 360.0
+        if not keep:
+            self._yaw_rate_override = rate_deg_s
+
+    def _step(self, dt: float) -> None:
+        s = self.settings
+        airborne = self.armed and not self.crashed and (not self.pm.landed or self._wants_up())
+        if self.mode == "AUTO" and (self.armed or self.executor.nav_loaded):
+            self.executor.update()
+        target, speed, climb, descent = None, self._speed_m_s, s.climb_rate_m_s, s.descent_rate_m_s
+        g = self._guide
+        kind = g.get("kind")
+        heading_target = None
+        if kind in ("goto", "hold", "takeoff"):
+            target = g["target"]
+            if kind == "goto":
+                if g.get("yaw") is not None:
+                    heading_target = g["yaw"]
+                elif self._yaw_mode == "next_wp":
+                    de, dn = target[0] - self.pm.e_m, target[1] - self.pm.n_m
+                    if math.hypot(de, dn) > 2.0:
+                        heading_target = heading_to_deg(de, dn)
+        elif kind == "land":
+            xy = g.get("xy") or (self.pm.e_m, self.pm.n_m)
+            target = (xy[0], xy[1], -10.0)
+            if math.hypot(xy[0] - self.pm.e_m, xy[1] - self.pm.n_m) > 1.0:
+                target = (xy[0], xy[1], self.pm.u_m)  # reposition first
+            high = self.pm.u_m - self._home_up() > 10.0
+            descent = s.descent_rate_m_s if high else s.land_speed_m_s
+        elif kind == "rtl":
+            hx, hy, hu = self.home_enu()
+            rtl_u = hu + s.rtl_alt_m
+            if g["phase"] == "climb":
+                target = (self.pm.e_m, self.pm.n_m, max(rtl_u, self.pm.u_m))
+                near = math.hypot(hx - self.pm.e_m, hy - self.pm.n_m) < 2.0
+                if self.pm.u_m >= rtl_u - 0.3 or near:
+                    g["phase"] = "return"
+                    g["alt"] = max(rtl_u, self.pm.u_m) if self.pm.u_m > rtl_u else rtl_u
+            if g["phase"] == "return":
+                target = (hx, hy, g.get("alt", rtl_u))
+                de, dn = hx - self.pm.e_m, hy - self.pm.n_m
+                if math.hypot(de, dn) > 2.0:
+                    heading_target = heading_to_deg(de, dn)
+                if math.hypot(de, dn) < 0.5:
+                    g["phase"] = "land"
+            if g["phase"] == "land":
+                target = (hx, hy, -10.0)
+                descent = s.descent_rate_m_s if self.pm.u_m - hu > 10.0 else s.land_speed_m_s
+        if self._yaw_mode == "fixed" and self._yaw_fixed is not None and kind in ("goto", "hold"):
+            if g.get("yaw") is None:
+                heading_target = self._yaw_fixed
+        yaw_rate = self._yaw_rate_override or s.yaw_rate_deg_s
+        if kind == "takeoff":
+            speed = 0.0
+        wind = (self.config.wind_e_m_s, self.config.wind_n_m_s) if airborne else (0.0, 0.0)
+        airspeed = self.pm.step(
+            dt, target, speed_m_s=speed, climb_m_s=climb, descent_m_s=descent,
+            accel_m_s2=s.accel_m_s2, max_speed_m_s=s.max_speed_m_s,
+            wind_en_m_s=wind,
+            heading_target_deg=heading_target, yaw_rate_deg_s=yaw_rate, airborne=airborne)
+        self.gimbal.step(dt, self.pm.heading_deg)
+        self.battery.step(dt, airborne=airborne, armed=self.armed, airspeed_m_s=airspeed)
+        # touchdown
+        if self.armed and kind in ("land", "rtl") and self.pm.u_m <= 0.02 + max(0.0, 0.0):
+            if kind == "land" or g.get("phase") == "land":
+                self.pm.u_m = 0.0
+                self.pm.vu_m_s = 0.0
+                self.armed = False
+                self._guide = {"kind": "idle"}
+                self._statustext("Landed, disarmed")
+        # takeoff done (PX4 AUTO.TAKEOFF -> AUTO.LOITER)
+        if kind == "takeoff" and self.mode == "TAKEOFF" and self.pm.u_m >= g["target"][2] - 0.3:
+            self.mode = "LOITER"
+            self.guide_hold()
+            self._after_mode_change()
+        self._sim_failsafes()
+        self._capture_step()
+
+    def _wants_up(self) -> bool:
+        g = self._guide
+        kind = g.get("kind")
+        return kind in ("takeoff", "goto", "hold") and g["target"][2] > self.pm.u_m + 0.05
+
+    def _landed_state(self) -> int:
+        if not self.armed or self.pm.landed and not self._wants_up():
+            return M.MAV_LANDED_STATE_ON_GROUND
+        kind = self._guide.get("kind")
+        if kind == "land" or (kind == "rtl" and self._guide.get("phase") == "land"):
+            return M.MAV_LANDED_STATE_LANDING
+        if kind == "takeoff":
+            return M.MAV_LANDED_STATE_TAKEOFF
+        return M.MAV_LANDED_STATE_IN_AIR
