@@ -7,6 +7,21 @@ class MissionError(Exception):
     """Base of every error the mission package raises on purpose."""
 
 
+class FieldError(MissionError, ValueError):
+    """A field of one of mission's parameter dataclasses is out of its allowed range.
+
+    Raised by ``__post_init__`` (:mod:`mission.config.validation`). ``field`` is the
+    field's name (``max_alt_m``), ``reason`` the rest of the sentence (``must be in
+    (0, inf), got -1``); the scenario loader adds the file and the section and raises
+    :class:`ScenarioError`.
+    """
+
+    def __init__(self, field: str, reason: str):
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field} {reason}")
+
+
 class ScenarioError(MissionError):
     """A scenario file is missing, unreadable, or has a field out of range.
 

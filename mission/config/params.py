@@ -4,8 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from planner.errors import ParamError
-from planner.validation import check_choice, check_number, check_vector
+from mission.config.validation import (
+    check_bool,
+    check_choice,
+    check_names,
+    check_number,
+    check_points,
+    check_vector,
+)
 
 LAUNCH_LAYOUTS = ("line", "grid")
 CHECK_NAMES = ("clearance", "separation", "altitude", "geofence", "endurance")
@@ -31,7 +37,7 @@ class MissionParams:
     transit_alt_m : altitude of the lowest transit layer. Each drone climbs above its
         launch point to its own layer, flies level to above (or below) its first slot
         and climbs or descends onto it; coming home it is the reverse (see
-        :func:`mission.paths.sorties.transit_layers`). None: the lowest layer is at the
+        :func:`mission.paths.transit.transit_layers`). None: the lowest layer is at the
         lowest first (last) inspection waypoint.
     transit_layer_spacing_m : height between the drones' transit layers (None:
         ``min_separation_m + 2``).
@@ -52,10 +58,10 @@ class MissionParams:
         legs do not cross when the formation turns (see
         :func:`mission.paths.formation_paths.assign_slots`); False keeps drone i in slot i.
     route_over : keep the take-off / transit / return legs clear of the structure by
-        ``safety_margin_m`` (see :mod:`mission.paths.sorties`). With the planner's router
+        ``safety_margin_m`` (see :mod:`mission.paths.transit`). With the planner's router
         (``PlanResult.router``) the direct legs are kept where every drone clears the
         margin, otherwise the formation flies around the structure along the router's
-        route (:class:`mission.paths.sorties.TransitRouter`); a plan without a router
+        route (:class:`mission.paths.transit.TransitRouter`); a plan without a router
         (hand-made plans) has its level legs raised over the structure instead (within
         ``max_alt_m``, :class:`mission.paths.checks.ObstacleTops`). False: direct legs, only
         checked. The inspection legs are the planner's either way and are only checked.
@@ -90,10 +96,7 @@ class MissionParams:
         check_choice("launch_layout", self.launch_layout, LAUNCH_LAYOUTS)
         check_number("launch_spacing_m", self.launch_spacing_m, lo=0, hi=1000, lo_open=True)
         if self.launch_points_m is not None:
-            if isinstance(self.launch_points_m, (str, bytes)) or len(self.launch_points_m) == 0:
-                raise ParamError("launch_points_m", f"must be a list of [x, y, z] points, got {self.launch_points_m!r}")
-            for i, p in enumerate(self.launch_points_m):
-                check_vector(f"launch_points_m[{i}]", p, 3)
+            check_points("launch_points_m", self.launch_points_m, 3)
         check_number("launch_clearance_m", self.launch_clearance_m, lo=0, hi=10_000)
         check_number("takeoff_alt_m", self.takeoff_alt_m, lo=1, hi=1000)
         if self.transit_alt_m is not None:
@@ -106,18 +109,9 @@ class MissionParams:
         check_number("min_alt_m", self.min_alt_m, lo=0, hi=self.max_alt_m)
         check_number("geofence_margin_m", self.geofence_margin_m, lo=0, hi=10_000)
         if self.geofence_m is not None:
-            if isinstance(self.geofence_m, (str, bytes)) or len(self.geofence_m) < 3:
-                raise ParamError("geofence_m", f"must be a list of at least 3 [x, y] points, got {self.geofence_m!r}")
-            for i, p in enumerate(self.geofence_m):
-                check_vector(f"geofence_m[{i}]", p, 2)
+            check_points("geofence_m", self.geofence_m, 2, min_count=3)
         check_number("clearance_step_m", self.clearance_step_m, lo=0.01, hi=100)
-        if not isinstance(self.route_over, bool):
-            raise ParamError("route_over", f"must be true or false, got {self.route_over!r}")
-        if not isinstance(self.reassign_slots, bool):
-            raise ParamError("reassign_slots", f"must be true or false, got {self.reassign_slots!r}")
-        if not isinstance(self.formation_tilt, bool):
-            raise ParamError("formation_tilt", f"must be true or false, got {self.formation_tilt!r}")
-        if isinstance(self.fail_on, str):
-            raise ParamError("fail_on", f"must be a list of check names ({', '.join(CHECK_NAMES)}), got {self.fail_on!r}")
-        for i, name in enumerate(self.fail_on):
-            check_choice(f"fail_on[{i}]", name, CHECK_NAMES)
+        check_bool("route_over", self.route_over)
+        check_bool("reassign_slots", self.reassign_slots)
+        check_bool("formation_tilt", self.formation_tilt)
+        check_names("fail_on", self.fail_on, CHECK_NAMES, what="check names")

@@ -1,9 +1,12 @@
 """Scenario files: YAML -> one validated, frozen parameter object per section.
 
 The loader is generic: each section maps to a frozen dataclass owned by the module of
-its concept, whose ``__post_init__`` validates it and raises
-:class:`planner.errors.ParamError`. This module adds the file and the field path, so a
-user reads ``scenarios/x.yaml: formation.overlap_w: must be in [0, 1), got 1.2``.
+its concept, whose ``__post_init__`` validates it and raises the field's error
+(:class:`planner.errors.ParamError` for the planner's sections,
+:class:`mission.errors.FieldError` for mission's). This module is the boundary: it
+turns either into one :class:`mission.errors.ScenarioError` naming the file, the field
+path, the allowed range and the value, so a user reads
+``scenarios/x.yaml: formation.overlap_w: must be in [0, 1), got 1.2``.
 
 Sections (all optional except ``model``; every field has a default):
 
@@ -14,7 +17,7 @@ Sections (all optional except ``model``; every field has a default):
 ``viewpoints`` :class:`planner.viewpoints.ViewpointParams`
 ``coverage``   :class:`planner.coverage.CoverageParams`
 ``solver``     :class:`planner.solve.SolverParams`
-``origin``     :class:`mission.paths.geodetic.GeoOrigin`
+``origin``     :class:`mission.config.origin.GeoOrigin`
 ``vehicle``    :class:`mission.config.vehicle_profile.VehicleProfile`
 ``mission``    :class:`mission.config.params.MissionParams`
 ``routing``    :class:`planner.routing.RoutingParams`
@@ -25,16 +28,17 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
-from mission.errors import ScenarioError
-from mission.paths.geodetic import GeoOrigin
+from mission.config.origin import GeoOrigin
 from mission.config.params import MissionParams
 from mission.config.vehicle_profile import VehicleProfile
+from mission.errors import FieldError, ScenarioError
 from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec
@@ -108,12 +112,27 @@ def build_section(cls: type, data: Any, section: str, source: str) -> Any:
         raise ScenarioError(
             f"{source}: {section}.{unknown[0]}: unknown field (allowed: {', '.join(sorted(allowed))})"
         )
+    values = {k: _freeze(v) for k, v in data.items()}
     try:
-        return cls(**{k: _freeze(v) for k, v in data.items()})
-    except ParamError as e:
+        return cls(**values)
+    except (ParamError, FieldError) as e:
         raise ScenarioError(f"{source}: {section}.{e.field}: {e.reason}") from e
     except (TypeError, ValueError) as e:
-        raise ScenarioError(f"{source}: {section}: {e}") from e
+        # a check that failed without naming its field: find the field alone
+        name = _failing_field(cls, values)
+        where = section if name is None else f"{section}.{name}"
+        got = "" if name is None else f", got {values[name]!r}"
+        raise ScenarioError(f"{source}: {where}: {e}{got}") from e
+
+
+def _failing_field(cls: type, values: Mapping[str, Any]) -> str | None:
+    """The first field that fails on its own (the others at their defaults), or None."""
+    for name, value in values.items():
+        try:
+            cls(**{name: value})
+        except (TypeError, ValueError):
+            return name
+    return None
 
 
 def scenario_from_dict(data: Any, *, source: str, base_dir: Path | None = None) -> Scenario:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from planner.errors import ParamError
-from planner.validation import check_choice, check_number
+from mission.config.validation import check_bool, check_choice, check_number
+from mission.errors import FieldError
 
 AUTOPILOTS = ("ardupilot", "px4")
 PHOTO_COMMANDS = ("auto", "digicam", "image_start_capture")
@@ -67,7 +67,7 @@ class VehicleProfile:
         check_number("max_speed_m_s", self.max_speed_m_s, lo=0, hi=40, lo_open=True)
         check_number("cruise_speed_m_s", self.cruise_speed_m_s, lo=0, hi=40, lo_open=True)
         if self.cruise_speed_m_s > self.max_speed_m_s:
-            raise ParamError(
+            raise FieldError(
                 "cruise_speed_m_s",
                 f"must be in (0, max_speed_m_s={self.max_speed_m_s:g}], got {self.cruise_speed_m_s!r}",
             )
@@ -80,8 +80,7 @@ class VehicleProfile:
         check_number("hold_s", self.hold_s, lo=0, hi=600)
         check_number("gimbal_pitch_min_deg", self.gimbal_pitch_min_deg, lo=-180, hi=90)
         check_number("gimbal_pitch_max_deg", self.gimbal_pitch_max_deg, lo=self.gimbal_pitch_min_deg, hi=90)
-        if not isinstance(self.gimbal_yaw, bool):
-            raise ParamError("gimbal_yaw", f"must be true or false, got {self.gimbal_yaw!r}")
+        check_bool("gimbal_yaw", self.gimbal_yaw)
         check_number("endurance_s", self.endurance_s, lo=0, lo_open=True)
         check_number("reserve_fraction", self.reserve_fraction, lo=0, hi=1, hi_open=True)
 

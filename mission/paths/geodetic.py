@@ -1,7 +1,7 @@
 """Planning frame (metres, z up) <-> WGS-84 latitude, longitude and altitude.
 
 The planning frame is the frame of ``model.ply``. It is placed on Earth by a
-:class:`GeoOrigin`:
+:class:`mission.config.origin.GeoOrigin` (the scenario's ``origin:``, re-exported here):
 
 * its origin ``(0, 0, 0)`` is at ``lat_deg``, ``lon_deg`` and ``alt_amsl_m``;
 * its ``+z`` axis points up (local vertical of the ellipsoid at the origin);
@@ -19,38 +19,10 @@ launch point is exact, and absolute altitudes are AMSL like the origin's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pymap3d
 
-from planner.validation import check_number
-
-
-@dataclass(frozen=True)
-class GeoOrigin:
-    """Where the planning frame's origin is on Earth, and how the model is turned.
-
-    Scenario section ``origin:``.
-
-    lat_deg, lon_deg : WGS-84 position of the planning frame's origin
-        (latitude in [-90, 90], longitude in [-180, 180]).
-    alt_amsl_m : altitude above mean sea level of the origin (the model's z = 0).
-    heading_deg : compass bearing (clockwise from true north) of the model's +y axis.
-
-    The default is the PX4/ArduPilot SITL field in Zurich (QGroundControl's samples).
-    """
-
-    lat_deg: float = 47.397742
-    lon_deg: float = 8.545594
-    alt_amsl_m: float = 488.0
-    heading_deg: float = 0.0
-
-    def __post_init__(self) -> None:
-        check_number("lat_deg", self.lat_deg, lo=-90, hi=90)
-        check_number("lon_deg", self.lon_deg, lo=-180, hi=180)
-        check_number("alt_amsl_m", self.alt_amsl_m, lo=-500, hi=9000)
-        check_number("heading_deg", self.heading_deg, lo=-360, hi=360)
+from mission.config.origin import GeoOrigin
 
 
 def model_to_enu(points_m: np.ndarray, origin: GeoOrigin) -> np.ndarray:
@@ -159,10 +131,10 @@ def bearing_deg_to_model_yaw(bearing_deg, origin: GeoOrigin) -> np.ndarray:
 
 __all__ = [
     "GeoOrigin",
-    "model_to_enu",
-    "enu_to_model",
-    "model_to_geodetic",
-    "geodetic_to_model",
-    "model_yaw_to_bearing_deg",
     "bearing_deg_to_model_yaw",
+    "enu_to_model",
+    "geodetic_to_model",
+    "model_to_enu",
+    "model_to_geodetic",
+    "model_yaw_to_bearing_deg",
 ]

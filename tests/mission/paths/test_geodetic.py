@@ -6,7 +6,8 @@ import numpy as np
 import pymap3d
 import pytest
 
-from mission.errors import ScenarioError
+from mission.config.scenario import scenario_from_dict
+from mission.errors import FieldError, ScenarioError
 from mission.paths.geodetic import (
     GeoOrigin,
     bearing_deg_to_model_yaw,
@@ -15,8 +16,6 @@ from mission.paths.geodetic import (
     model_to_geodetic,
     model_yaw_to_bearing_deg,
 )
-from mission.config.scenario import scenario_from_dict
-from planner.errors import ParamError
 
 ORIGINS = [
     GeoOrigin(),
@@ -72,7 +71,7 @@ def test_bearing_of_model_directions(heading):
     [("lat_deg", 91.0), ("lat_deg", -90.5), ("lon_deg", 181.0), ("alt_amsl_m", float("nan")), ("heading_deg", 400.0)],
 )
 def test_bad_origin_is_rejected(field, value):
-    with pytest.raises(ParamError, match=field):
+    with pytest.raises(FieldError, match=field):
         GeoOrigin(**{field: value})
     with pytest.raises(ScenarioError, match=f"origin.{field}"):
         scenario_from_dict({"model": {"procedural": "small_tower"}, "origin": {field: value}}, source="x.yaml")
