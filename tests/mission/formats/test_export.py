@@ -262,7 +262,7 @@ def _exact_min_distance(mesh, pts, step_m=0.25):
 
 
 def test_a_grazing_drone_leg_is_routed_at_the_margin():
-    from mission.paths.formation_paths import route_drone_legs
+    from mission.paths.drone_legs import route_drone_legs
 
     mesh, router = _box_router()
     legs = _grazing_legs()
@@ -281,7 +281,7 @@ def test_a_grazing_drone_leg_is_routed_at_the_margin():
 
 
 def test_drone_leg_routes_that_break_the_separation_are_dropped():
-    from mission.paths.formation_paths import route_drone_legs
+    from mission.paths.drone_legs import route_drone_legs
 
     _, router = _box_router()
     legs = _grazing_legs()
@@ -291,7 +291,7 @@ def test_drone_leg_routes_that_break_the_separation_are_dropped():
 
 
 def test_clear_drone_legs_are_left_alone():
-    from mission.paths.formation_paths import route_drone_legs
+    from mission.paths.drone_legs import route_drone_legs
 
     _, router = _box_router()
     legs = _grazing_legs()

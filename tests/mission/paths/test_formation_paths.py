@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from mission.paths.formation_paths import body_frames, follower_waypoints
-from planner.formation import Camera, FormationSpec, make_formation
+from planner.formation import Camera, Formation, FormationSpec, make_formation
 
 OFFSETS = np.array([[0.0, 6.0, 4.0], [0.0, -6.0, 4.0], [0.0, 6.0, -4.0], [0.0, -6.0, -4.0]])
+FORM = Formation(footprint_h_m=9.0, footprint_w_m=13.0, h_f_m=17.0, w_f_m=25.0, offsets_m=OFFSETS)
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 90.0, 135.0, -60.0, 180.0])
@@ -18,7 +19,7 @@ def test_offsets_rotate_with_heading(yaw_deg):
     psi = math.radians(yaw_deg)
     look = np.array([[math.cos(psi), math.sin(psi), 0.0]])
     lead = np.array([[5.0, -3.0, 12.0]])
-    fw = follower_waypoints(lead, look, OFFSETS)
+    fw = follower_waypoints(lead, look, FORM)
     rel = fw.points_m[:, 0] - lead[0]
     left = np.array([-math.sin(psi), math.cos(psi), 0.0])
     fwd = look[0]
@@ -32,7 +33,7 @@ def test_offsets_rotate_with_heading(yaw_deg):
 def test_formation_shape_is_kept_and_turns_between_viewpoints():
     look = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0]])
     lead = np.array([[0.0, 0, 10], [5, 5, 10], [10, 0, 10]])
-    fw = follower_waypoints(lead, look, OFFSETS)
+    fw = follower_waypoints(lead, look, FORM)
     d0 = np.linalg.norm(OFFSETS[:, None] - OFFSETS[None], axis=2)
     for k in range(3):
         dk = np.linalg.norm(fw.points_m[:, k, None] - fw.points_m[None, :, k], axis=2)
@@ -46,7 +47,7 @@ def test_roof_keeps_previous_heading_snapped_to_the_tile_axis(wall_yaw_deg, roof
     psi = math.radians(wall_yaw_deg)
     look = np.array([[math.cos(psi), math.sin(psi), 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
     lead = np.array([[0.0, 0, 10], [0, 0, 40], [5, 0, 40], [0, 0, 10]])
-    fw = follower_waypoints(lead, look, OFFSETS)
+    fw = follower_waypoints(lead, look, FORM)
     assert fw.yaw_rad[0] == pytest.approx(psi)
     # over the roof: the nearer of 0 and pi (the roof tiles' axis), at most a quarter turn
     np.testing.assert_allclose(np.cos(fw.yaw_rad[1:3] - math.radians(roof_yaw_deg)), 1.0, atol=1e-12)
@@ -58,7 +59,7 @@ def test_roof_keeps_previous_heading_snapped_to_the_tile_axis(wall_yaw_deg, roof
     np.testing.assert_allclose(np.abs(rel[:, 1]), np.abs(OFFSETS[:, 1]), atol=1e-9)
     np.testing.assert_allclose(np.abs(rel[:, 0]), np.abs(OFFSETS[:, 2]), atol=1e-9)
     # untilted: the paper's vertical layout is kept
-    fw2 = follower_waypoints(lead, look, OFFSETS, tilt=False)
+    fw2 = follower_waypoints(lead, look, FORM, tilt=False)
     np.testing.assert_allclose(fw2.points_m[:, 1, 2], 40.0 + OFFSETS[:, 2], atol=1e-9)
 
 
@@ -74,14 +75,14 @@ def test_waypoints_are_the_planners_follower_positions():
     lead = rng.uniform(-50, 50, (12, 3))
     form = make_formation(Camera(), FormationSpec())
     for tilt in (True, False):
-        fw = follower_waypoints(lead, look, form.offsets_m, tilt=tilt)
+        fw = follower_waypoints(lead, look, form, tilt=tilt)
         pos = follower_positions(lead, look, form, tilt=tilt)
         np.testing.assert_allclose(fw.points_m, pos.transpose(1, 0, 2), atol=1e-12)
 
 
 def test_first_roof_takes_next_heading():
     look = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
-    fw = follower_waypoints(np.zeros((2, 3)), look, OFFSETS)
+    fw = follower_waypoints(np.zeros((2, 3)), look, FORM)
     np.testing.assert_allclose(fw.yaw_rad, math.pi)
 
 
@@ -89,7 +90,7 @@ def test_first_roof_takes_next_heading():
 def test_sloped_surface_keeps_formation_parallel(elev_deg):
     th = math.radians(elev_deg)
     look = np.array([[math.cos(th) * 0.6, math.cos(th) * 0.8, math.sin(th)]])
-    fw = follower_waypoints(np.array([[1.0, 2.0, 30.0]]), look, OFFSETS)
+    fw = follower_waypoints(np.array([[1.0, 2.0, 30.0]]), look, FORM)
     rel = fw.points_m[:, 0] - [1.0, 2.0, 30.0]
     # every drone keeps the same distance to a plane perpendicular to the look vector
     np.testing.assert_allclose(rel @ look[0], 0.0, atol=1e-12)
@@ -106,6 +107,6 @@ def test_body_frames_are_rotations():
 def test_with_the_planners_formation():
     form = make_formation(Camera(), FormationSpec())
     look = np.array([[0.0, -1.0, 0.0]])
-    fw = follower_waypoints(np.array([[0.0, 30.0, 20.0]]), look, form.offsets_m)
+    fw = follower_waypoints(np.array([[0.0, 30.0, 20.0]]), look, form)
     assert fw.points_m.shape == (len(form.offsets_m), 1, 3)
     np.testing.assert_allclose(fw.points_m[:, 0].mean(axis=0), [0.0, 30.0, 20.0] + form.offsets_m.mean(axis=0) * [1, 1, 1], atol=1e-9)

@@ -69,7 +69,7 @@ def test_vehicle_heading_is_the_flown_formation_frame():
         frames = formation_frames(look, initial_yaw_rad=initial)
         np.testing.assert_array_equal(aim.yaw_rad, frames.yaw_rad)
         np.testing.assert_array_equal(aim.wanted_pitch_deg, frames.pitch_deg)
-    flown = follower_waypoints(np.zeros((40, 3)), look, FORMATION.offsets_m)
+    flown = follower_waypoints(np.zeros((40, 3)), look, FORMATION)
     np.testing.assert_array_equal(aim_along(look).yaw_rad, flown.yaw_rad)
 
 

@@ -9,8 +9,13 @@ import pytest
 from _mission_box import box_plan, box_scenario, with_mission
 
 from mission.formats.export import build_missions
-from mission.paths.sorties import TransitRouter
-from planner.routing import RoutingParams, build_field, build_router, formation_clearance_m
+from mission.paths.transit import TransitRouter
+from planner.routing import (
+    RoutingParams,
+    build_field,
+    build_router,
+    formation_clearance_m,
+)
 
 HOME = (-70.0, 0.0, 0.0)  # on the -x side; the first viewpoint is on the +x side
 
@@ -79,7 +84,7 @@ def test_transit_router_caches_and_reports_blocked_legs(routed_plan):
 
 
 def test_prefetch_routes_every_approach_with_one_search_per_form_up_point(routed_plan):
-    from mission.paths.sorties import formup_leader
+    from mission.paths.transit import formup_leader
 
     lead = routed_plan.leader_points_m
     launch = np.array([[-70.0, y, 0.0] for y in (-6.0, -2.0, 2.0, 6.0)])
