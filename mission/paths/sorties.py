@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission.errors import CheckError
+from mission.errors import CheckError, MissionError
 from mission.paths.sync import LegTiming, sync_from_profile
 from mission.paths.transit import TransitRouter, formup_leader, transit_legs
 
@@ -159,7 +159,7 @@ def build_sortie(
     launch = np.asarray(launch_m, dtype=np.float64)
     n_uav, k = ins.shape[0], ins.shape[1]
     if k == 0:
-        raise ValueError("a sortie needs at least one viewpoint")
+        raise MissionError("a sortie needs at least one viewpoint")
     lz = launch[:, 2]
     cols: list[np.ndarray] = []
     kinds: list[str] = []

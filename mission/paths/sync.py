@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mission.errors import MissionError
+
 #: Horizontal legs shorter than this are treated as vertical only.
 HORIZ_EPS_M = 1e-3
 
@@ -104,7 +106,7 @@ def sync_legs(
     """
     p = np.asarray(points_m, dtype=np.float64)
     if p.ndim != 3 or p.shape[2] != 3:
-        raise ValueError(f"points_m must be (n_uav, m, 3), got shape {p.shape}")
+        raise MissionError(f"points_m must be (n_uav, m, 3), got shape {p.shape}")
     v_top = min(float(cruise_speed_m_s), float(max_speed_m_s))
     d = np.diff(p, axis=1)
     horiz = np.hypot(d[..., 0], d[..., 1])

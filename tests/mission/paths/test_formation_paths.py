@@ -1,4 +1,4 @@
-"""Follower waypoints: offsets rotate with the heading (paper eq. 4), roofs keep it."""
+"""Follower waypoints: offsets rotate with the heading (paper eqs. 2-3), roofs keep it."""
 
 from __future__ import annotations
 
@@ -63,21 +63,24 @@ def test_roof_keeps_previous_heading_snapped_to_the_tile_axis(wall_yaw_deg, roof
     np.testing.assert_allclose(fw2.points_m[:, 1, 2], 40.0 + OFFSETS[:, 2], atol=1e-9)
 
 
-def test_waypoints_are_the_planners_follower_positions():
-    """One formation frame: mission waypoints == planner.formation.follower_positions."""
-    from planner.formation import follower_positions
-
+@pytest.mark.parametrize("tilt", [True, False])
+def test_followers_sit_at_their_offsets_in_a_frame_built_from_the_look(tilt):
+    """p_i = leader + R @ Delta_i, R checked against a frame built here from each look:
+    forward along the look (tilted) or its horizontal part, left horizontal, up = fwd x left."""
     rng = np.random.default_rng(3)
     look = rng.normal(size=(12, 3))
-    look[3] = [0.0, 0.0, -1.0]
-    look[7] = [0.0, 0.0, -2.0]
-    look /= np.linalg.norm(look, axis=1, keepdims=True)
+    look[:, 2] *= 0.5  # none vertical
     lead = rng.uniform(-50, 50, (12, 3))
     form = make_formation(Camera(), FormationSpec())
-    for tilt in (True, False):
-        fw = follower_waypoints(lead, look, form, tilt=tilt)
-        pos = follower_positions(lead, look, form, tilt=tilt)
-        np.testing.assert_allclose(fw.points_m, pos.transpose(1, 0, 2), atol=1e-12)
+    fw = follower_waypoints(lead, look, form, tilt=tilt)
+    for k in range(len(look)):
+        h = np.array([look[k, 0], look[k, 1], 0.0]) / np.hypot(look[k, 0], look[k, 1])
+        fwd = look[k] / np.linalg.norm(look[k]) if tilt else h
+        left = np.array([-h[1], h[0], 0.0])
+        up = np.cross(fwd, left)
+        rel = fw.points_m[:, k] - lead[k]
+        np.testing.assert_allclose(np.column_stack([rel @ fwd, rel @ left, rel @ up]), form.offsets_m, atol=1e-9)
+        assert fw.yaw_rad[k] == pytest.approx(math.atan2(look[k, 1], look[k, 0]))
 
 
 def test_first_roof_takes_next_heading():

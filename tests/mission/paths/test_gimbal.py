@@ -10,7 +10,7 @@ import trimesh
 
 from mission.paths.formation_paths import follower_waypoints
 from mission.paths.gimbal import aim_along, camera_axis, look_pitch_deg
-from planner.formation import Camera, FormationSpec, formation_frames, make_formation
+from planner.formation import Camera, FormationSpec, make_formation
 
 FORMATION = make_formation(Camera(), FormationSpec())
 
@@ -56,21 +56,41 @@ def test_roof_looks_straight_down_at_the_snapped_previous_heading(before, roof_y
     np.testing.assert_allclose(axis[1], [0, 0, -1], atol=1e-12)
 
 
-def test_vehicle_heading_is_the_flown_formation_frame():
-    # walls, slopes and roofs in a random order: the vehicle heading must be the heading
-    # of the formation frame the export flies (mission.paths.formation_paths) and the
-    # coverage estimate assumes (planner.formation.formation_frames)
-    rng = np.random.default_rng(3)
-    look = rng.normal(size=(40, 3))
-    look[rng.random(40) < 0.3] = [0.0, 0.0, -1.0]
-    look /= np.linalg.norm(look, axis=1, keepdims=True)
-    for initial in (None, 2.5):
-        aim = aim_along(look, initial_yaw_rad=initial)
-        frames = formation_frames(look, initial_yaw_rad=initial)
-        np.testing.assert_array_equal(aim.yaw_rad, frames.yaw_rad)
-        np.testing.assert_array_equal(aim.wanted_pitch_deg, frames.pitch_deg)
-    flown = follower_waypoints(np.zeros((40, 3)), look, FORMATION)
-    np.testing.assert_array_equal(aim_along(look).yaw_rad, flown.yaw_rad)
+def test_camera_looks_along_every_face_of_a_solid_and_the_formation_spans_across_it():
+    # every face of an icosphere seen from outside: the camera axis from the vehicle heading
+    # and the gimbal pitch is the look vector itself wherever the gimbal can reach it
+    # (looks at or below the horizon, the Solo's [-90, 0]); looks upwards are clamped to the
+    # horizon, still facing the look's horizontal direction
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    look = -mesh.face_normals
+    look = np.vstack([look, [[0.0, 0.0, -1.0]] * 3])  # and roofs, after the last face
+    aim, axis = _aimed_axes(look)
+    unit = look / np.linalg.norm(look, axis=1, keepdims=True)
+    down = unit[:, 2] <= 0.0
+    np.testing.assert_allclose(axis[down], unit[down], atol=1e-9)
+    assert not aim.clamped[down].any() and aim.clamped[~down].all()
+    horiz = unit[~down] * [1.0, 1.0, 0.0]
+    np.testing.assert_allclose(axis[~down], horiz / np.linalg.norm(horiz, axis=1, keepdims=True), atol=1e-9)
+    np.testing.assert_allclose(aim.wanted_pitch_deg, np.degrees(np.arcsin(unit[:, 2])), atol=1e-9)
+    # the formation the export flies spans its width (body y: drones 0 and 1 differ only
+    # in y) square to the camera's heading, on the camera's left, roofs included
+    flown = follower_waypoints(np.zeros((len(look), 3)), look, FORMATION)
+    span = flown.points_m[0] - flown.points_m[1]
+    span /= np.linalg.norm(span, axis=1, keepdims=True)
+    left = np.column_stack([-np.sin(aim.yaw_rad), np.cos(aim.yaw_rad), np.zeros(len(look))])
+    np.testing.assert_allclose(span, left, atol=1e-9)
+
+
+@pytest.mark.parametrize("limits", [(-60.0, 0.0), (-90.0, -20.0)])
+def test_camera_axis_stops_at_the_gimbal_limits(limits):
+    lo, hi = limits
+    look = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # -90, -45, 0 deg
+    aim, axis = _aimed_axes(look, pitch_min_deg=lo, pitch_max_deg=hi)
+    want = np.array([-90.0, -45.0, 0.0])
+    got = np.clip(want, lo, hi)
+    assert aim.clamped.tolist() == (want != got).tolist()
+    np.testing.assert_allclose(np.degrees(np.arcsin(axis[:, 2])), got, atol=1e-9)
+    np.testing.assert_allclose(aim.wanted_pitch_deg, want, atol=1e-9)
 
 
 def test_looking_up_is_clamped_for_the_solo_gimbal():
