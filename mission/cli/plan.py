@@ -34,6 +34,7 @@ from mission.errors import MissionError
 from mission.formats.export import export_missions
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.config.scenario import Scenario, load_scenario
+from mission.paths.launch import resolve_home
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
 from planner.pipeline import PlanResult, plan
@@ -235,12 +236,16 @@ def run(args: argparse.Namespace) -> int:
     mesh = load_model(scenario.model)
     timings = {"load_model": time.perf_counter() - t}
     log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
+    # the launch point is the mission's, chosen before planning: the planner's order may
+    # start and end there (solver.endpoints: home); the exporter flies the same one
+    home = resolve_home(mesh, scenario.mission)
+    log.info("home (%s): %s m", home.source, np.round(home.position_m, 2).tolist())
     bar = _Bar()
     try:
         result = plan(
             mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
             rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-            home_m=scenario.mission.home_m, progress=bar, routing=scenario.routing,
+            home_m=home.position_m, progress=bar, routing=scenario.routing,
         )
     finally:
         bar.close()

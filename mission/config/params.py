@@ -24,15 +24,19 @@ class MissionParams:
     All positions are in the planning frame (metres, the frame of ``model.ply``);
     altitudes ``*_alt_m`` are above each drone's own launch point (MAVLink frame 3).
 
-    home_m : the launch point (centre of the launch layout). None: the plan's home
-        (``solver.endpoints: home``) if it has one, else a default beside the model, on
-        the side of the first viewpoint, ``launch_clearance_m`` outside its footprint,
-        at the model's lowest z (the ground when ``model.ground`` is true).
+    home_m : the launch point (centre of the launch layout), chosen before planning
+        (with ``solver.endpoints: home`` the path starts and ends there). None: the
+        default home (:func:`mission.paths.launch.default_home`) beside the model on
+        its -x side, at the y of its footprint's centre, ``launch_clearance_m`` outside
+        the bounding box of its horizontal footprint, at the model's lowest z (the
+        ground when ``model.ground`` is true). The side is fixed (it needs no path).
+        missions.json ``home.source`` says which was used.
     launch_layout : 'line' (drones in a row across the direction to the model, sorted by
         their formation offset so that transit legs do not cross) | 'grid' (rows x cols).
     launch_spacing_m : distance between neighbouring launch points.
     launch_points_m : explicit launch points, one (x, y, z) per drone (overrides layout).
-    launch_clearance_m : default home's distance outside the model's horizontal footprint.
+    launch_clearance_m : the default home's distance outside the model's horizontal footprint
+        (its bounding box), on the -x side.
     takeoff_alt_m : NAV_TAKEOFF altitude.
     transit_alt_m : altitude of the lowest transit layer. Each drone climbs above its
         launch point to its own layer, flies level to above (or below) its first slot

@@ -211,7 +211,7 @@ def launch_stage(plan, scenario, inspection: Inspection) -> Launch:
     """Stage 2: the home (:func:`mission.paths.launch.plan_home`) and the launch points,
     the row facing the model's centre and sorted by each drone's first slot."""
     mp = scenario.mission
-    home = plan_home(plan, mp, inspection.viewpoints_m[0])
+    home = plan_home(plan, mp)
     verts = np.asarray(plan.mesh.vertices, dtype=np.float64)
     centre = (verts.min(axis=0)[:2] + verts.max(axis=0)[:2]) / 2
     launch = launch_points(home.position_m, inspection.slots_m[:, 0], centre, mp, inspection.n_uav)

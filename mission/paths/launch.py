@@ -1,14 +1,19 @@
 """Where the drones take off: the home (the launch layout's centre) and one point per drone.
 
-The home is ``mission.home_m`` if the scenario gives one, else the plan's home, else
-:func:`default_home`. The drones stand in a row (``launch_layout: line``) or a grid
-around it, ``launch_spacing_m`` apart, facing the model and sorted along the row by
-where they go first, so that their transit legs do not cross; ``launch_points_m``
-overrides the layout.
+The home is ``mission.home_m`` if the scenario gives one, else :func:`default_home`:
+beside the model on its -x side, ``mission.launch_clearance_m`` outside its horizontal
+footprint, at its lowest z. ``plan-mission`` chooses it before planning
+(:func:`resolve_home`: the planner's order may start and end there with
+``solver.endpoints: home``) and the exporter flies the plan's (:func:`plan_home`). The
+drones stand in a row (``launch_layout: line``) or a grid around it,
+``launch_spacing_m`` apart, facing the model and sorted along the row by where they go
+first, so that their transit legs do not cross; ``launch_points_m`` overrides the
+layout.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -16,51 +21,86 @@ import numpy as np
 
 from mission.errors import MissionError
 
+log = logging.getLogger(__name__)
+
+
+#: missions.json ``home.source`` of each way the home is chosen.
+HOME_SOURCES = ("mission.home_m", "default beside the model", "plan.home_m")
+
 
 @dataclass(frozen=True)
 class Home:
     """The launch layout's centre and where it came from.
 
     position_m : (3,) float, planning frame.
-    source : 'mission.home_m', 'plan.home_m' or 'default beside the model' (missions.json
-        ``home.source``).
+    source : one of :data:`HOME_SOURCES` (missions.json ``home.source``):
+        'mission.home_m' (the scenario's), 'default beside the model'
+        (:func:`default_home`) or 'plan.home_m' (a plan's own home, neither of those).
     """
 
     position_m: np.ndarray
     source: str
 
+    def __post_init__(self) -> None:
+        if self.source not in HOME_SOURCES:
+            raise MissionError(f"home source must be one of {', '.join(HOME_SOURCES)}, got {self.source!r}")
+        p = np.asarray(self.position_m, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise MissionError(f"home: must be one finite point [x, y, z], got {self.position_m!r}")
+        object.__setattr__(self, "position_m", p)
 
-def default_home(mesh_vertices: np.ndarray, first_point_m: np.ndarray, clearance_m: float) -> np.ndarray:
-    """A launch point beside the model, on the side of the first viewpoint.
 
-    ``mesh_vertices`` : (k, 3) float; ``first_point_m`` : (3,) float. The point lies
-    ``clearance_m`` outside the model's horizontal extent along the direction from the
-    model's centre to the first viewpoint, at the model's lowest z.
+def default_home(mesh, params) -> np.ndarray:
+    """The default launch point: beside the model, needing only the model and the settings.
+
+    ``mesh`` : anything with ``vertices`` ((k, 3) float: a trimesh mesh or point cloud),
+    in the planning frame; ``params`` : MissionParams (``launch_clearance_m``).
+
+    The point lies on the model's -x side, ``launch_clearance_m`` outside the
+    axis-aligned bounding box of its horizontal footprint (so at least that far from
+    every point of the model), at the y of the footprint's centre and the model's lowest
+    z (the ground when ``model.ground`` is true). The side is fixed rather than chosen
+    from the path, so the home is known before planning.
+
+    Returns
+    -------
+    (3,) float
     """
-    v = np.asarray(mesh_vertices, dtype=np.float64)
+    v = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
+    if len(v) == 0 or not np.all(np.isfinite(v)):
+        raise MissionError("default home: the model has no finite vertices")
     lo, hi = v.min(axis=0), v.max(axis=0)
-    c = (lo[:2] + hi[:2]) / 2
-    d = np.asarray(first_point_m, dtype=np.float64)[:2] - c
-    if np.linalg.norm(d) < 1e-9:
-        d = np.array([0.0, -1.0])
-    d = d / np.linalg.norm(d)
-    reach = float(((v[:, :2] - c) @ d).max())
-    xy = c + d * (reach + clearance_m)
-    return np.array([xy[0], xy[1], lo[2]])
+    return np.array([lo[0] - float(params.launch_clearance_m), 0.5 * (lo[1] + hi[1]), lo[2]])
 
 
-def plan_home(plan, params, first_point_m: np.ndarray) -> Home:
-    """The home of a plan: ``params.home_m``, else ``plan.home_m``, else :func:`default_home`.
+def resolve_home(mesh, params) -> Home:
+    """The home to plan and fly with: ``params.home_m`` if given, else :func:`default_home`.
 
-    ``plan`` : planner.pipeline.PlanResult (``mesh``, ``home_m``); ``params`` :
-    MissionParams; ``first_point_m`` : (3,) float, the leader's first viewpoint.
+    ``mesh`` : the model in the planning frame; ``params`` : MissionParams.
     """
     if params.home_m is not None:
         return Home(np.asarray(params.home_m, dtype=np.float64), "mission.home_m")
-    if getattr(plan, "home_m", None) is not None:
-        return Home(np.asarray(plan.home_m, dtype=np.float64).reshape(3), "plan.home_m")
-    verts = np.asarray(plan.mesh.vertices, dtype=np.float64)
-    return Home(default_home(verts, first_point_m, params.launch_clearance_m), "default beside the model")
+    return Home(default_home(mesh, params), "default beside the model")
+
+
+def plan_home(plan, params) -> Home:
+    """The home a plan is flown from: ``plan.home_m`` (the one it was planned with), named
+    by where it came from; a plan without one gets :func:`resolve_home`'s.
+
+    ``params.home_m`` takes precedence over a different ``plan.home_m`` (with a warning).
+    ``plan`` : planner.pipeline.PlanResult (``mesh``, ``home_m``); ``params`` : MissionParams.
+    """
+    chosen = resolve_home(plan.mesh, params)
+    if getattr(plan, "home_m", None) is None:
+        return chosen
+    planned = np.asarray(plan.home_m, dtype=np.float64).reshape(3)
+    if np.allclose(planned, chosen.position_m, rtol=0.0, atol=1e-9):
+        return Home(planned, chosen.source)
+    if params.home_m is not None:
+        log.warning("home: mission.home_m %s differs from the plan's home %s; flying from mission.home_m",
+                    np.round(chosen.position_m, 3).tolist(), np.round(planned, 3).tolist())
+        return chosen
+    return Home(planned, "plan.home_m")
 
 
 def launch_points(
@@ -120,4 +160,4 @@ def launch_points(
     return out
 
 
-__all__ = ["Home", "default_home", "launch_points", "plan_home"]
+__all__ = ["HOME_SOURCES", "Home", "default_home", "launch_points", "plan_home", "resolve_home"]

@@ -166,3 +166,38 @@ def test_progress_bar_completes_when_the_run_stops_early():
     assert bar.bar is None
     bar.close()
     assert "40/40" in stream.getvalue()
+
+
+@pytest.mark.parametrize(("clearance_m", "distance_m"), [(15.0, 20.0), (40.0, 25.0)])
+def test_launch_clearance_sets_the_default_home(tmp_path, clearance_m, distance_m):
+    """mission.launch_clearance_m is honoured: measured on the written files, the launch
+    row's centre lies that far outside the model's footprint (on its -x side, at its
+    centre y, on its lowest z), not 2 d from it as the planner's old default had it."""
+    scenario = _scenario(tmp_path, extra=f"camera:\n  distance_m: {distance_m}\n"
+                                         f"mission:\n  launch_clearance_m: {clearance_m}\n")
+    out = tmp_path / "out"
+    assert main([str(scenario), "-o", str(out), "--solver", "baf"]) == 0
+    lo, hi = trimesh.load(out / "model.ply", process=False).bounds
+    doc = json.loads((out / "missions.json").read_text())
+    launch = np.array([[d["launch"][k] for k in ("x", "y", "z")] for d in doc["drones"]])
+    centre = launch.mean(axis=0)
+    outside = np.maximum(np.maximum(lo[:2] - centre[:2], centre[:2] - hi[:2]), 0.0)
+    assert np.linalg.norm(outside) == pytest.approx(clearance_m, abs=2e-3)
+    assert centre[0] == pytest.approx(lo[0] - clearance_m, abs=2e-3)
+    assert centre[1] == pytest.approx((lo[1] + hi[1]) / 2, abs=2e-3) and centre[2] == pytest.approx(lo[2], abs=1e-3)
+    assert abs(centre[0] - (lo[0] - 2 * distance_m)) > 5.0  # the old rule: 2 d west of the model
+    assert doc["home"]["source"] == "default beside the model"
+    np.testing.assert_allclose([doc["home"][k] for k in ("x", "y", "z")], centre, atol=2e-3)
+    # the planner got the same home
+    assert json.loads((out / "report.json").read_text())["home_m"] == pytest.approx(centre.tolist(), abs=2e-3)
+
+
+def test_scenario_home_is_planned_and_flown(tmp_path):
+    scenario = _scenario(tmp_path, extra="mission:\n  home_m: [-30.0, -12.0, 0.0]\n")
+    out = tmp_path / "out"
+    assert main([str(scenario), "-o", str(out), "--solver", "baf"]) == 0
+    doc = json.loads((out / "missions.json").read_text())
+    assert doc["home"] == {"x": -30.0, "y": -12.0, "z": 0.0, "source": "mission.home_m"}
+    launch = np.array([[d["launch"][k] for k in ("x", "y", "z")] for d in doc["drones"]])
+    np.testing.assert_allclose(launch.mean(axis=0), [-30.0, -12.0, 0.0], atol=2e-3)
+    assert json.loads((out / "report.json").read_text())["home_m"] == [-30.0, -12.0, 0.0]

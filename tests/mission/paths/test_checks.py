@@ -159,7 +159,8 @@ def _two_sided_plan():
 
 @pytest.mark.parametrize("route_over", [True, False])
 def test_return_leg_over_the_structure(route_over):
-    sc = with_mission(box_scenario(), route_over=route_over)
+    # home on the first viewpoint's (+x) side: the return from the -x viewpoint crosses the box
+    sc = with_mission(box_scenario(), route_over=route_over, home_m=(25.0, 0.0, 0.0))
     b = build_missions(_two_sided_plan(), sc, with_plot=False)
     returns = [v for v in b.doc["checks"]["clearance"]["violations"] if v["to"] == "return"]
     s = b.sorties[0]
