@@ -3,13 +3,15 @@
 The document (``version`` :data:`MISSIONS_JSON_VERSION`) lists, per drone, its launch
 point and per sortie its files and waypoints, each in the planning frame and geodetic,
 with heading, gimbal pitch/yaw, speed, hold, photo flag, viewpoint, slot, kind and the
-index of its NAV item in the .plan (``plan_seq``); then the formation offsets, the
-home and where it came from, and the safety checks' figures. ``fly-mission`` flies by
+index of its NAV item in the .plan (``plan_seq``); then the vehicle envelope the plan
+assumed (``vehicle``: every field of :class:`mission.config.vehicle_profile.VehicleProfile`),
+the formation offsets, the home and where it came from, and the safety checks' figures. ``fly-mission`` flies by
 it and ``replay-flight`` compares against it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Any
 
@@ -109,6 +111,7 @@ def missions_document(paths: MissionPaths, scenario, sorties_per_drone: list[lis
         "autopilot": prof.autopilot,
         "firmware_type": prof.firmware_type,
         "photo_command": prof.photo,
+        "vehicle": dataclasses.asdict(prof),
         "origin": {
             "lat_deg": origin.lat_deg,
             "lon_deg": origin.lon_deg,

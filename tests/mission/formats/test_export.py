@@ -17,6 +17,7 @@ import pytest
 from _mavsdk_import import MavsdkImporter
 from _mission_box import BOX_EXTENTS, box_plan, box_scenario, with_mission
 
+from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import CheckError, MissionError
 from mission.formats.export import export_missions
 from mission.formats.plan_file import read_plan
@@ -71,6 +72,7 @@ def test_missions_json_shape(exported):
     out, _, doc = exported
     assert doc["version"] == 1 and doc["scenario"] == "box" and doc["autopilot"] == "ardupilot"
     assert set(doc["origin"]) == {"lat_deg", "lon_deg", "alt_amsl_m", "heading_deg"}
+    assert doc["home"]["source"] == "default beside the model"
     assert len(doc["drones"]) == 4
     keys = {"x", "y", "z", "lat_deg", "lon_deg", "rel_alt_m", "heading_deg", "gimbal_pitch_deg", "gimbal_yaw_deg",
             "speed_m_s", "photo", "viewpoint", "kind", "plan_seq"}
@@ -136,6 +138,16 @@ def test_mavsdk_accepts_every_exported_file(exported, importer):
         assert read_waypoints(out / f"uav{i}.waypoints").items == tuple(
             dataclasses.replace(it, param4=0.0 if math.isnan(it.param4) else it.param4) for it in plan.items
         )
+
+
+def test_missions_json_has_the_vehicle_envelope_the_plan_assumed(exported, tmp_path):
+    _, _, doc = exported
+    assert VehicleProfile(**doc["vehicle"]) == box_scenario().vehicle
+    sc = box_scenario(vehicle={"autopilot": "px4", "cruise_speed_m_s": 3.5, "endurance_s": 900.0})
+    export_missions(small_plan(), sc, tmp_path)
+    got = json.loads((tmp_path / "missions.json").read_text())["vehicle"]
+    assert got == dataclasses.asdict(sc.vehicle)
+    assert got["autopilot"] == "px4" and got["cruise_speed_m_s"] == 3.5 and got["endurance_s"] == 900.0
 
 
 def test_px4_dialect(tmp_path, importer):
