@@ -91,6 +91,9 @@ BAD = {
     "d <= 0": lambda t: _scenario(t, extra="camera:\n  distance_m: 0\n"),
     "millimetres": lambda t: _scenario(t, _obj(t, "mm.obj", "v 0 0 0\nv 40000 0 0\nv 0 20000 0\nv 0 0 60000\n"
                                                 "f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")),
+    "vehicle field": lambda t: _scenario(t, extra="vehicle:\n  reserve_fraction: 1.5\n"),
+    "mission field": lambda t: _scenario(t, extra="mission:\n  fail_on: altitude\n"),
+    "launch points": lambda t: _scenario(t, extra="mission:\n  launch_points_m: [[0, 0, 0], [6, 0, 0]]\n"),
 }
 NEEDLES = {
     "missing scenario": "scenario file not found", "missing model": "not found",
@@ -98,6 +101,9 @@ NEEDLES = {
     "nan": "NaN", "overlap": "formation.overlap_w: must be in [0, 1), got 1.2",
     "viewpoint overlap": "viewpoints.overlap_h: must be in [0, 1)",
     "d <= 0": "camera.distance_m: must be in (0, inf), got 0", "millimetres": "set model.units: mm",
+    "vehicle field": "s.yaml: vehicle.reserve_fraction: must be in [0, 1), got 1.5",
+    "mission field": "s.yaml: mission.fail_on: must be a list of check names",
+    "launch points": "mission.launch_points_m: must give 4 points",
 }
 
 

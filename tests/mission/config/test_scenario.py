@@ -58,3 +58,36 @@ def test_bad_fields_name_file_and_field(tmp_path, section, field, value, needle)
         scenario_from_dict(data, source="scenarios/x.yaml")
     assert str(e.value).startswith("scenarios/x.yaml: ")
     assert needle in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "section, field, value, needle",
+    [
+        ("mission", "max_alt_m", -5, "mission.max_alt_m: must be in (0, inf), got -5"),
+        ("mission", "min_alt_m", 500, "mission.min_alt_m: must be in [0, 120], got 500"),
+        ("mission", "home_m", [1, 2], "mission.home_m: must be a list of 3 numbers, got (1, 2)"),
+        ("mission", "launch_points_m", 5, "mission.launch_points_m: must be a list of [x, y, z] points, got 5"),
+        ("mission", "launch_points_m", [[0, 0]], "mission.launch_points_m[0]: must be a list of 3 numbers"),
+        ("mission", "geofence_m", [[0, 0], [1, 0]], "mission.geofence_m: must be a list of at least 3 [x, y] points"),
+        ("mission", "route_over", "yes", "mission.route_over: must be true or false, got 'yes'"),
+        ("mission", "fail_on", 5, "mission.fail_on: must be a list of check names"),
+        ("mission", "fail_on", ["altitude", "noise"], "mission.fail_on[1]: must be one of"),
+        ("mission", "launch_layout", "circle", "mission.launch_layout: must be one of 'line', 'grid', got 'circle'"),
+        ("vehicle", "autopilot", "inav", "vehicle.autopilot: must be one of 'ardupilot', 'px4', got 'inav'"),
+        ("vehicle", "cruise_speed_m_s", 12.0, "vehicle.cruise_speed_m_s: must be in (0, max_speed_m_s=10], got 12.0"),
+        ("vehicle", "reserve_fraction", 1.0, "vehicle.reserve_fraction: must be in [0, 1), got 1.0"),
+        ("vehicle", "gimbal_yaw", 1, "vehicle.gimbal_yaw: must be true or false, got 1"),
+        ("vehicle", "endurance_s", float("nan"), "vehicle.endurance_s: must be a finite number in (0, inf), got nan"),
+        ("origin", "lat_deg", 91, "origin.lat_deg: must be in [-90, 90], got 91"),
+        ("solver", "runs", 0, "solver.runs: must be"),
+        ("formation", "rows", float("nan"), "formation.rows: "),
+        ("routing", "mode", "teleport", "routing.mode: must be one of"),
+    ],
+)
+def test_every_section_names_file_field_range_and_value(section, field, value, needle):
+    data = {"name": "x", "model": {"procedural": "small_tower"}, section: {field: value}}
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_dict(data, source="scenarios/x.yaml")
+    assert str(e.value).startswith(f"scenarios/x.yaml: {section}.{field}")
+    assert needle in str(e.value)
+    assert e.value.__cause__ is not None  # wrapped at the boundary, the field's error kept
