@@ -9,9 +9,9 @@ Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into O
 ``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
 ``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
 per-drone mission files of :func:`mission.formats.export.export_missions`. Prints a summary like
-the paper's Table I: per solver the paper's J (straight legs, as in Table I) and the J as
-flown (each run's order, BAF's too, routed around the structure; F along the final
-polylines), each with its improvement over BAF; the search's internal objective is only in
+the paper's Table I: per solver the paper's J (eq. 7 on straight legs, as in Table I) and
+the J as flown (each run's order, BAF's too, routed around the structure; F of eq. 8 along
+the final polylines), each with its improvement over BAF; the search's internal objective is only in
 report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower than the
 clearance (relaxed or unroutable) are counted in the summary and listed, with their least
 distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
@@ -144,7 +144,7 @@ def _m(x: float | None) -> str:
 
 
 def summary_table(result: PlanResult, *, chosen: str) -> str:
-    """A Table-I-like summary: per solver, runs, the paper's J (straight legs, Table I:
+    """A Table-I-like summary: per solver, runs, the paper's J (eq. 7 on straight legs, Table I:
     mean, std, improvement vs BAF), the J as flown (the routed legs after shortcutting,
     F along the final polylines; BAF's own order routed the same way: mean, std,
     improvement vs BAF) and the path length. The search's internal objective is only in
@@ -163,10 +163,10 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
             line += (f" {s['J_flown_mean']:>10.1f} {s['J_flown_std']:>8.1f} "
                      f"{'' if fimp is None else f'{fimp:.1f}':>9}")
         lines.append(line + f" {s['length_m_mean']:>10.1f}")
-    lines.append("(J paper: eq. 10 on straight legs, as in Table I; J flown: the same F along the legs as flown, "
+    lines.append("(J paper: eq. 7 on straight legs, as in Table I; J flown: the same F (eq. 8) along the legs as flown, "
                  "detours around the structure included; vs BAF: improvement over BAF's own order, same routing)")
     if all("J_matlab_mean" in s for s in runs.values()):
-        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 10): "
+        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 7): "
                      + ", ".join(f"{name} {s['J_matlab_mean']:.4g}" for name, s in runs.items()))
     vp = result.viewpoints
     f = result.formation
