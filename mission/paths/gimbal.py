@@ -74,7 +74,7 @@ def aim_along(
     -------
     Aim
         ``yaw_rad`` is :func:`planner.formation.formation_headings`' (the heading of
-        :func:`planner.formation.formation_frames`, which :mod:`mission.formats.export` flies).
+        :func:`planner.formation.formation_frames`, which :mod:`mission.paths.build` flies).
     """
     yaw = formation_headings(look, initial_yaw_rad=initial_yaw_rad)
     wanted = look_elevation_deg(look)

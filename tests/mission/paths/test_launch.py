@@ -11,7 +11,13 @@ from _mission_box import box_plan
 
 from mission.config.params import MissionParams
 from mission.errors import MissionError
-from mission.paths.launch import Home, default_home, launch_points, plan_home, resolve_home
+from mission.paths.launch import (
+    Home,
+    default_home,
+    launch_points,
+    plan_home,
+    resolve_home,
+)
 
 
 def _l_shape():
