@@ -9,9 +9,9 @@ Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into O
 ``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
 ``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
 per-drone mission files of :func:`mission.formats.export.export_missions`. Prints a summary like
-the paper's Table I: per solver the paper's J (straight legs, as in Table I) and the J as
-flown (each run's order, BAF's too, routed around the structure; F along the final
-polylines), each with its improvement over BAF; the search's internal objective is only in
+the paper's Table I: per solver the paper's J (eq. 7 on straight legs, as in Table I) and
+the J as flown (each run's order, BAF's too, routed around the structure; F of eq. 8 along
+the final polylines), each with its improvement over BAF; the search's internal objective is only in
 report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower than the
 clearance (relaxed or unroutable) are counted in the summary and listed, with their least
 distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
@@ -34,6 +34,7 @@ from mission.errors import MissionError
 from mission.formats.export import export_missions
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.config.scenario import Scenario, load_scenario
+from mission.paths.launch import resolve_home
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
 from planner.pipeline import PlanResult, plan
@@ -143,7 +144,7 @@ def _m(x: float | None) -> str:
 
 
 def summary_table(result: PlanResult, *, chosen: str) -> str:
-    """A Table-I-like summary: per solver, runs, the paper's J (straight legs, Table I:
+    """A Table-I-like summary: per solver, runs, the paper's J (eq. 7 on straight legs, Table I:
     mean, std, improvement vs BAF), the J as flown (the routed legs after shortcutting,
     F along the final polylines; BAF's own order routed the same way: mean, std,
     improvement vs BAF) and the path length. The search's internal objective is only in
@@ -162,10 +163,10 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
             line += (f" {s['J_flown_mean']:>10.1f} {s['J_flown_std']:>8.1f} "
                      f"{'' if fimp is None else f'{fimp:.1f}':>9}")
         lines.append(line + f" {s['length_m_mean']:>10.1f}")
-    lines.append("(J paper: eq. 10 on straight legs, as in Table I; J flown: the same F along the legs as flown, "
+    lines.append("(J paper: eq. 7 on straight legs, as in Table I; J flown: the same F (eq. 8) along the legs as flown, "
                  "detours around the structure included; vs BAF: improvement over BAF's own order, same routing)")
     if all("J_matlab_mean" in s for s in runs.values()):
-        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 10): "
+        lines.append("on the scale of the paper's printed Table I (the authors' MATLAB cost, not eq. 7): "
                      + ", ".join(f"{name} {s['J_matlab_mean']:.4g}" for name, s in runs.items()))
     vp = result.viewpoints
     f = result.formation
@@ -235,12 +236,16 @@ def run(args: argparse.Namespace) -> int:
     mesh = load_model(scenario.model)
     timings = {"load_model": time.perf_counter() - t}
     log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
+    # the launch point is the mission's, chosen before planning: the planner's order may
+    # start and end there (solver.endpoints: home); the exporter flies the same one
+    home = resolve_home(mesh, scenario.mission)
+    log.info("home (%s): %s m", home.source, np.round(home.position_m, 2).tolist())
     bar = _Bar()
     try:
         result = plan(
             mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
             rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-            home_m=scenario.mission.home_m, progress=bar, routing=scenario.routing,
+            home_m=home.position_m, progress=bar, routing=scenario.routing,
         )
     finally:
         bar.close()
