@@ -49,7 +49,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.errors import CheckError, FlightError, MissionError, PlanFileError, UploadError
 from mission.formats.plan_items import FRAME_GLOBAL, Plan, PlanItem
-from mission.telemetry.log import FlightLogWriter
+from mission.telemetry.writer import FlightLogWriter
 from mission.flight.vehicles import Photo, Vehicle, compare_missions, configure_executor
 from planner.validation import check_choice, check_number
 

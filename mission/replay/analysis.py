@@ -58,7 +58,7 @@ import pymap3d
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.errors import LogError, PlanFileError
-from mission.telemetry.log import FlightLog, read_flight_log
+from mission.telemetry.reader import FlightLog, read_flight_log
 
 log = logging.getLogger(__name__)
 

@@ -1,1 +1,1 @@
-"""The flight log: MCAP writer, reader and the JSON schemas of its channels."""
+"""The flight log: its layout (topics), the MCAP writer and reader, and the JSON schemas of its channels."""

@@ -8,7 +8,7 @@ read these channels as they are. The ``colony.*`` schemas are Colony's own, one 
 telemetry stream; their field names carry units (``voltage_v``, ``pitch_deg``).
 
 Every message has a ``timestamp`` ``{sec, nsec}`` in the log's time base (the same value
-as the MCAP message's ``log_time``; see :mod:`mission.telemetry.log`).
+as the MCAP message's ``log_time``; see :mod:`mission.telemetry.topics`).
 """
 
 from __future__ import annotations

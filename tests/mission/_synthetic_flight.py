@@ -10,7 +10,7 @@ import numpy as np
 import pymap3d
 import trimesh
 
-from mission.telemetry.log import FlightLogWriter
+from mission.telemetry.writer import FlightLogWriter
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 T0 = 1_700_000_000 * 10**9

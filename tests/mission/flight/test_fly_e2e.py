@@ -21,7 +21,7 @@ from mission.cli.plan import main as plan_main
 from mission.cli.replay import main as replay_main
 from mission.flight.fleet_flight import FleetFlight, FlightParams, load_fleet_mission
 from mission.replay.analysis import analyse_flight
-from mission.telemetry.log import read_flight_log, validate_flight_log
+from mission.telemetry.reader import read_flight_log, validate_flight_log
 from sim.fleet import SimFleet
 
 SPEEDUP = 20.0

@@ -21,7 +21,7 @@ from mission.cli.fly import main as fly_main
 from mission.errors import CheckError, FlightError, PlanFileError
 from mission.flight.fleet_flight import FleetFlight, FlightParams, horizontal_distance_m, load_fleet_mission
 from mission.formats.plan_items import PlanItem
-from mission.telemetry.log import read_flight_log, validate_flight_log
+from mission.telemetry.reader import read_flight_log, validate_flight_log
 from mission.flight.vehicles import compare_missions, from_mavsdk_item, normalize_url, to_mavsdk_item
 from planner.errors import ParamError
 

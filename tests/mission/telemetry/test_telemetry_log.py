@@ -9,9 +9,10 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from mission.telemetry import schemas as S
 from mission.errors import LogError
-from mission.telemetry.log import FlightLogWriter, read_flight_log, validate_flight_log
+from mission.telemetry import schemas as S
+from mission.telemetry.reader import read_flight_log, validate_flight_log
+from mission.telemetry.writer import FlightLogWriter
 
 T0 = 1_700_000_000 * 10**9
 
