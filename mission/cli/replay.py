@@ -13,7 +13,9 @@ from pathlib import Path
 from typing import Sequence
 
 from mission.errors import MissionError, PlanFileError
-from mission.replay.analysis import analyse_flight, format_report, plot_flight
+from mission.replay.analysis import analyse_flight
+from mission.replay.plot import plot_flight
+from mission.replay.report import format_report
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -125,7 +125,7 @@ def px4_out(tmp_path_factory) -> Path:
 def _horizontal_deviation(extra, drone_id: int) -> float:
     """Largest horizontal distance of the in-air samples flown towards a waypoint from the
     planned legs (top view)."""
-    from mission.replay.analysis import point_polyline_distance
+    from mission.replay.geometry import point_polyline_distance
 
     tr = extra["tracks"][drone_id]
     p = next(p for p in extra["planned"] if p.drone_id == drone_id)

@@ -12,7 +12,9 @@ import pytest
 import trimesh
 
 from mission.cli.replay import main as replay_main
-from mission.replay.analysis import analyse_flight, format_report, point_polyline_distance
+from mission.replay.analysis import analyse_flight
+from mission.replay.geometry import point_polyline_distance
+from mission.replay.report import format_report
 from mission.telemetry.writer import FlightLogWriter
 
 from _synthetic_flight import (ALT, DEVIATION_M, T0, _geo, _missions_doc, _plan_doc, write_synthetic_flight)

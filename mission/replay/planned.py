@@ -1,0 +1,174 @@
+"""What was planned, as replay measures against it: per drone its launch point and, per
+sortie, the waypoints (ENU around the plan's origin), the uploaded MAVLink seq of each,
+the photos planned and their gimbal angles, the take-off altitude.
+
+Read from the ``.plan`` files and ``missions.json`` attached to the log
+(:func:`planned_from_files`) or from an OUT folder (:func:`planned_from_out`); without
+missions.json from the ``uavN.plan`` / ``uavN_sK.plan`` files alone. The origin is
+missions.json's, else the log's ``flight`` metadata, else the first plan's home.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mission.errors import LogError, PlanFileError
+from mission.telemetry.reader import FlightLog
+
+PHOTO_COMMANDS = (mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_IMAGE_START_CAPTURE)
+NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+
+#: (lat_deg, lon_deg, alt_amsl_m, heading_deg) of the planning frame.
+Origin = tuple[float, float, float, float]
+
+
+@dataclass
+class PlannedSortie:
+    """One planned sortie.
+
+    enu : (n, 3) float, the waypoints, ENU around the origin.
+    photo_gimbal : planned (pitch_deg, yaw_deg) per photo waypoint, in photo order.
+    seqs : uploaded MAVLink seq of each waypoint (empty when unknown).
+    """
+
+    index: int
+    enu: np.ndarray
+    photos_planned: int
+    photo_gimbal: list[tuple[float, float]]
+    takeoff_alt_m: float
+    seqs: list[int] = field(default_factory=list)
+
+
+@dataclass
+class PlannedDrone:
+    """One drone's plan: ``launch_enu`` (3,) float, its sorties in order."""
+
+    drone_id: int
+    launch_enu: np.ndarray
+    sorties: list[PlannedSortie]
+
+
+def _origin_from(missions: dict | None, log_: FlightLog, plans: dict[str, dict]) -> Origin:
+    if missions and "origin" in missions:
+        o = missions["origin"]
+        return float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_amsl_m"]), float(o.get("heading_deg", 0.0))
+    meta = log_.metadata.get("flight", {})
+    if "origin" in meta:
+        o = json.loads(meta["origin"])
+        return float(o[0]), float(o[1]), float(o[2]), float(o[3])
+    for doc in plans.values():
+        h = doc["mission"].get("plannedHomePosition")
+        if h:
+            return float(h[0]), float(h[1]), float(h[2]), 0.0
+    raise LogError("no origin: the log has neither missions.json nor a .plan with a home position")
+
+
+def _plan_waypoints(doc: dict) -> tuple[list[tuple[float, float, float, int]], int, float]:
+    """(lat, lon, rel_alt, uploaded seq) of the NAV_WAYPOINT items, photo-item count,
+    take-off altitude. ArduPilot's uploaded seq is one more than the file's index (home
+    at seq 0)."""
+    wps, photos, takeoff = [], 0, math.nan
+    offset = 1 if int(doc["mission"].get("firmwareType", 3)) == 3 else 0
+    for k, it in enumerate(doc["mission"]["items"]):
+        cmd = int(it.get("command", 0))
+        p = it.get("params", [None] * 7)
+        if cmd == NAV_WAYPOINT and p[4] is not None:
+            wps.append((float(p[4]), float(p[5]), float(p[6]), k + offset))
+        elif cmd == NAV_TAKEOFF and p[6] is not None:
+            takeoff = float(p[6])
+        elif cmd in PHOTO_COMMANDS:
+            photos += 1
+    return wps, photos, takeoff
+
+
+def planned_from_files(files: dict[str, bytes], log_: FlightLog) -> tuple[list[PlannedDrone], Origin]:
+    """The planned paths from attachment-like files (name -> bytes)."""
+    plans: dict[str, dict] = {}
+    for name, data in files.items():
+        if name.endswith(".plan"):
+            try:
+                plans[name] = json.loads(data)
+            except ValueError as e:
+                raise PlanFileError(f"{name}: not JSON: {e}") from e
+    missions = json.loads(files["missions.json"]) if "missions.json" in files else None
+    origin = _origin_from(missions, log_, plans)
+    o3 = origin[:3]
+
+    def enu(lat, lon, alt):
+        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, *o3)
+        return np.array([float(e), float(n), float(u)])
+
+    drones: list[PlannedDrone] = []
+    if missions is not None:
+        for d in missions["drones"]:
+            la = d["launch"]
+            launch = enu(la["lat_deg"], la["lon_deg"], la["alt_amsl_m"])
+            sorties = []
+            for s in d["sorties"]:
+                doc = plans.get(s["plan_file"])
+                pw, photos, takeoff = _plan_waypoints(doc) if doc else ([], 0, math.nan)
+                wps = s.get("waypoints") or []
+                off = 1 if missions.get("autopilot", "ardupilot") == "ardupilot" else 0
+                seqs = [int(w["plan_seq"]) + off for w in wps if "plan_seq" in w]
+                if len(seqs) != len(wps):
+                    seqs = [q[3] for q in pw] if len(pw) == len(wps) else []
+                pts = np.array([enu(w["lat_deg"], w["lon_deg"], la["alt_amsl_m"] + w["rel_alt_m"]) for w in wps]).reshape(-1, 3)
+                gim = [(float(w.get("gimbal_pitch_deg", math.nan)), float(w.get("gimbal_yaw_deg", math.nan)))
+                       for w in wps if w.get("photo")]
+                if doc is None:
+                    photos = len(gim)
+                sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim,
+                                             takeoff if math.isfinite(takeoff) else (float(pts[0, 2] - launch[2]) if len(pts) else 10.0),
+                                             seqs))
+            drones.append(PlannedDrone(int(d["id"]), launch, sorties))
+    else:
+        by_drone: dict[int, list[tuple[int, str]]] = {}
+        for name in plans:
+            stem = name[:-5]
+            if not stem.startswith("uav"):
+                continue
+            head, _, k = stem[3:].partition("_s")
+            if head.isdigit():
+                by_drone.setdefault(int(head), []).append((int(k) if k.isdigit() else 1, name))
+        for did, lst in sorted(by_drone.items()):
+            sorties = []
+            launch = None
+            for k, name in sorted(lst):
+                doc = plans[name]
+                h = doc["mission"].get("plannedHomePosition")
+                if h is None:
+                    raise PlanFileError(f"{name}: no plannedHomePosition")
+                launch = enu(*h)
+                wps, photos, takeoff = _plan_waypoints(doc)
+                pts = np.array([enu(lat, lon, h[2] + alt) for lat, lon, alt, _ in wps]).reshape(-1, 3)
+                sorties.append(PlannedSortie(k, pts, photos, [], takeoff if math.isfinite(takeoff) else 10.0,
+                                             [q[3] for q in wps]))
+            drones.append(PlannedDrone(did, launch, sorties))
+    return drones, origin
+
+
+def planned_from_out(out_dir: Path, log_: FlightLog) -> tuple[list[PlannedDrone], Origin]:
+    out_dir = Path(out_dir)
+    files: dict[str, bytes] = {}
+    mj = out_dir / "missions.json"
+    if mj.is_file():
+        files["missions.json"] = mj.read_bytes()
+        for d in json.loads(files["missions.json"])["drones"]:
+            for s in d["sorties"]:
+                p = out_dir / s["plan_file"]
+                if p.is_file():
+                    files[p.name] = p.read_bytes()
+    else:
+        for p in out_dir.glob("uav*.plan"):
+            files[p.name] = p.read_bytes()
+    if not files:
+        raise PlanFileError(f"{out_dir}: no missions.json or uavN.plan")
+    return planned_from_files(files, log_)

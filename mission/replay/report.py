@@ -1,0 +1,91 @@
+"""The figures of a replayed flight (:class:`DroneReport` per drone, :class:`FlightReport`
+for the fleet) and their table (:func:`format_report`)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from mission.replay.separation import SEPARATION_MAX_GAP_S
+
+
+@dataclass
+class DroneReport:
+    """What one drone flew (see :mod:`mission.replay.analysis` for how each is measured).
+
+    flight_time_s : in the air, log time (simulated seconds for a simulated flight).
+    distance_flown_m : 3D, in the air.
+    max_gimbal_error_deg : largest gimbal error at a photo (None: nothing to compare).
+    max_deviation_m : largest distance from the planned path flown in MISSION mode.
+    battery_used_percent : sum of the drops of the remaining percentage.
+    min_clearance_m : smallest distance to the structure (None: no model).
+    missed_waypoints : indices (over all sorties) of the waypoints not reached.
+    waypoints_by_progress : reached ones counted from the autopilot's progress (a gap).
+    max_telemetry_gap_s : longest interval between two position samples in the air.
+    """
+
+    drone_id: int
+    flight_time_s: float
+    distance_flown_m: float
+    waypoints_reached: int
+    waypoints_planned: int
+    photos_taken: int
+    photos_planned: int
+    max_gimbal_error_deg: float | None
+    max_deviation_m: float | None
+    battery_used_percent: float | None
+    min_clearance_m: float | None
+    missed_waypoints: list[int] = field(default_factory=list)
+    waypoints_by_progress: int = 0
+    max_telemetry_gap_s: float | None = None
+
+
+@dataclass
+class FlightReport:
+    """The fleet's figures: the drones', the smallest separation between two drones in
+    the air (and the pair), the smallest clearance, whether the log was cut short, the
+    fleet's events; ``separation_excluded_s`` is the flight time left out of the
+    separation (telemetry gaps longer than ``separation_max_gap_s``)."""
+
+    drones: list[DroneReport]
+    min_separation_m: float | None
+    min_separation_pair: tuple[int, int] | None
+    min_clearance_m: float | None
+    truncated: bool
+    events: list[str]
+    separation_excluded_s: float = 0.0
+    separation_max_gap_s: float = SEPARATION_MAX_GAP_S
+
+    def to_dict(self) -> dict[str, Any]:
+        """The report as JSON-ready built-in types (``--json``)."""
+        d = asdict(self)
+        return json.loads(json.dumps(d, default=float))
+
+
+def format_report(rep: FlightReport) -> str:
+    """The human-facing table."""
+    def f(x, fmt="{:.1f}"):
+        return "-" if x is None else fmt.format(x)
+
+    head = f"{'drone':6s} {'time s':>8s} {'dist m':>8s} {'wp':>9s} {'photos':>9s} {'max dev m':>9s} {'gimbal err':>10s} {'clear m':>8s} {'batt %':>7s} {'max gap s':>9s}"
+    lines = [head]
+    for r in rep.drones:
+        lines.append(
+            f"uav{r.drone_id:<3d} {r.flight_time_s:8.1f} {r.distance_flown_m:8.1f} "
+            f"{r.waypoints_reached:>4d}/{r.waypoints_planned:<4d} {r.photos_taken:>4d}/{r.photos_planned:<4d} "
+            f"{f(r.max_deviation_m, '{:.2f}'):>9s} {f(r.max_gimbal_error_deg, '{:.2f}'):>10s} "
+            f"{f(r.min_clearance_m, '{:.2f}'):>8s} {f(r.battery_used_percent):>7s} "
+            f"{f(r.max_telemetry_gap_s, '{:.2f}'):>9s}"
+            + ("  (telemetry gap)" if r.max_telemetry_gap_s is not None
+               and r.max_telemetry_gap_s > rep.separation_max_gap_s else "")
+        )
+    pair = f" (uav{rep.min_separation_pair[0]}-uav{rep.min_separation_pair[1]})" if rep.min_separation_pair else ""
+    lines.append(f"smallest separation between drones: {f(rep.min_separation_m, '{:.2f}')} m{pair}")
+    if rep.separation_excluded_s > 0:
+        lines.append(f"  not measured over {rep.separation_excluded_s:.1f} s of flight "
+                     f"(telemetry gaps longer than {rep.separation_max_gap_s:.1f} s)")
+    lines.append(f"smallest clearance to the structure: {f(rep.min_clearance_m, '{:.2f}')} m")
+    if rep.truncated:
+        lines.append("note: the log ends early (no footer): figures cover the flight up to the cut")
+    return "\n".join(lines)
