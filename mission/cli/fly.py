@@ -1,8 +1,8 @@
 """``fly-mission OUT``: fly the missions ``plan-mission`` exported into OUT.
 
 Exit status: 0 flown; 1 the flight stopped (aborted, upload or take-off failure);
-2 a user mistake (missing folder or file, bad option); 3 pre-flight checks failed
-(nothing took off).
+2 a user mistake (missing folder or file, bad option, a simulator that cannot start);
+3 pre-flight checks failed (nothing took off).
 """
 
 from __future__ import annotations
@@ -17,9 +17,13 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from mission.errors import CheckError, MissionError, PlanFileError
-from mission.flight.fleet_flight import FleetFlight, FlightParams, LiveView, load_fleet_mission
-from planner.errors import ParamError
+from mission.errors import CheckError, MissionError
+from mission.flight.fleet_flight import FleetFlight
+from mission.flight.fleet_mission import FleetMission, load_fleet_mission
+from mission.flight.landing import BatterySwap
+from mission.flight.live_view import LiveView
+from mission.flight.params import FlightParams
+from mission.flight.simulated import SimulatedFleet
 
 log = logging.getLogger("fly-mission")
 
@@ -77,6 +81,24 @@ async def _fly(flight: FleetFlight) -> None:
     await flight.run()
 
 
+def _fail(message: str, status: int = 2) -> int:
+    print(f"fly-mission: {message}", file=sys.stderr)
+    return status
+
+
+def _usage_problem(args: argparse.Namespace, mission: FleetMission) -> str:
+    """The one line about options that do not fit the plan ('' when they do)."""
+    n = len(mission.drones)
+    if args.connect and len(args.connect) != n:
+        return f"--connect: {n} drones planned in {args.out}, {len(args.connect)} URLs given"
+    if args.connect and args.sim:
+        return "--connect and --sim exclude each other"
+    if args.sim and args.autopilot and args.autopilot != mission.autopilot:
+        return (f"--autopilot {args.autopilot}: {args.out}/missions.json was exported for "
+                f"{mission.autopilot} (plan again with vehicle.autopilot: {args.autopilot})")
+    return ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(
@@ -84,67 +106,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     logging.getLogger("mavsdk").setLevel(logging.DEBUG if args.verbose > 1 else logging.WARNING)
+    if args.speedup <= 0:
+        return _fail(f"--speedup must be > 0, got {args.speedup}")
     try:
         mission = load_fleet_mission(args.out)
-        params = FlightParams(
-            min_battery_percent=args.min_battery,
-            force=args.force,
-            time_scale=args.speedup if args.sim else 1.0,
-            on_stop=args.on_stop,
-        )
-        if args.speedup <= 0:
-            raise ParamError("--speedup", f"must be > 0, got {args.speedup}")
-    except (PlanFileError, ParamError) as e:
-        print(f"fly-mission: {e}", file=sys.stderr)
-        return 2
-    n = len(mission.drones)
-    if args.connect and len(args.connect) != n:
-        print(f"fly-mission: --connect: {n} drones planned in {args.out}, {len(args.connect)} URLs given", file=sys.stderr)
-        return 2
-    if args.connect and args.sim:
-        print("fly-mission: --connect and --sim exclude each other", file=sys.stderr)
-        return 2
+        params = FlightParams(min_battery_percent=args.min_battery, force=args.force,
+                              time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop)
+    except MissionError as e:
+        return _fail(str(e))
+    problem = _usage_problem(args, mission)
+    if problem:
+        return _fail(problem)
     log_path = args.log or (args.out / f"flight-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
-    live = None if args.no_live else LiveView()
+    live = None if args.no_live else LiveView(interval_s=params.live_interval_s)
     ask = _ask_terminal if sys.stdin.isatty() else None
 
-    def run(urls: Sequence[str], battery_swap=None) -> int:
+    def run(urls: Sequence[str], battery_swap: BatterySwap | None = None) -> int:
         flight = FleetFlight(mission, urls, params=params, log_path=log_path, battery_swap=battery_swap,
                              ask=ask, live=live, expect_sysids=args.sim)
         try:
             asyncio.run(_fly(flight))
         except CheckError as e:
-            print(f"fly-mission: {e}", file=sys.stderr)
-            return 3
+            return _fail(str(e), 3)
         except MissionError as e:
-            print(f"fly-mission: {e}", file=sys.stderr)
-            return 1
+            return _fail(str(e), 1)
         finally:
             print(f"flight log: {log_path}")
-        print(f"flight {flight.outcome}: {n} drones, {max(len(d.sorties) for d in mission.drones)} sortie(s)")
+        print(f"flight {flight.outcome}: {len(mission.drones)} drones, "
+              f"{max(len(d.sorties) for d in mission.drones)} sortie(s)")
         return 0
 
     if not args.sim:
-        urls = args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(n)]
-        return run(urls)
-    if args.autopilot and args.autopilot != mission.autopilot:
-        print(f"fly-mission: --autopilot {args.autopilot}: {args.out}/missions.json was exported for "
-              f"{mission.autopilot} (plan again with vehicle.autopilot: {args.autopilot})", file=sys.stderr)
-        return 2
+        return run(args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(len(mission.drones))])
     try:
-        from sim.fleet import SimFleet
-    except ImportError as e:
-        print(f"fly-mission: --sim: the simulator is not available ({e})", file=sys.stderr)
-        return 2
-    homes = [d.launch for d in mission.drones]
-    try:
-        with SimFleet(n=n, autopilot=args.autopilot or mission.autopilot, speedup=args.speedup, homes=homes,
-                      base_port=args.base_port, drop=args.drop, seed=0) as fleet:
-            urls = [fleet.connection_url(i) for i in range(n)]
-            return run(urls, battery_swap=lambda drone_id: fleet.vehicles[drone_id - 1].reset_battery())
-    except (ParamError, ValueError) as e:
-        print(f"fly-mission: --sim: {e}", file=sys.stderr)
-        return 2
+        fleet = SimulatedFleet(mission, speedup=args.speedup, base_port=args.base_port, drop=args.drop, seed=0)
+    except MissionError as e:
+        return _fail(f"--sim: {e}")
+    with fleet:
+        return run(fleet.urls, battery_swap=fleet.battery_swap)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,9 @@ import pytest
 from mission.cli.fly import main as fly_main
 from mission.cli.plan import main as plan_main
 from mission.cli.replay import main as replay_main
-from mission.flight.fleet_flight import FleetFlight, FlightParams, load_fleet_mission
+from mission.flight.fleet_flight import FleetFlight
+from mission.flight.fleet_mission import load_fleet_mission
+from mission.flight.params import FlightParams
 from mission.replay.analysis import analyse_flight
 from mission.telemetry.reader import read_flight_log, validate_flight_log
 from sim.fleet import SimFleet

@@ -9,8 +9,8 @@ default 14540.
 from __future__ import annotations
 
 import asyncio
-import re
 import math
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -19,11 +19,14 @@ import pytest
 
 from mission.cli.fly import main as fly_main
 from mission.errors import CheckError, FlightError, PlanFileError
-from mission.flight.fleet_flight import FleetFlight, FlightParams, horizontal_distance_m, load_fleet_mission
+from mission.flight.fleet_flight import FleetFlight
+from mission.flight.fleet_mission import load_fleet_mission
+from mission.flight.frames import horizontal_distance_m
+from mission.flight.mission_diff import compare_missions
+from mission.flight.params import FlightParamError, FlightParams
+from mission.flight.vehicles import from_mavsdk_item, normalize_url, to_mavsdk_item
 from mission.formats.plan_items import PlanItem
 from mission.telemetry.reader import read_flight_log, validate_flight_log
-from mission.flight.vehicles import compare_missions, from_mavsdk_item, normalize_url, to_mavsdk_item
-from planner.errors import ParamError
 
 from _synthetic_flight import write_synthetic_flight
 
@@ -82,7 +85,7 @@ def test_normalize_url(url, want):
      ("lag_waypoints", 0), ("time_scale", -1), ("on_stop", "panic")],
 )
 def test_flight_params_reject_bad_values(field, value):
-    with pytest.raises(ParamError, match=field):
+    with pytest.raises(FlightParamError, match=field):
         FlightParams(**{field: value})
 
 
@@ -201,7 +204,7 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys, sim_fl
 def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_path, caplog, sim_fleet):
     import io as _io
 
-    from mission.flight.fleet_flight import LiveView
+    from mission.flight.live_view import LiveView
 
     mission = load_fleet_mission(out_dir)
     log_path = tmp_path / "linkloss.mcap"

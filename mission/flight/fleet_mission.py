@@ -1,0 +1,199 @@
+"""What ``plan-mission`` exported into OUT, ready to fly: :func:`load_fleet_mission`.
+
+OUT's ``missions.json`` names every drone's sorties and their ``.plan`` files; each
+``.plan`` is read with :func:`mission.formats.plan_file.read_plan` and numbered for the
+autopilot with :func:`mission.formats.plan_file.items_for_upload` (ArduPilot: home at
+seq 0), exactly what QGroundControl would upload. Without ``missions.json`` every
+``uavN.plan`` in OUT is flown as drone N's only sortie.
+
+The vehicle envelope (:class:`mission.config.vehicle_profile.VehicleProfile`) comes from
+missions.json's ``"vehicle"`` object (``dataclasses.asdict`` of the profile the plan was
+made with); outputs written before it existed get the profile's defaults for the
+autopilot they name, and a log line says so.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mission.config.vehicle_profile import VehicleProfile
+from mission.errors import PlanFileError
+from mission.formats.plan_file import items_for_upload, read_plan
+from mission.formats.plan_items import FRAME_GLOBAL, Plan, PlanItem
+from planner.errors import ParamError
+
+log = logging.getLogger(__name__)
+
+MAV_CMD_NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A planned waypoint as missions.json lists it (the fields Colony flies by);
+    ``plan_seq`` here is the uploaded MAVLink seq (ArduPilot: the file's index + 1)."""
+
+    lat_deg: float
+    lon_deg: float
+    rel_alt_m: float
+    plan_seq: int
+    photo: bool = False
+    gimbal_pitch_deg: float = math.nan
+    gimbal_yaw_deg: float = math.nan
+    heading_deg: float = math.nan
+
+
+@dataclass(frozen=True)
+class Sortie:
+    """One sortie of one drone: its plan, the items to upload, the planned waypoints."""
+
+    index: int
+    plan_path: Path
+    plan: Plan
+    waypoints: tuple[Waypoint, ...]
+    items: tuple[PlanItem, ...] = ()
+
+
+@dataclass(frozen=True)
+class DroneMission:
+    """One drone's sorties; ``launch`` is its planned launch point (lat_deg, lon_deg,
+    alt_amsl_m)."""
+
+    drone_id: int
+    launch: tuple[float, float, float]
+    sorties: tuple[Sortie, ...]
+
+
+@dataclass(frozen=True)
+class FleetMission:
+    """What ``plan-mission`` exported into OUT, ready to fly.
+
+    origin : (lat_deg, lon_deg, alt_amsl_m, heading_deg) of the planning frame.
+    drones : in drone-id order.
+    attachments : the files a flight log carries (missions.json, the .plan files,
+        scenario.yaml and report.json when present).
+    vehicle : the envelope the plan was made for (the simulator flies it).
+    """
+
+    out_dir: Path
+    autopilot: str
+    origin: tuple[float, float, float, float]
+    drones: tuple[DroneMission, ...]
+    attachments: tuple[Path, ...]
+    vehicle: VehicleProfile = field(default_factory=VehicleProfile)
+
+
+def _waypoints_from_items(items: Sequence[PlanItem]) -> tuple[Waypoint, ...]:
+    """The NAV_WAYPOINT items with a relative-altitude position, as waypoints."""
+    wps = []
+    for it in items:
+        if it.command == MAV_CMD_NAV_WAYPOINT and it.frame != FRAME_GLOBAL:
+            wps.append(Waypoint(it.x / 1e7, it.y / 1e7, float(it.z), it.seq))
+    return tuple(wps)
+
+
+def _waypoint(w: dict[str, Any], seq_offset: int) -> Waypoint:
+    return Waypoint(
+        float(w["lat_deg"]), float(w["lon_deg"]), float(w["rel_alt_m"]),
+        int(w["plan_seq"]) + seq_offset if "plan_seq" in w else -1,
+        bool(w.get("photo", False)), float(w.get("gimbal_pitch_deg", math.nan)),
+        float(w.get("gimbal_yaw_deg", math.nan)), float(w.get("heading_deg", math.nan)),
+    )
+
+
+def vehicle_from_missions(doc: dict[str, Any], path: Path, autopilot: str) -> VehicleProfile:
+    """The vehicle profile of a missions.json document (``"vehicle"``), or the defaults
+    for ``autopilot`` when the document predates it. Raises :class:`PlanFileError`
+    naming the file and the field."""
+    raw = doc.get("vehicle")
+    if raw is None:
+        log.info("%s: no vehicle profile (written before missions.json had one); "
+                 "using the default %s profile", path, autopilot)
+        return VehicleProfile(autopilot=autopilot)
+    if not isinstance(raw, dict):
+        raise PlanFileError(f"{path}: vehicle: must be an object, got {type(raw).__name__}")
+    try:
+        profile = VehicleProfile(**raw)
+    except ParamError as e:
+        raise PlanFileError(f"{path}: vehicle.{e}") from e
+    except TypeError as e:  # an unknown field
+        raise PlanFileError(f"{path}: vehicle: {e}") from e
+    if profile.autopilot != autopilot:
+        raise PlanFileError(f"{path}: vehicle.autopilot {profile.autopilot!r} differs from "
+                            f"autopilot {autopilot!r}")
+    return profile
+
+
+def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
+    attachments: list[Path] = [mj]
+    drones: list[DroneMission] = []
+    try:
+        doc = json.loads(mj.read_text())
+        o = doc.get("origin", {})
+        origin = (float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_amsl_m"]),
+                  float(o.get("heading_deg", 0.0)))
+        autopilot = str(doc.get("autopilot", "ardupilot"))
+        vehicle = vehicle_from_missions(doc, mj, autopilot)
+        # missions.json's plan_seq indexes the .plan items (home excluded); ArduPilot
+        # numbers the uploaded items from home at seq 0
+        seq_offset = 1 if autopilot == "ardupilot" else 0
+        for d in doc["drones"]:
+            la = d["launch"]
+            sorties = []
+            for s in d["sorties"]:
+                p = out_dir / s["plan_file"]
+                plan = read_plan(p)
+                items = tuple(items_for_upload(plan, autopilot))
+                wps = tuple(_waypoint(w, seq_offset) for w in s.get("waypoints", [])) \
+                    or _waypoints_from_items(items)
+                sorties.append(Sortie(int(s.get("index", len(sorties) + 1)), p, plan, wps, items))
+                attachments.append(p)
+            launch = (float(la["lat_deg"]), float(la["lon_deg"]), float(la["alt_amsl_m"]))
+            drones.append(DroneMission(int(d["id"]), launch, tuple(sorties)))
+    except PlanFileError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise PlanFileError(f"{mj}: not a readable missions.json: {e}") from e
+    if not drones:
+        raise PlanFileError(f"{mj}: no drones")
+    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle)
+
+
+def _load_plan_files(out_dir: Path) -> FleetMission:
+    plans = [p for p in sorted(out_dir.glob("uav[0-9]*.plan")) if p.stem[3:].isdigit()]
+    if not plans:
+        raise PlanFileError(f"{out_dir}: no missions.json and no uavN.plan files")
+    autopilot = "ardupilot"
+    origin = None
+    drones: list[DroneMission] = []
+    for p in plans:
+        plan = read_plan(p)
+        if plan.home is None:
+            raise PlanFileError(f"{p}: mission.plannedHomePosition is missing")
+        autopilot = "ardupilot" if plan.firmware_type == 3 else "px4"
+        origin = origin or (plan.home[0], plan.home[1], plan.home[2], 0.0)
+        items = tuple(items_for_upload(plan, autopilot))
+        drones.append(DroneMission(int(p.stem[3:]), tuple(plan.home),
+                                   (Sortie(1, p, plan, _waypoints_from_items(items), items),)))
+    log.info("%s: no missions.json; using the default %s vehicle profile", out_dir, autopilot)
+    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(plans),
+                        VehicleProfile(autopilot=autopilot))
+
+
+def load_fleet_mission(out_dir: Path) -> FleetMission:
+    """Read OUT/missions.json and the ``.plan`` files it names (or, without missions.json,
+    every ``uavN.plan`` in OUT). Raises :class:`PlanFileError` naming the file."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise PlanFileError(f"{out_dir}: no such folder (the OUT folder of plan-mission)")
+    mj = out_dir / "missions.json"
+    fm = _load_missions_json(out_dir, mj) if mj.is_file() else _load_plan_files(out_dir)
+    extras = tuple(out_dir / x for x in ("scenario.yaml", "report.json") if (out_dir / x).is_file())
+    drones = tuple(sorted(fm.drones, key=lambda d: d.drone_id))
+    return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle)

@@ -1,0 +1,99 @@
+"""The flight's MCAP log as it is flown (:class:`FlightRecorder`): the plan attached at
+the start, every telemetry update of every drone, the fleet's events.
+
+Times come from a :class:`mission.flight.clock.FlightClock`, so durations in the log
+are flight durations also under the simulator's time warp. Gimbal attitude is logged
+at most every 0.1 s of wall time per drone (MAVSDK reports it far more often).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from mission.errors import MissionError
+from mission.flight.clock import FlightClock
+from mission.flight.drone_run import DroneRun
+from mission.flight.fleet_mission import FleetMission
+from mission.flight.frames import enu_quat_from_ned, geodetic_to_enu
+from mission.flight.vehicles import Photo
+from mission.telemetry.writer import FlightLogWriter
+
+log = logging.getLogger(__name__)
+
+#: A model.ply larger than this is not attached (replay can still read OUT's).
+MAX_MODEL_ATTACHMENT_BYTES = 20 * 2**20
+#: Wall seconds between two logged gimbal attitudes of one drone.
+GIMBAL_LOG_INTERVAL_S = 0.1
+
+
+class FlightRecorder:
+    """Write one fleet flight to ``path`` (MCAP, :mod:`mission.telemetry.writer`).
+
+    The log opens in the constructor (a :class:`mission.errors.LogError` if it cannot)
+    with the mission's attachments and a ``flight`` metadata record; :meth:`close`
+    finishes it.
+    """
+
+    def __init__(self, path: Path, mission: FleetMission, clock: FlightClock) -> None:
+        self.clock = clock
+        self._origin = mission.origin[:3]
+        self.writer = FlightLogWriter(path)
+        t = clock.now_ns()
+        for p in mission.attachments:
+            try:
+                self.writer.attach_file(p, t_ns=t)
+            except MissionError as e:
+                log.warning("%s", e)
+        model = mission.out_dir / "model.ply"
+        if model.is_file() and model.stat().st_size <= MAX_MODEL_ATTACHMENT_BYTES:
+            self.writer.attach_file(model, t_ns=t)
+        self.writer.metadata("flight", {
+            "autopilot": mission.autopilot,
+            "origin": json.dumps(mission.origin),
+            "drones": ",".join(str(d.drone_id) for d in mission.drones),
+            "time_scale": f"{clock.time_scale:g}",
+            "out_dir": str(mission.out_dir),
+        })
+
+    def event(self, level: str, message: str) -> None:
+        """A fleet event on ``/events``."""
+        self.writer.event(self.clock.now_ns(), level, message)
+
+    def telemetry(self, run: DroneRun, kind: str, payload: Any) -> None:
+        """Log one telemetry update of ``run``'s vehicle (a :data:`mission.flight.vehicles.Listener`
+        kind); kinds without a log stream are ignored."""
+        w = self.writer
+        t = self.clock.now_ns()
+        st = run.vehicle.state
+        d = run.vehicle.drone_id
+        if kind == "position":
+            if math.isfinite(st.lat_deg) and math.isfinite(st.lon_deg) and math.isfinite(st.alt_amsl_m):
+                w.location(d, t, st.lat_deg, st.lon_deg, st.alt_amsl_m)
+                w.pose(d, t, geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, self._origin),
+                       enu_quat_from_ned(*st.quat_wxyz))
+        elif kind == "battery":
+            w.battery(d, t, st.battery_v, st.battery_percent)
+        elif kind == "flight_mode":
+            w.flight_mode(d, t, st.flight_mode)
+        elif kind in ("armed", "in_air"):
+            w.armed(d, t, st.armed, st.in_air)
+        elif kind == "progress":
+            w.mission_progress(d, t, run.sortie.index if run.sortie else 1, st.mission_current, st.mission_total)
+        elif kind == "gimbal":
+            now = time.monotonic()
+            if now - run.last_gimbal_log >= GIMBAL_LOG_INTERVAL_S:
+                run.last_gimbal_log = now
+                w.gimbal(d, t, st.gimbal_pitch_deg, st.gimbal_yaw_deg, st.gimbal_roll_deg)
+        elif kind == "photo":
+            p: Photo = payload
+            w.photo(d, t, index=p.index, lat_deg=p.lat_deg, lon_deg=p.lon_deg, alt_amsl_m=p.alt_amsl_m,
+                    relative_alt_m=p.rel_alt_m, gimbal_pitch_deg=p.gimbal_pitch_deg,
+                    gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success)
+
+    def close(self) -> None:
+        self.writer.close()

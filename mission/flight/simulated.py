@@ -1,0 +1,139 @@
+"""The ``--sim`` switch: the built-in simulator's fleet for a loaded plan
+(:class:`SimulatedFleet`). The only mission module that imports :mod:`sim`.
+
+Vehicle ``i`` (drone ``mission.drones[i]``, MAVLink system id ``i + 1``) stands at its
+planned launch point and talks to ``base_port + i``; every vehicle flies the envelope of
+the plan's vehicle profile (:class:`mission.config.vehicle_profile.VehicleProfile`, read
+from missions.json), the one the planner's checks used. :func:`sim_vehicle_config`
+maps it onto :class:`sim.VehicleConfig`:
+
+=========================================  ==================================================
+VehicleProfile                             sim.VehicleConfig
+=========================================  ==================================================
+``autopilot``                              ``autopilot`` (the simulator's personality)
+``cruise_speed_m_s``                       ``cruise_speed_m_s`` (a leg without DO_CHANGE_SPEED)
+``max_speed_m_s`` (10)                     ``max_speed_m_s`` (sim default 12): the cap of every
+                                           commanded speed and of the airspeed
+``climb_rate_m_s``, ``descent_rate_m_s``,  the same fields (the defaults agree: 2.5, 1.5,
+``land_speed_m_s``, ``accel_m_s2``         0.5 m/s, 2.5 m/s^2)
+``gimbal_pitch_min_deg`` / ``_max_deg``    the same fields (Solo: -90..0; sim default -90..30)
+``gimbal_yaw`` False (pitch-only gimbal)   ``gimbal_yaw_min_deg = gimbal_yaw_max_deg = 0``;
+                                           True keeps the simulator's -180..180
+``yaw_rate_deg_s`` (30)                    not mapped (see below)
+=========================================  ==================================================
+
+Yaw rate: the profile's ``yaw_rate_deg_s`` is the turn rate the *mission* asks for, in
+each CONDITION_YAW item (ArduPilot dialect, :mod:`mission.formats.dialects`); the
+simulator turns at the rate an item asks, as ArduCopter does. The simulator's own
+``yaw_rate_deg_s`` (90) is the airframe's limit (ATC_SLEW_YAW / MPC_YAWRAUTO_MAX), used
+where nothing asks for a rate (PX4's yaw in NAV_WAYPOINT, RTL, guided moves); the
+profile does not know it, so it stays the simulator's. The profile's mission-side
+fields (``min_speed_m_s``, ``hold_s``, ``photo_command``) reach the vehicle through the
+items as well; ``endurance_s`` and ``reserve_fraction`` are the planner's budget, while
+the simulated battery keeps its own model.
+
+The simulator may override the envelope: ``overrides`` are :class:`sim.VehicleConfig`
+fields applied last (e.g. a slower vehicle in a test). Errors of the simulator are
+wrapped: a setting out of range is a :class:`mission.flight.params.FlightParamError`, a
+fleet that cannot start (a port in use) a :class:`mission.errors.FlightError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from typing import Any, Mapping
+
+from mission.config.vehicle_profile import VehicleProfile
+from mission.errors import FlightError
+from mission.flight.fleet_mission import FleetMission
+from mission.flight.params import FlightParamError
+from planner.errors import ParamError
+from sim import SimError, SimFleet, SimVehicle, VehicleConfig
+
+log = logging.getLogger(__name__)
+
+#: VehicleProfile fields copied to the VehicleConfig field of the same name.
+SAME_NAME_FIELDS = ("cruise_speed_m_s", "max_speed_m_s", "climb_rate_m_s", "descent_rate_m_s",
+                    "land_speed_m_s", "accel_m_s2", "gimbal_pitch_min_deg", "gimbal_pitch_max_deg")
+_CONFIG_FIELDS = frozenset(f.name for f in dataclasses.fields(VehicleConfig))
+
+
+def envelope_fields(profile: VehicleProfile) -> dict[str, Any]:
+    """The :class:`sim.VehicleConfig` fields the profile sets (see the module docstring)."""
+    out: dict[str, Any] = {name: getattr(profile, name) for name in SAME_NAME_FIELDS}
+    out["autopilot"] = profile.autopilot
+    if not profile.gimbal_yaw:
+        out["gimbal_yaw_min_deg"] = out["gimbal_yaw_max_deg"] = 0.0
+    return out
+
+
+def sim_vehicle_config(profile: VehicleProfile, *, speedup: float = 1.0,
+                       overrides: Mapping[str, Any] | None = None) -> VehicleConfig:
+    """The simulated vehicle flying ``profile``, at ``speedup``, with ``overrides``
+    (VehicleConfig fields) applied last. Raises :class:`FlightParamError`."""
+    fields = envelope_fields(profile)
+    fields["speedup"] = speedup
+    unknown = sorted(set(overrides or {}) - _CONFIG_FIELDS)
+    if unknown:
+        raise FlightParamError("overrides", f"must be sim.VehicleConfig fields, got {', '.join(unknown)}")
+    fields.update(overrides or {})
+    try:
+        return VehicleConfig(**fields)
+    except ParamError as e:
+        raise FlightParamError.wrap(e, prefix="simulated vehicle ") from e
+
+
+class SimulatedFleet:
+    """One simulated vehicle per drone of ``mission``; a context manager that starts and
+    stops them.
+
+    speedup : simulated seconds per wall second.
+    base_port : vehicle i sends to 127.0.0.1:``base_port + i`` (MAVSDK listens there).
+    drop : packet-loss probability, both directions of every vehicle.
+    seed : seed of the vehicles' random generators.
+    overrides : :class:`sim.VehicleConfig` fields over the plan's envelope.
+
+    Raises :class:`FlightParamError` (a setting out of range) or :class:`FlightError`
+    (the vehicles cannot start).
+    """
+
+    def __init__(self, mission: FleetMission, *, speedup: float = 1.0, base_port: int = 14540,
+                 drop: float = 0.0, seed: int = 0, overrides: Mapping[str, Any] | None = None) -> None:
+        self.mission = mission
+        self.config = sim_vehicle_config(mission.vehicle, speedup=speedup, overrides=overrides)
+        self._index = {d.drone_id: i for i, d in enumerate(mission.drones)}
+        try:
+            self.fleet = SimFleet(n=len(mission.drones), autopilot=self.config.autopilot, speedup=speedup,
+                                  homes=[d.launch for d in mission.drones], base_port=base_port, drop=drop,
+                                  seed=seed, config=self.config)
+        except ParamError as e:
+            raise FlightParamError.wrap(e) from e
+        except (SimError, OSError) as e:
+            raise FlightError(f"the simulated fleet cannot start: {e}") from e
+        c = self.config
+        log.info("simulated fleet: %d %s vehicles at speedup %g; envelope: cruise %g m/s, max %g m/s, "
+                 "climb %g m/s, descent %g m/s, gimbal pitch %g..%g deg", len(mission.drones), c.autopilot,
+                 c.speedup, c.cruise_speed_m_s, c.max_speed_m_s, c.climb_rate_m_s, c.descent_rate_m_s,
+                 c.gimbal_pitch_min_deg, c.gimbal_pitch_max_deg)
+
+    @property
+    def vehicles(self) -> list[SimVehicle]:
+        """The simulated vehicles, in drone order (their ground truth, for tests)."""
+        return self.fleet.vehicles
+
+    @property
+    def urls(self) -> list[str]:
+        """One MAVSDK connection URL per drone, in drone order."""
+        return [self.fleet.connection_url(i) for i in range(len(self.fleet))]
+
+    def battery_swap(self, drone_id: int) -> None:
+        """A full battery in drone ``drone_id`` (between sorties)."""
+        self.fleet.vehicles[self._index[drone_id]].reset_battery()
+
+    def __enter__(self) -> "SimulatedFleet":
+        self.fleet.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.fleet.stop()
