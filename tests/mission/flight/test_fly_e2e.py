@@ -22,9 +22,9 @@ from mission.cli.replay import main as replay_main
 from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParams
+from mission.flight.simulated import SimulatedFleet
 from mission.replay.analysis import analyse_flight
 from mission.telemetry.reader import read_flight_log, validate_flight_log
-from sim.fleet import SimFleet
 
 SPEEDUP = 20.0
 GIMBAL_TOL_DEG = 2.0
@@ -172,12 +172,12 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     mj = json.loads((ardupilot_out / "missions.json").read_text())
     log_path = tmp_path / "flight.mcap"
     t0 = time.monotonic()
-    with SimFleet(n=len(mission.drones), autopilot="ardupilot", speedup=SPEEDUP,
-                  homes=[d.launch for d in mission.drones], base_port=udp_base_port(4), seed=0) as fleet:
-        flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
+    # the simulated vehicles fly the plan's vehicle envelope, as with fly-mission --sim
+    with SimulatedFleet(mission, speedup=SPEEDUP, base_port=udp_base_port(4), seed=0) as fleet:
+        assert fleet.config.autopilot == "ardupilot"
+        flight = FleetFlight(mission, fleet.urls,
                              params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=90, land_timeout_s=30),
-                             log_path=log_path, expect_sysids=True,
-                             battery_swap=lambda i: fleet.vehicles[i - 1].reset_battery())
+                             log_path=log_path, expect_sysids=True, battery_swap=fleet.battery_swap)
         asyncio.run(flight.run())
         sim_photos = [list(v.photos) for v in fleet.vehicles]
         landed = [v.landed for v in fleet.vehicles]

@@ -9,15 +9,17 @@ default 14540.
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import re
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pytest
 
 from mission.cli.fly import main as fly_main
+from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import CheckError, FlightError, PlanFileError
 from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import load_fleet_mission
@@ -105,30 +107,57 @@ def test_load_fleet_mission_errors_name_the_file(tmp_path, what):
     out = tmp_path / "out"
     if what == "no-folder":
         out = tmp_path / "nope"
+        named, why = out, "no such folder"
     elif what == "empty-folder":
         out = tmp_path / "empty"
         out.mkdir()
+        named, why = out, "no missions.json and no uavN.plan files"
     elif what == "bad-json":
         (out / "missions.json").write_text("{not json")
+        named, why = out / "missions.json", "not a readable missions.json"
     elif what == "missing-plan":
         (out / "uav2.plan").unlink()
+        named, why = out / "uav2.plan", ""
     with pytest.raises(PlanFileError) as ei:
         load_fleet_mission(out)
-    assert str(out.name) in str(ei.value) or "nope" in str(ei.value)
+    msg = str(ei.value)
+    # the message starts with the file it is about (not only somewhere a path that
+    # happens to contain the folder's name), then says what is wrong with it
+    assert msg.startswith(f"{named}: "), msg
+    assert why in msg, msg
 
 
 @pytest.mark.parametrize(
-    "argv",
-    [["{missing}"], ["{out}", "--connect", "udpin://0.0.0.0:1"], ["{out}", "--min-battery", "150"],
-     ["{out}", "--sim", "--autopilot", "px4"], ["{out}", "--sim", "--connect", "1", "--connect", "2"]],
-    ids=["missing-out", "wrong-url-count", "bad-battery", "autopilot-mismatch", "sim-and-connect"],
+    "argv, expect",
+    [(["{missing}"], "{missing}: no such folder (the OUT folder of plan-mission)"),
+     (["{out}", "--connect", "udpin://0.0.0.0:1"], "--connect: 2 drones planned in {out}, 1 URLs given"),
+     (["{out}", "--min-battery", "150"], "min_battery_percent must be in [0, 100], got 150.0"),
+     (["{out}", "--sim", "--autopilot", "px4"],
+      "--autopilot px4: {out}/missions.json was exported for ardupilot (plan again with vehicle.autopilot: px4)"),
+     (["{out}", "--sim", "--connect", "1", "--connect", "2"], "--connect and --sim exclude each other"),
+     (["{out}", "--sim", "--speedup", "0"], "--speedup must be > 0, got 0.0"),
+     (["{out}", "--sim", "--drop", "1.5"], "--sim: drop must be in [0, 1], got 1.5")],
+    ids=["missing-out", "wrong-url-count", "bad-battery", "autopilot-mismatch", "sim-and-connect", "bad-speedup",
+         "bad-drop"],
 )
-def test_fly_cli_user_mistakes_exit_2(tmp_path, capsys, argv):
+def test_fly_cli_user_mistakes_exit_2(tmp_path, capsys, argv, expect):
     write_synthetic_flight(tmp_path / "out")
-    args = [a.format(out=tmp_path / "out", missing=tmp_path / "missing") for a in argv]
+    names = {"out": tmp_path / "out", "missing": tmp_path / "missing"}
+    args = [a.format(**names) for a in argv]
     assert fly_main(args) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("fly-mission: ") and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert err == f"fly-mission: {expect.format(**names)}", err
+
+
+def test_fly_cli_bad_vehicle_profile_names_the_file_and_field(tmp_path, capsys):
+    out = tmp_path / "out"
+    write_synthetic_flight(out)
+    doc = json.loads((out / "missions.json").read_text())
+    doc["vehicle"] = {**asdict(VehicleProfile()), "max_speed_m_s": 50.0}
+    (out / "missions.json").write_text(json.dumps(doc))
+    assert fly_main([str(out), "--sim"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"fly-mission: {out / 'missions.json'}: vehicle.max_speed_m_s must be in (0, 40], got 50.0", err
 
 
 # ---------------------------------------------------------------------------------
@@ -194,7 +223,8 @@ def test_upload_under_20_percent_packet_loss_is_verified(out_dir, capsys, sim_fl
         items = list(r.mission.sorties[0].items)
         assert len(items) == N_LOSSY_ITEMS
         assert compare_missions(items, got, ignore_home=True) == []
-    assert sum(s.get("dropped_up", 0) + s.get("dropped_down", 0) for s in stats) > 0 or stats == [{}] * len(stats)
+    # the loss was real on both links, both ways
+    assert all(s["dropped_up"] > 0 and s["dropped_down"] > 0 for s in stats), stats
     with capsys.disabled():
         print(f"\n[faults] {len(flight.runs)} x {len(flight.runs[0].mission.sorties[0].items)}-item uploads at 20% loss both ways: "
               f"{dt:.1f} s wall, attempts {attempts}")
