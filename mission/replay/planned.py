@@ -26,6 +26,9 @@ PHOTO_COMMANDS = (mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_IMAGE_STAR
 NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
 NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 
+#: Take-off altitude (m) of a sortie whose plan gives none.
+DEFAULT_TAKEOFF_ALT_M = 10.0
+
 #: (lat_deg, lon_deg, alt_amsl_m, heading_deg) of the planning frame.
 Origin = tuple[float, float, float, float]
 
@@ -89,8 +92,70 @@ def _plan_waypoints(doc: dict) -> tuple[list[tuple[float, float, float, int]], i
     return wps, photos, takeoff
 
 
+def _reason(e: Exception) -> str:
+    if isinstance(e, KeyError):
+        return f"missing field {e.args[0]!r}"
+    return f"{type(e).__name__}: {e}"
+
+
+def _from_missions(missions: dict, plans: dict[str, dict], enu) -> list[PlannedDrone]:
+    drones: list[PlannedDrone] = []
+    off = 1 if missions.get("autopilot", "ardupilot") == "ardupilot" else 0
+    for d in missions["drones"]:
+        la = d["launch"]
+        launch = enu(la["lat_deg"], la["lon_deg"], la["alt_amsl_m"])
+        sorties = []
+        for s in d["sorties"]:
+            doc = plans.get(s["plan_file"])
+            pw, photos, takeoff = _plan_waypoints(doc) if doc else ([], 0, math.nan)
+            wps = s.get("waypoints") or []
+            seqs = [int(w["plan_seq"]) + off for w in wps if "plan_seq" in w]
+            if len(seqs) != len(wps):
+                seqs = [q[3] for q in pw] if len(pw) == len(wps) else []
+            pts = np.array([enu(w["lat_deg"], w["lon_deg"], la["alt_amsl_m"] + w["rel_alt_m"])
+                            for w in wps]).reshape(-1, 3)
+            gim = [(float(w.get("gimbal_pitch_deg", math.nan)), float(w.get("gimbal_yaw_deg", math.nan)))
+                   for w in wps if w.get("photo")]
+            if doc is None:
+                photos = len(gim)
+            if not math.isfinite(takeoff):
+                takeoff = float(pts[0, 2] - launch[2]) if len(pts) else DEFAULT_TAKEOFF_ALT_M
+            sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs))
+        drones.append(PlannedDrone(int(d["id"]), launch, sorties))
+    return drones
+
+
+def _from_plans(plans: dict[str, dict], enu) -> list[PlannedDrone]:
+    """Without missions.json: drone N's sorties are uavN.plan or uavN_sK.plan."""
+    by_drone: dict[int, list[tuple[int, str]]] = {}
+    for name in plans:
+        stem = name[:-5]
+        if not stem.startswith("uav"):
+            continue
+        head, _, k = stem[3:].partition("_s")
+        if head.isdigit():
+            by_drone.setdefault(int(head), []).append((int(k) if k.isdigit() else 1, name))
+    drones: list[PlannedDrone] = []
+    for did, lst in sorted(by_drone.items()):
+        sorties = []
+        launch = None
+        for k, name in sorted(lst):
+            doc = plans[name]
+            h = doc["mission"].get("plannedHomePosition")
+            if h is None:
+                raise PlanFileError(f"{name}: no plannedHomePosition")
+            launch = enu(*h)
+            wps, photos, takeoff = _plan_waypoints(doc)
+            pts = np.array([enu(lat, lon, h[2] + alt) for lat, lon, alt, _ in wps]).reshape(-1, 3)
+            sorties.append(PlannedSortie(k, pts, photos, [], takeoff if math.isfinite(takeoff) else DEFAULT_TAKEOFF_ALT_M,
+                                         [q[3] for q in wps]))
+        drones.append(PlannedDrone(did, launch, sorties))
+    return drones
+
+
 def planned_from_files(files: dict[str, bytes], log_: FlightLog) -> tuple[list[PlannedDrone], Origin]:
-    """The planned paths from attachment-like files (name -> bytes)."""
+    """The planned paths from attachment-like files (name -> bytes). A file that does
+    not hold what replay needs raises :class:`PlanFileError` naming it."""
     plans: dict[str, dict] = {}
     for name, data in files.items():
         if name.endswith(".plan"):
@@ -98,74 +163,43 @@ def planned_from_files(files: dict[str, bytes], log_: FlightLog) -> tuple[list[P
                 plans[name] = json.loads(data)
             except ValueError as e:
                 raise PlanFileError(f"{name}: not JSON: {e}") from e
-    missions = json.loads(files["missions.json"]) if "missions.json" in files else None
-    origin = _origin_from(missions, log_, plans)
-    o3 = origin[:3]
+    missions = None
+    if "missions.json" in files:
+        try:
+            missions = json.loads(files["missions.json"])
+        except ValueError as e:
+            raise PlanFileError(f"missions.json: not JSON: {e}") from e
+    try:
+        origin = _origin_from(missions, log_, plans)
+        o3 = origin[:3]
 
-    def enu(lat, lon, alt):
-        e, n, u = pymap3d.geodetic2enu(lat, lon, alt, *o3)
-        return np.array([float(e), float(n), float(u)])
+        def enu(lat, lon, alt):
+            e, n, u = pymap3d.geodetic2enu(lat, lon, alt, *o3)
+            return np.array([float(e), float(n), float(u)])
 
-    drones: list[PlannedDrone] = []
-    if missions is not None:
-        for d in missions["drones"]:
-            la = d["launch"]
-            launch = enu(la["lat_deg"], la["lon_deg"], la["alt_amsl_m"])
-            sorties = []
-            for s in d["sorties"]:
-                doc = plans.get(s["plan_file"])
-                pw, photos, takeoff = _plan_waypoints(doc) if doc else ([], 0, math.nan)
-                wps = s.get("waypoints") or []
-                off = 1 if missions.get("autopilot", "ardupilot") == "ardupilot" else 0
-                seqs = [int(w["plan_seq"]) + off for w in wps if "plan_seq" in w]
-                if len(seqs) != len(wps):
-                    seqs = [q[3] for q in pw] if len(pw) == len(wps) else []
-                pts = np.array([enu(w["lat_deg"], w["lon_deg"], la["alt_amsl_m"] + w["rel_alt_m"]) for w in wps]).reshape(-1, 3)
-                gim = [(float(w.get("gimbal_pitch_deg", math.nan)), float(w.get("gimbal_yaw_deg", math.nan)))
-                       for w in wps if w.get("photo")]
-                if doc is None:
-                    photos = len(gim)
-                sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim,
-                                             takeoff if math.isfinite(takeoff) else (float(pts[0, 2] - launch[2]) if len(pts) else 10.0),
-                                             seqs))
-            drones.append(PlannedDrone(int(d["id"]), launch, sorties))
-    else:
-        by_drone: dict[int, list[tuple[int, str]]] = {}
-        for name in plans:
-            stem = name[:-5]
-            if not stem.startswith("uav"):
-                continue
-            head, _, k = stem[3:].partition("_s")
-            if head.isdigit():
-                by_drone.setdefault(int(head), []).append((int(k) if k.isdigit() else 1, name))
-        for did, lst in sorted(by_drone.items()):
-            sorties = []
-            launch = None
-            for k, name in sorted(lst):
-                doc = plans[name]
-                h = doc["mission"].get("plannedHomePosition")
-                if h is None:
-                    raise PlanFileError(f"{name}: no plannedHomePosition")
-                launch = enu(*h)
-                wps, photos, takeoff = _plan_waypoints(doc)
-                pts = np.array([enu(lat, lon, h[2] + alt) for lat, lon, alt, _ in wps]).reshape(-1, 3)
-                sorties.append(PlannedSortie(k, pts, photos, [], takeoff if math.isfinite(takeoff) else 10.0,
-                                             [q[3] for q in wps]))
-            drones.append(PlannedDrone(did, launch, sorties))
+        drones = _from_missions(missions, plans, enu) if missions is not None else _from_plans(plans, enu)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+        where = "missions.json" if missions is not None else "the .plan files"
+        raise PlanFileError(f"{where}: not a plan replay can read: {_reason(e)}") from e
     return drones, origin
 
 
 def planned_from_out(out_dir: Path, log_: FlightLog) -> tuple[list[PlannedDrone], Origin]:
+    """The planned paths of an OUT folder (its missions.json and the .plan files it
+    names, or its uavN.plan files)."""
     out_dir = Path(out_dir)
     files: dict[str, bytes] = {}
     mj = out_dir / "missions.json"
     if mj.is_file():
         files["missions.json"] = mj.read_bytes()
-        for d in json.loads(files["missions.json"])["drones"]:
-            for s in d["sorties"]:
-                p = out_dir / s["plan_file"]
-                if p.is_file():
-                    files[p.name] = p.read_bytes()
+        try:
+            names = [s["plan_file"] for d in json.loads(files["missions.json"])["drones"] for s in d["sorties"]]
+        except (KeyError, TypeError, ValueError) as e:
+            raise PlanFileError(f"{mj}: not a plan replay can read: {_reason(e)}") from e
+        for name in names:
+            p = out_dir / name
+            if p.is_file():
+                files[p.name] = p.read_bytes()
     else:
         for p in out_dir.glob("uav*.plan"):
             files[p.name] = p.read_bytes()

@@ -193,3 +193,22 @@ def test_separation_is_not_interpolated_across_a_telemetry_gap(tmp_path):
     # interpolating straight across the gap (the old behaviour) finds the false approach
     loose, _ = analyse_flight(log_path, max_gap_s=10.0)
     assert loose.min_separation_m < radius - 1.0 and loose.separation_excluded_s == 0.0
+
+
+@pytest.mark.parametrize(
+    "missions, reason",
+    [({"origin": {"lat_deg": 47.0, "lon_deg": 8.0, "alt_amsl_m": 500.0}}, "missing field 'drones'"),
+     ({"origin": {"lat_deg": 47.0}, "drones": []}, "missing field 'lon_deg'"),
+     ({"origin": {"lat_deg": 47.0, "lon_deg": 8.0, "alt_amsl_m": 500.0}, "drones": [{"id": 1, "launch": 3}]},
+      "TypeError: ")],
+    ids=["no-drones", "half-an-origin", "launch-not-an-object"],
+)
+def test_an_attached_missions_json_replay_cannot_read_is_one_line(tmp_path, capsys, missions, reason):
+    log_path = tmp_path / "broken.mcap"
+    with FlightLogWriter(log_path) as w:
+        w.attach("missions.json", json.dumps(missions).encode())
+        w.location(1, T0, *_geo(np.zeros(3)))
+    assert replay_main([str(log_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"replay-flight: {log_path}: missions.json: not a plan replay can read: {reason}"), err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
