@@ -19,10 +19,12 @@ import pytest
 from mission.cli.fly import main as fly_main
 from mission.cli.plan import main as plan_main
 from mission.cli.replay import main as replay_main
-from mission.flight.fleet_flight import FleetFlight, FlightParams, load_fleet_mission
+from mission.flight.fleet_flight import FleetFlight
+from mission.flight.fleet_mission import load_fleet_mission
+from mission.flight.params import FlightParams
+from mission.flight.simulated import SimulatedFleet
 from mission.replay.analysis import analyse_flight
-from mission.telemetry.log import read_flight_log, validate_flight_log
-from sim.fleet import SimFleet
+from mission.telemetry.reader import read_flight_log, validate_flight_log
 
 SPEEDUP = 20.0
 GIMBAL_TOL_DEG = 2.0
@@ -125,7 +127,7 @@ def px4_out(tmp_path_factory) -> Path:
 def _horizontal_deviation(extra, drone_id: int) -> float:
     """Largest horizontal distance of the in-air samples flown towards a waypoint from the
     planned legs (top view)."""
-    from mission.replay.analysis import point_polyline_distance
+    from mission.replay.geometry import point_polyline_distance
 
     tr = extra["tracks"][drone_id]
     p = next(p for p in extra["planned"] if p.drone_id == drone_id)
@@ -170,12 +172,12 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     mj = json.loads((ardupilot_out / "missions.json").read_text())
     log_path = tmp_path / "flight.mcap"
     t0 = time.monotonic()
-    with SimFleet(n=len(mission.drones), autopilot="ardupilot", speedup=SPEEDUP,
-                  homes=[d.launch for d in mission.drones], base_port=udp_base_port(4), seed=0) as fleet:
-        flight = FleetFlight(mission, [fleet.connection_url(i) for i in range(len(fleet))],
+    # the simulated vehicles fly the plan's vehicle envelope, as with fly-mission --sim
+    with SimulatedFleet(mission, speedup=SPEEDUP, base_port=udp_base_port(4), seed=0) as fleet:
+        assert fleet.config.autopilot == "ardupilot"
+        flight = FleetFlight(mission, fleet.urls,
                              params=FlightParams(time_scale=SPEEDUP, sortie_timeout_s=90, land_timeout_s=30),
-                             log_path=log_path, expect_sysids=True,
-                             battery_swap=lambda i: fleet.vehicles[i - 1].reset_battery())
+                             log_path=log_path, expect_sysids=True, battery_swap=fleet.battery_swap)
         asyncio.run(flight.run())
         sim_photos = [list(v.photos) for v in fleet.vehicles]
         landed = [v.landed for v in fleet.vehicles]
