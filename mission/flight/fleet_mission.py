@@ -24,10 +24,9 @@ from typing import Any, Sequence
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.config.vehicle_profile import VehicleProfile
-from mission.errors import PlanFileError
+from mission.errors import FieldError, PlanFileError
 from mission.formats.plan_file import items_for_upload, read_plan
 from mission.formats.plan_items import FRAME_GLOBAL, Plan, PlanItem
-from planner.errors import ParamError
 
 log = logging.getLogger(__name__)
 
@@ -120,7 +119,7 @@ def vehicle_from_missions(doc: dict[str, Any], path: Path, autopilot: str) -> Ve
         raise PlanFileError(f"{path}: vehicle: must be an object, got {type(raw).__name__}")
     try:
         profile = VehicleProfile(**raw)
-    except ParamError as e:
+    except FieldError as e:
         raise PlanFileError(f"{path}: vehicle.{e}") from e
     except TypeError as e:  # an unknown field
         raise PlanFileError(f"{path}: vehicle: {e}") from e

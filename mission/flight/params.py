@@ -1,35 +1,19 @@
-"""The settings of one fleet flight (:class:`FlightParams`) and the error a bad one raises."""
+"""The settings of one fleet flight (:class:`FlightParams`); a bad one raises
+:class:`mission.errors.FieldError` (``FlightParamError`` is its name here)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mission.errors import MissionError
-from planner.errors import ParamError
-from planner.validation import check_choice, check_number
+from mission.config.validation import check_choice, check_number
+from mission.errors import FieldError
 
 #: What the fleet does, without an operator, when a drone stopped.
 ON_STOP = ("hold", "return", "land")
 
 
-class FlightParamError(MissionError):
-    """A flight setting is out of its allowed range (a field of :class:`FlightParams`,
-    an option of the simulated fleet).
-
-    ``field`` is the setting's name, ``reason`` the rest of the sentence; the message is
-    ``min_battery_percent must be in [0, 100], got 150``.
-    """
-
-    def __init__(self, field: str, reason: str) -> None:
-        self.field = field
-        self.reason = reason
-        super().__init__(f"{field} {reason}")
-
-    @classmethod
-    def wrap(cls, e: ParamError, *, prefix: str = "") -> "FlightParamError":
-        """The mission-side error for a :class:`planner.errors.ParamError` raised by a
-        shared check (``prefix`` is put before the field's name)."""
-        return cls(f"{prefix}{e.field}", e.reason)
+#: A bad flight setting: mission's one error for a field out of range.
+FlightParamError = FieldError
 
 
 @dataclass(frozen=True)
@@ -76,21 +60,18 @@ class FlightParams:
     live_interval_s: float = 0.5
 
     def __post_init__(self) -> None:
-        try:
-            check_number("min_battery_percent", self.min_battery_percent, lo=0, hi=100)
-            check_number("max_home_offset_m", self.max_home_offset_m, lo=0, lo_open=True)
-            check_number("gps_min_fix", self.gps_min_fix, lo=0, hi=6)
-            check_number("check_timeout_s", self.check_timeout_s, lo=0)
-            check_number("upload_attempts", self.upload_attempts, lo=1, hi=100)
-            check_number("download_attempts", self.download_attempts, lo=1, hi=100)
-            check_number("lag_waypoints", self.lag_waypoints, lo=1)
-            check_number("link_timeout_s", self.link_timeout_s, lo=0, lo_open=True)
-            check_number("takeoff_timeout_s", self.takeoff_timeout_s, lo=0, lo_open=True)
-            check_number("sortie_timeout_s", self.sortie_timeout_s, lo=0, lo_open=True)
-            check_number("land_timeout_s", self.land_timeout_s, lo=0, lo_open=True)
-            check_number("time_scale", self.time_scale, lo=0, lo_open=True, hi=10000)
-            check_choice("on_stop", self.on_stop, ON_STOP)
-            check_number("decision_timeout_s", self.decision_timeout_s, lo=0)
-            check_number("live_interval_s", self.live_interval_s, lo=0, lo_open=True)
-        except ParamError as e:
-            raise FlightParamError.wrap(e) from e
+        check_number("min_battery_percent", self.min_battery_percent, lo=0, hi=100)
+        check_number("max_home_offset_m", self.max_home_offset_m, lo=0, lo_open=True)
+        check_number("gps_min_fix", self.gps_min_fix, lo=0, hi=6)
+        check_number("check_timeout_s", self.check_timeout_s, lo=0)
+        check_number("upload_attempts", self.upload_attempts, lo=1, hi=100)
+        check_number("download_attempts", self.download_attempts, lo=1, hi=100)
+        check_number("lag_waypoints", self.lag_waypoints, lo=1)
+        check_number("link_timeout_s", self.link_timeout_s, lo=0, lo_open=True)
+        check_number("takeoff_timeout_s", self.takeoff_timeout_s, lo=0, lo_open=True)
+        check_number("sortie_timeout_s", self.sortie_timeout_s, lo=0, lo_open=True)
+        check_number("land_timeout_s", self.land_timeout_s, lo=0, lo_open=True)
+        check_number("time_scale", self.time_scale, lo=0, lo_open=True, hi=10000)
+        check_choice("on_stop", self.on_stop, ON_STOP)
+        check_number("decision_timeout_s", self.decision_timeout_s, lo=0)
+        check_number("live_interval_s", self.live_interval_s, lo=0, lo_open=True)

@@ -48,8 +48,7 @@ from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FlightError
 from mission.flight.fleet_mission import FleetMission
 from mission.flight.params import FlightParamError
-from planner.errors import ParamError
-from sim import SimError, SimFleet, SimVehicle, VehicleConfig
+from sim import ConfigError, SimError, SimFleet, SimVehicle, VehicleConfig
 
 log = logging.getLogger(__name__)
 
@@ -80,8 +79,8 @@ def sim_vehicle_config(profile: VehicleProfile, *, speedup: float = 1.0,
     fields.update(overrides or {})
     try:
         return VehicleConfig(**fields)
-    except ParamError as e:
-        raise FlightParamError.wrap(e, prefix="simulated vehicle ") from e
+    except ConfigError as e:
+        raise FlightParamError(f"simulated vehicle {e.field}", e.reason) from e
 
 
 class SimulatedFleet:
@@ -107,8 +106,8 @@ class SimulatedFleet:
             self.fleet = SimFleet(n=len(mission.drones), autopilot=self.config.autopilot, speedup=speedup,
                                   homes=[d.launch for d in mission.drones], base_port=base_port, drop=drop,
                                   seed=seed, config=self.config)
-        except ParamError as e:
-            raise FlightParamError.wrap(e) from e
+        except ConfigError as e:
+            raise FlightParamError(e.field, e.reason) from e
         except (SimError, OSError) as e:
             raise FlightError(f"the simulated fleet cannot start: {e}") from e
         c = self.config
