@@ -32,8 +32,8 @@ import trimesh  # noqa: E402
 from planner.coverage import CoverageParams, estimate_coverage
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.mesh import clean_mesh
-from planner.pipeline import ray_index
 from planner.procedural import twin_tower
+from planner.raycast import ray_index
 from planner.viewpoints import ViewpointParams, generate_viewpoints
 
 
@@ -48,8 +48,7 @@ def build(target_faces: int, jitter_m: float, rng: np.random.Generator) -> trime
 
 
 def run(mesh: trimesh.Trimesh, samples: int) -> dict[str, float]:
-    cam = Camera()
-    form = make_formation(cam, FormationSpec())
+    form = make_formation(Camera(), FormationSpec())
     times: dict[str, float] = {}
     t = time.perf_counter()
     m = clean_mesh(mesh)
@@ -58,10 +57,10 @@ def run(mesh: trimesh.Trimesh, samples: int) -> dict[str, float]:
     index, tol = ray_index(m, CoverageParams().proxy_max_faces)
     times["ray_index"] = time.perf_counter() - t
     t = time.perf_counter()
-    vps = generate_viewpoints(m, form, cam.distance_m, ViewpointParams(), rng=np.random.default_rng(0), index=index)
+    vps = generate_viewpoints(m, form, ViewpointParams(), rng=np.random.default_rng(0), index=index)
     times["viewpoints"] = time.perf_counter() - t
     t = time.perf_counter()
-    cov = estimate_coverage(m, vps.positions_m, vps.look, form, cam, CoverageParams(samples=samples),
+    cov = estimate_coverage(m, vps.positions_m, vps.look, form, CoverageParams(samples=samples),
                             rng=np.random.default_rng(1), index=index, tolerance_m=tol)
     times["coverage"] = time.perf_counter() - t
     times["plan (index + viewpoints + coverage)"] = times["ray_index"] + times["viewpoints"] + times["coverage"]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import resource
 import statistics
 import subprocess
@@ -36,7 +37,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-SHARED = REPO.parent / "shared"
+SHARED = Path(os.environ.get("COLONY_SHARED", REPO.parent / "shared"))
 # ``python bench/planner.py`` puts bench/ first on sys.path, where this very file would be
 # found as ``planner``: drop this folder (and '' if it is the current one) before
 # importing the package, and make the repository importable from anywhere.
@@ -66,17 +67,16 @@ def generated_viewpoints(scenario: str):
         from mission.config.scenario import load_scenario
         from planner.formation import make_formation
         from planner.model_io import load_model
-        from planner.pipeline import ray_index
+        from planner.raycast import ray_index
         from planner.viewpoints import generate_viewpoints
 
         s = load_scenario(REPO / "scenarios" / scenario)
         mesh = load_model(s.model)
         formation = make_formation(s.camera, s.formation)
         index, _ = ray_index(mesh, s.coverage.proxy_max_faces)
-        v = generate_viewpoints(
-            mesh, formation, s.camera.distance_m, s.viewpoints, rng=np.random.default_rng(0), index=index
-        )
-        home = np.array([mesh.bounds[0][0] - 2 * s.camera.distance_m, mesh.bounds[0][1] - 2 * s.camera.distance_m, 0.0])
+        v = generate_viewpoints(mesh, formation, s.viewpoints, rng=np.random.default_rng(0), index=index)
+        d = formation.distance_m
+        home = np.array([mesh.bounds[0][0] - 2 * d, mesh.bounds[0][1] - 2 * d, 0.0])
         return v.positions_m, v.layer, v.cluster, home
     except Exception as e:  # noqa: BLE001 - a benchmark reports and goes on
         log.warning("viewpoints of %s unavailable (%s); using stand-in rings", scenario, e)

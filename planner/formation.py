@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.errors import PlannerError
 from planner.validation import check_number
 
 
@@ -76,13 +77,17 @@ class FormationSpec:
 
 @dataclass(frozen=True)
 class Formation:
-    """The computed formation (paper eqs. 1-4).
+    """The computed formation (paper eqs. 1-4) and the camera it was computed for.
 
     footprint_h_m, footprint_w_m : one camera's footprint at distance d (eq. 1).
     h_f_m, w_f_m : the whole formation's footprint (height along z, width horizontal).
     offsets_m : (n_uav, 3) float, Delta_i of each follower from the virtual leader, in the
         leader's body frame: x forward along the (horizontal) look direction, y to the
         left, z up. The paper's Delta has x = 0 (all drones at the same distance d).
+    camera : the :class:`Camera` whose footprints these are (:func:`make_formation` sets
+        it); the viewpoints and the coverage estimate take d and the field of view from
+        it, so they cannot disagree with the footprints. None only for a formation built
+        by hand from its figures, which then has no :attr:`distance_m`.
     """
 
     footprint_h_m: float
@@ -90,10 +95,22 @@ class Formation:
     h_f_m: float
     w_f_m: float
     offsets_m: "np.ndarray"
+    camera: Camera | None = None
 
     @property
     def n_uav(self) -> int:
         return int(len(self.offsets_m))
+
+    @property
+    def distance_m(self) -> float:
+        """The working distance d of :attr:`camera` (the d of the footprints)."""
+        return self.require_camera().distance_m
+
+    def require_camera(self) -> Camera:
+        """:attr:`camera`, or a :class:`planner.errors.PlannerError` if the formation has none."""
+        if self.camera is None:
+            raise PlannerError("the formation has no camera (d, field of view): build it with make_formation(camera, spec)")
+        return self.camera
 
 
 def footprint(camera: Camera) -> tuple[float, float]:
@@ -137,7 +154,7 @@ def make_formation(camera: Camera, spec: FormationSpec) -> Formation:
     w_f = spec.cols * w - (spec.cols - 1) * spec.overlap_w * w
     h_f = spec.rows * h - (spec.rows - 1) * spec.overlap_h * h
     return Formation(
-        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets
+        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets, camera=camera
     )
 
 

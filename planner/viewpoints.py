@@ -69,8 +69,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
-from planner.coverage import SegmentIndex, sample_surface
+from planner.coverage import sample_surface
 from planner.formation import Formation, follower_positions
+from planner.raycast import SegmentIndex
 from planner.slicing import band_cut_heights, band_section_samples, section_samples, slice_heights
 from planner.validation import check_choice, check_number
 
@@ -298,7 +299,6 @@ def _filter_with_followers(
 def generate_viewpoints(
     mesh: Any,
     formation: Formation,
-    distance_m: float,
     params: ViewpointParams,
     *,
     rng: np.random.Generator,
@@ -309,15 +309,16 @@ def generate_viewpoints(
     """Viewpoints and look vectors for the virtual leader (see the module docstring).
 
     mesh : trimesh.Trimesh, cleaned, planning frame.
-    formation : gives h_f, w_f and one camera's footprint.
-    distance_m : the working distance d.
+    formation : gives h_f, w_f, the offsets and the working distance d
+        (:attr:`planner.formation.Formation.distance_m`, its camera's: the d its
+        footprints were computed for).
     rng : for the surface samples of the clearance test.
     index : ray caster over ``mesh`` (or a proxy of it); built if None.
     slice_mesh : mesh to slice (default ``mesh``).
     clearance_samples : surface samples for the clearance test (default: about one per
         square metre, between 20,000 and 400,000).
     """
-    d = float(distance_m)
+    d = float(formation.distance_m)
     delta_w = formation.w_f_m * (1.0 - params.overlap_w)
     delta_h = formation.h_f_m * (1.0 - params.overlap_h)
     sm = mesh if slice_mesh is None else slice_mesh
@@ -387,7 +388,7 @@ def generate_viewpoints(
             roof.append(np.zeros(len(keep), dtype=bool))
     n_layers = len(heights)
     if params.mode == "full":
-        for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, d, params, tree, index, rng,
+        for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, params, tree, index, rng,
                                                          followers=followers, push_m=push_m, report=report,
                                                          floor_z_m=floor_z, height_report=height_report)):
             pos.append(p)
@@ -411,7 +412,7 @@ def generate_viewpoints(
     )
 
 
-def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointParams,
+def _roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
                      tree: cKDTree, index: SegmentIndex, rng: np.random.Generator, *,
                      followers: "_FollowerCheck | None" = None, push_m: tuple[float, ...] = (),
                      report: dict | None = None, floor_z_m: float = -math.inf,
@@ -422,6 +423,7 @@ def _roof_viewpoints(mesh, formation: Formation, d: float, params: ViewpointPara
     ``report`` gets the roof counts. Every candidate is first lifted so that no drone is
     below ``floor_z_m`` (module docstring, step 8; ``height_report`` counts them).
     """
+    d = float(formation.distance_m)
     down = np.array([0.0, 0.0, -1.0])
     up = np.array([0.0, 0.0, 1.0])
 

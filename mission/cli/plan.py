@@ -36,7 +36,7 @@ from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.config.scenario import Scenario, load_scenario
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
-from planner.pipeline import PlanResult, plan
+from planner.pipeline import PlanResult, PlanSettings, plan
 from planner.solve import SOLVERS
 
 log = logging.getLogger("plan-mission")
@@ -236,11 +236,15 @@ def run(args: argparse.Namespace) -> int:
     timings = {"load_model": time.perf_counter() - t}
     log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
     bar = _Bar()
+    home_m = scenario.mission.home_m
+    if home_m is None:  # TODO(launch): mission side (the planner's former default: 2 d west of the model)
+        lo, hi = mesh.bounds
+        home_m = (lo[0] - 2.0 * scenario.camera.distance_m, 0.5 * (lo[1] + hi[1]), lo[2])
     try:
         result = plan(
-            mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
-            rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-            home_m=scenario.mission.home_m, progress=bar, routing=scenario.routing,
+            mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
+                               coverage=scenario.coverage, solver=solver, routing=scenario.routing),
+            home_m=home_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
         )
     finally:
         bar.close()

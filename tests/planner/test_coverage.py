@@ -1,4 +1,4 @@
-"""Coverage estimate: the ray caster against trimesh's, occlusion, fractions, seeding."""
+"""Coverage estimate: occlusion, fractions, seeding, the flown roof layout."""
 
 from __future__ import annotations
 
@@ -6,46 +6,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner.coverage import CoverageParams, SegmentIndex, estimate_coverage, sample_surface
+from planner.coverage import CoverageParams, estimate_coverage, sample_surface
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec, make_formation
-from planner.mesh import face_components
 from planner.model_io import ModelSpec, load_model
+from planner.raycast import SegmentIndex
 
 CAM = Camera()
 FORM = make_formation(CAM, FormationSpec())
 PARAMS = CoverageParams(samples=4000)
-
-
-def test_segment_hits_match_trimesh(shared_dir):
-    mesh = load_model(ModelSpec(path=str(shared_dir / "models" / "turtle_tower_raw.stl"),
-                                up_axis="y", scale=3.0, rotate_z_deg=180.0))
-    rng = np.random.default_rng(5)
-    lo, hi = mesh.bounds
-    a = rng.uniform(lo - 20, hi + 20, size=(3000, 3))
-    b = a + rng.normal(0, 25, size=a.shape)
-    mine = SegmentIndex(mesh.triangles).segment_hits(a, b)
-    d = b - a
-    length = np.linalg.norm(d, axis=1)
-    loc, idx, _ = trimesh.ray.ray_triangle.RayMeshIntersector(mesh).intersects_location(
-        a, d / length[:, None], multiple_hits=True)
-    t = np.linalg.norm(loc - a[idx], axis=1)
-    ref = np.zeros(len(a), bool)
-    ref[idx[(t > 1e-6) & (t < length[idx] - 1e-6)]] = True
-    assert mine.sum() > 200  # the test is not vacuous
-    assert (mine != ref).mean() < 0.002  # grazing hits on edges may differ
-
-
-def test_inside_with_overlapping_and_open_parts():
-    a = trimesh.creation.box(extents=(10, 10, 10))
-    b = trimesh.creation.box(extents=(10, 10, 10)).apply_translation([5, 0, 0])  # overlaps a
-    mesh = trimesh.util.concatenate([a, b])
-    idx = SegmentIndex(mesh.triangles, face_components(mesh))
-    pts = np.array([[0.0, 0, 0], [3, 0, 0], [8, 0, 0], [20, 0, 0], [0, 0, 8]])
-    np.testing.assert_array_equal(idx.inside(pts), [True, True, True, False, False])
-    keep = a.face_normals[:, 2] < 0.5  # a tube: no roof, no floor
-    tube = trimesh.Trimesh(a.vertices, a.faces[keep])
-    assert not SegmentIndex(tube.triangles).inside(np.zeros((1, 3)))[0]
 
 
 def _ring_of_viewpoints(half, z, d):
@@ -62,11 +31,11 @@ def _ring_of_viewpoints(half, z, d):
 def test_walls_seen_from_all_around_are_covered():
     block = trimesh.creation.box(extents=(40, 40, 30)).apply_translation([0, 0, 15])
     pts, looks = _ring_of_viewpoints(20.0, 15.0, CAM.distance_m)
-    cov = estimate_coverage(block, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(0))
+    cov = estimate_coverage(block, pts, looks, FORM, PARAMS, rng=np.random.default_rng(0))
     assert cov["vertical"] > 0.95
     assert cov["upward"] < 0.05  # the roof is not seen from the side
     assert cov["downward"] is None  # the floor is on the ground and left out
-    none = estimate_coverage(block, np.zeros((0, 3)), np.zeros((0, 3)), FORM, CAM, PARAMS,
+    none = estimate_coverage(block, np.zeros((0, 3)), np.zeros((0, 3)), FORM, PARAMS,
                              rng=np.random.default_rng(0))
     assert none["overall"] == 0.0
 
@@ -77,9 +46,9 @@ def test_occluded_block_is_not_covered():
     scene = trimesh.util.concatenate([block, screen])
     p = np.array([[20.0 + CAM.distance_m, 0, 15]])
     look = np.array([[-1.0, 0, 0]])
-    cov_free = estimate_coverage(block, p, look, FORM, CAM, PARAMS, rng=np.random.default_rng(0))
+    cov_free = estimate_coverage(block, p, look, FORM, PARAMS, rng=np.random.default_rng(0))
     idx = SegmentIndex(scene.triangles)
-    cov_hidden = estimate_coverage(block, p, look, FORM, CAM, PARAMS, rng=np.random.default_rng(0), index=idx)
+    cov_hidden = estimate_coverage(block, p, look, FORM, PARAMS, rng=np.random.default_rng(0), index=idx)
     assert cov_free["vertical"] > 0.1
     assert cov_hidden["vertical"] == 0.0
 
@@ -88,8 +57,8 @@ def test_same_seed_same_estimate():
     mesh = load_model(ModelSpec(procedural="small_tower"))
     pts, looks = _ring_of_viewpoints(20.0, 17.0, CAM.distance_m)
     pts[:, :2] += 20.0
-    a = estimate_coverage(mesh, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(7))
-    b = estimate_coverage(mesh, pts, looks, FORM, CAM, PARAMS, rng=np.random.default_rng(7))
+    a = estimate_coverage(mesh, pts, looks, FORM, PARAMS, rng=np.random.default_rng(7))
+    b = estimate_coverage(mesh, pts, looks, FORM, PARAMS, rng=np.random.default_rng(7))
     assert a == b
 
 
@@ -121,7 +90,7 @@ def test_roof_coverage_is_the_flown_layout_and_does_not_depend_on_the_order():
     cams = follower_positions(top, down, FORM)[0]
     np.testing.assert_allclose(cams[:, 2], CAM.distance_m)  # flat, every camera at d
     params = CoverageParams(samples=20000)
-    cov = estimate_coverage(roof, top, down, FORM, CAM, params, rng=np.random.default_rng(1))
+    cov = estimate_coverage(roof, top, down, FORM, params, rng=np.random.default_rng(1))
     seen = cov["upward"] * 200 * 200
     assert seen == pytest.approx(FORM.h_f_m * FORM.w_f_m, rel=0.1)
     walls = [np.array([[150.0, 0.0, 5.0]]), np.array([[0.0, 150.0, 5.0]])]
@@ -129,5 +98,5 @@ def test_roof_coverage_is_the_flown_layout_and_does_not_depend_on_the_order():
     covs = []
     for w, wl in zip(walls, wall_looks):
         pts, looks = np.vstack([w, top]), np.vstack([wl, down])
-        covs.append(estimate_coverage(roof, pts, looks, FORM, CAM, params, rng=np.random.default_rng(1))["upward"])
+        covs.append(estimate_coverage(roof, pts, looks, FORM, params, rng=np.random.default_rng(1))["upward"])
     assert covs[0] == covs[1] == cov["upward"]

@@ -9,19 +9,20 @@ import pytest
 import trimesh
 
 from planner.coverage import CoverageParams
-from planner.formation import Camera, FormationSpec
 from planner.model_io import ModelSpec, load_model
-from planner.pipeline import PlanResult, best_run_index, plan, summarize_runs
+from planner.pipeline import PlanResult, PlanSettings, best_run_index, plan, summarize_runs
 from planner.routing import RoutingParams
 from planner.solve import SolveResult, SolverParams
 from planner.viewpoints import ViewpointParams
+
+from _launch import west_home
 
 FAST_ACO = SolverParams(name="aco", aco_iterations=100, runs=2)
 
 
 def _plan(mesh, solver=FAST_ACO, *, seed=0, solvers=None, samples=5000, **kw):
-    return plan(mesh, Camera(), FormationSpec(), ViewpointParams(**kw), CoverageParams(samples=samples),
-                solver, rng=np.random.default_rng(seed), solvers=solvers)
+    settings = PlanSettings(viewpoints=ViewpointParams(**kw), coverage=CoverageParams(samples=samples), solver=solver)
+    return plan(mesh, settings, home_m=west_home(mesh), rng=np.random.default_rng(seed), solvers=solvers)
 
 
 @pytest.fixture(scope="module")
@@ -102,11 +103,11 @@ def test_point_cloud_without_normals_plans(tmp_path, small):
 
 
 def test_detour_mode_solves_on_routed_costs_and_straight_mode_on_the_papers(small):
-    routed = plan(small, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), FAST_ACO,
-                  rng=np.random.default_rng(0), solvers=["aco", "baf"], compare_modes=False)
-    straight = plan(small, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), FAST_ACO,
-                    rng=np.random.default_rng(0), solvers=["aco", "baf"], compare_modes=False,
-                    routing=RoutingParams(mode="straight"))
+    settings = PlanSettings(coverage=CoverageParams(enabled=False), solver=FAST_ACO)
+    routed = plan(small, settings, home_m=west_home(small), rng=np.random.default_rng(0), solvers=["aco", "baf"],
+                  compare_modes=False)
+    straight = plan(small, dataclasses.replace(settings, routing=RoutingParams(mode="straight")),
+                    home_m=west_home(small), rng=np.random.default_rng(0), solvers=["aco", "baf"], compare_modes=False)
     s = routed.solver_runs["aco"]
     assert s["objective"] == "J_routed" and routed.routing["solver_cost"] == "routed"
     assert straight.solver_runs["aco"]["objective"] == "J" and straight.routing["solver_cost"] == "straight"

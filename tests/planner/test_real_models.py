@@ -27,10 +27,12 @@ from mission.cli.plan import main as plan_main
 from planner.coverage import CoverageParams
 from planner.formation import Camera, FormationSpec, follower_positions, formation_frames, make_formation
 from planner.model_io import ModelSpec, load_model
-from planner.pipeline import plan
+from planner.pipeline import PlanSettings, plan
 from planner.procedural import box_union
 from planner.solve import SolverParams
 from planner.viewpoints import ViewpointParams
+
+from _launch import west_home
 
 D = 20.0
 CAMERA = Camera(distance_m=D)
@@ -66,8 +68,8 @@ def _plan_cli(tmp_path: Path, name: str, model: dict, capsys) -> dict:
 
 def _plan_api(mesh: trimesh.Trimesh):
     """plan() with the default viewpoint settings (both modes' coverage)."""
-    return plan(mesh, CAMERA, FormationSpec(), ViewpointParams(), CoverageParams(**FAST_COVERAGE),
-                SolverParams(**FAST_SOLVER), rng=np.random.default_rng(0))
+    settings = PlanSettings(camera=CAMERA, coverage=CoverageParams(**FAST_COVERAGE), solver=SolverParams(**FAST_SOLVER))
+    return plan(mesh, settings, home_m=west_home(mesh, CAMERA.distance_m), rng=np.random.default_rng(0))
 
 
 def _check_geometry(truth: trimesh.Trimesh, points: np.ndarray, look: np.ndarray, *, tol_m: float = 0.5) -> None:

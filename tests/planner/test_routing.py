@@ -13,7 +13,7 @@ from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.model_io import ModelSpec, load_model
-from planner.pipeline import plan
+from planner.pipeline import PlanSettings, plan
 from planner.routing import (
     RoutingParams,
     blocked_matrix,
@@ -27,7 +27,8 @@ from planner.routing import (
     segments_clear,
 )
 from planner.solve import SolverParams
-from planner.viewpoints import ViewpointParams
+
+from _launch import west_home
 
 CLEAR_M = 5.0
 A = np.array([-30.0, 0.0, 10.0])
@@ -237,11 +238,10 @@ def test_scenario_routing_section():
 def small_plans():
     mesh = load_model(ModelSpec(procedural="small_tower"))
     solver = SolverParams(name="aco", time_limit_s=0.3, aco_iterations=50)
-    kw = dict(rng=None, compare_modes=False)
 
     def run(mode):
-        return plan(mesh, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), solver,
-                    **{**kw, "rng": np.random.default_rng(0)}, routing=RoutingParams(mode=mode))
+        settings = PlanSettings(coverage=CoverageParams(enabled=False), solver=solver, routing=RoutingParams(mode=mode))
+        return plan(mesh, settings, home_m=west_home(mesh), rng=np.random.default_rng(0), compare_modes=False)
 
     return mesh, run("straight"), run("detour")
 

@@ -29,7 +29,7 @@ def twin():
 
 @pytest.fixture(scope="module")
 def twin_vps(twin):
-    return generate_viewpoints(twin, FORMATION, D, ViewpointParams(), rng=np.random.default_rng(0))
+    return generate_viewpoints(twin, FORMATION, ViewpointParams(), rng=np.random.default_rng(0))
 
 
 def _look_hits(mesh, vps):
@@ -65,7 +65,7 @@ def test_twin_tower_viewpoints_at_d_and_looking_at_the_surface(twin, twin_vps):
 @pytest.mark.parametrize("mode", ["full", "paper"])
 def test_dbscan_separates_the_two_towers_below_and_above_the_bridge(twin, twin_vps, mode):
     vps = twin_vps if mode == "full" else generate_viewpoints(
-        twin, FORMATION, D, ViewpointParams(mode=mode), rng=np.random.default_rng(0))
+        twin, FORMATION, ViewpointParams(mode=mode), rng=np.random.default_rng(0))
     heights = vps.heights_m
     bridged = 0
     for j, z in enumerate(heights):
@@ -83,7 +83,7 @@ def test_dbscan_separates_the_two_towers_below_and_above_the_bridge(twin, twin_v
 
 
 def test_paper_mode_has_no_roof_and_fewer_points(twin, twin_vps):
-    paper = generate_viewpoints(twin, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+    paper = generate_viewpoints(twin, FORMATION, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     assert not paper.roof.any() and twin_vps.roof.any()
     assert len(paper) < len(twin_vps)
     # paper's eq. 6: planes from min z + h_f/2 in steps of delta_h, not above max z - h_f/2
@@ -101,7 +101,7 @@ def test_slice_heights():
 
 def test_low_structure_gets_one_layer():
     low = box_union([(0, 30, 0, 20, 0, 8.0)])
-    vps = generate_viewpoints(low, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+    vps = generate_viewpoints(low, FORMATION, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     assert len(np.unique(vps.layer)) == 1 and len(vps) >= 4
     np.testing.assert_allclose(vps.heights_m, [4.0])  # the plane at mid-height...
     # ...but flown high enough that the lower row (7.8 m below the leader) stays 3 m up
@@ -115,10 +115,10 @@ def test_low_structure_gets_one_layer():
     h = FORMATION.footprint_h_m
     assert fol[:, :, 2].min() - h / 2 < 0.0 and fol[:, :, 2].min() + h / 2 > 8.0
     # a lower floor lifts less; the full mode's roof tiles are d above the roof
-    vps0 = generate_viewpoints(low, FORMATION, D, ViewpointParams(mode="paper", min_drone_height_m=0.0),
+    vps0 = generate_viewpoints(low, FORMATION, ViewpointParams(mode="paper", min_drone_height_m=0.0),
                                rng=np.random.default_rng(0))
     np.testing.assert_allclose(vps0.positions_m[:, 2], low_row)
-    full = generate_viewpoints(low, FORMATION, D, ViewpointParams(), rng=np.random.default_rng(0))
+    full = generate_viewpoints(low, FORMATION, ViewpointParams(), rng=np.random.default_rng(0))
     assert full.roof.any() and np.allclose(full.positions_m[full.roof, 2], 8.0 + D)
     assert follower_positions(full.positions_m, full.look, FORMATION)[:, :, 2].min() >= 3.0 - 1e-9
 
@@ -132,7 +132,7 @@ def test_min_drone_height_is_validated(value):
 def test_low_structure_section_merges_cuts_through_the_height():
     # a deck on two piers, lower than h_f: the mid-height plane cuts only the piers
     bridge = box_union([(0, 100, 0, 12, 20, 24), (10, 14, 4, 8, 0, 20), (86, 90, 4, 8, 0, 20)])
-    vps = generate_viewpoints(bridge, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+    vps = generate_viewpoints(bridge, FORMATION, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     assert vps.height_report["cut_heights_m"] is not None
     side = vps.positions_m
     # viewpoints along the deck's long sides, far from the piers, on both sides
@@ -147,7 +147,7 @@ def test_open_mesh_and_disjoint_parts():
     open_a = trimesh.Trimesh(a.vertices, a.faces[keep])
     mesh = clean_mesh(trimesh.util.concatenate([open_a, b]))
     assert not mesh.is_watertight
-    vps = generate_viewpoints(mesh, FORMATION, D, ViewpointParams(), rng=np.random.default_rng(0))
+    vps = generate_viewpoints(mesh, FORMATION, ViewpointParams(), rng=np.random.default_rng(0))
     _check_distance_and_look(mesh, vps)
     first = vps.layer == 0
     assert len(np.unique(vps.cluster[first])) == 2  # one cluster per part
@@ -159,7 +159,7 @@ def test_open_mesh_and_disjoint_parts():
 
 def test_concave_corner_keeps_clearance():
     l_shape = load_model(ModelSpec(procedural="small_tower"))
-    vps = generate_viewpoints(l_shape, FORMATION, D, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+    vps = generate_viewpoints(l_shape, FORMATION, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     _check_distance_and_look(l_shape, vps)
 
 
@@ -207,9 +207,9 @@ def test_followers_keep_their_clearance_at_a_concave_corner():
     # an L: at the inner corner the leader keeps 0.7 d, but a follower 11.7 m to the side does not
     l_shape = box_union([(0, 80, 0, 25, 0, 40), (0, 25, 0, 80, 0, 40)])
     base = ViewpointParams(mode="paper", clearance_frac=0.7)
-    off = generate_viewpoints(l_shape, FORMATION, D, dataclasses.replace(base, follower_clearance_m=0.0),
+    off = generate_viewpoints(l_shape, FORMATION, dataclasses.replace(base, follower_clearance_m=0.0),
                               rng=np.random.default_rng(0))
-    on = generate_viewpoints(l_shape, FORMATION, D, base, rng=np.random.default_rng(0))
+    on = generate_viewpoints(l_shape, FORMATION, base, rng=np.random.default_rng(0))
     assert off.follower_report is None
     assert _follower_gaps(l_shape, off).min() < 5.0  # the case exists without the check
     gaps = _follower_gaps(l_shape, on)
@@ -225,7 +225,7 @@ def test_roof_tiles_match_the_flown_formation_footprint():
     # the roof formation lies flat at d with heading 0 or pi: h_f along x, w_f along y
     block = box_union([(0, 60, 0, 90, 0, 30)])
     params = ViewpointParams()
-    vps = generate_viewpoints(block, FORMATION, D, params, rng=np.random.default_rng(0))
+    vps = generate_viewpoints(block, FORMATION, params, rng=np.random.default_rng(0))
     roof = vps.roof
     tile_x = FORMATION.h_f_m * (1 - params.overlap_h)
     tile_y = FORMATION.w_f_m * (1 - params.overlap_w)
@@ -233,6 +233,6 @@ def test_roof_tiles_match_the_flown_formation_footprint():
     assert roof.sum() == math.ceil(60 / tile_x) * math.ceil(90 / tile_y)
     np.testing.assert_allclose(vps.positions_m[roof, 2], 30 + D, atol=1e-6)
     # and the flown roof formation covers the whole roof from those tiles alone
-    cov = estimate_coverage(block, vps.positions_m[roof], vps.look[roof], FORMATION, Camera(distance_m=D),
+    cov = estimate_coverage(block, vps.positions_m[roof], vps.look[roof], FORMATION,
                             CoverageParams(samples=4000), rng=np.random.default_rng(1))
     assert cov["upward"] >= 0.995
