@@ -140,15 +140,6 @@ class SolverParams:
             raise ParamError("aco_ls_ants", f"must be in [0, aco_ants={self.aco_ants}], got {self.aco_ls_ants!r}")
 
 
-def auto_time_limit_s(n: int) -> float:
-    """The former default wall-time limit of ``aco``: max(1.8, n / 220) seconds.
-
-    No longer used by default (a clock made runs irreproducible under load); kept for
-    callers who want a time limit of that size: ``SolverParams(time_limit_s=...)``.
-    """
-    return max(1.8, n / 220.0)
-
-
 @dataclass(frozen=True)
 class SolveResult:
     """The outcome of one solver run.
@@ -395,4 +386,4 @@ def _drop_depot(tour: np.ndarray, depot: int) -> np.ndarray:
     return rolled[1:]
 
 
-__all__ = ["SOLVERS", "ENDPOINTS", "SolverParams", "SolveResult", "auto_time_limit_s", "solve"]
+__all__ = ["SOLVERS", "ENDPOINTS", "SolverParams", "SolveResult", "solve"]
