@@ -6,7 +6,7 @@ Cases: the authors' own 116 Turtle Tower viewpoints (``../shared/models``), the 
 Tower and twin tower viewpoints of our generator, random uniform instances of 1,000 and
 2,000 points in a 500 x 500 x 300 m box, and the twin tower with a launch point
 (``endpoints: home``). For each case it prints the viewpoint count, the solver, J
-(eq. 10; J with the home legs for the home case), J / best-known, the median wall time,
+(eq. 7; J with the home legs for the home case), J / best-known, the median wall time,
 and the ratios of J and time to ``aco-paper`` measured in the same run.
 
 The best-known value is LKH's (elkai) on the same cost matrix (free ends: a dummy node at

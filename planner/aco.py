@@ -36,10 +36,10 @@ standard improvements the paper's Algorithm 1 lacks:
   machine and under any load. A wall-time limit (``time_limit_s``) is an explicit opt-in:
   a search it stops depends on the machine's speed and load, so it is reported
   (``stop_reason == 'time_limit'``) and logged as a warning.
-- **Cost matrix** (``cost_m``): by default F of eq. (11) between the viewpoints; a caller
+- **Cost matrix** (``cost_m``): by default F of eq. (8) between the viewpoints; a caller
   may give its own (n, n) symmetric matrix instead (e.g. the cost of the legs as flown
   around the structure, :func:`planner.routing.routed_cost_matrix`). The depot's edges
-  stay F of eq. (11) (home legs) or 0 (dummy).
+  stay F of eq. (8) (home legs) or 0 (dummy).
 
 Memory: the (N, N) cost, pheromone and eta^beta matrices (about 100 MB for 2,000
 viewpoints), (ants, N) tours and (N, k) lists; never an (N, N, ants) array.
@@ -83,11 +83,11 @@ class AcoOutput:
 def depot_cost_matrix(
     points_m: np.ndarray, home_m: np.ndarray | None, *, w1: float, w2: float, cost_m: np.ndarray | None = None
 ) -> np.ndarray:
-    """(n + 1, n + 1) F of eq. (11) with node n = home, or a dummy at cost 0 if ``home_m`` is None.
+    """(n + 1, n + 1) F of eq. (8) with node n = home, or a dummy at cost 0 if ``home_m`` is None.
 
     cost_m : (n, n) float or None
         If given, it replaces F between the viewpoints (the depot's edges stay F of
-        eq. (11) to the home point, or 0 for the dummy).
+        eq. (8) to the home point, or 0 for the dummy).
     """
     p = np.asarray(points_m, dtype=np.float64)
     if home_m is None:
@@ -116,7 +116,7 @@ def work_budget_iterations(
 
     Whole-path iterations place ``ants * (n + 1)`` nodes each: the budget is
     ``effort * FULL_NODE_BUDGET / (ants * (n + 1))`` iterations (741 for 485 viewpoints,
-    599 for 600). Window iterations (more than ``window_threshold`` nodes) rebuild
+    600 for 600). Window iterations (more than ``window_threshold`` nodes) rebuild
     ``ants * window`` nodes each: ``effort * WINDOW_NODES_PER_NODE * (n + 1) / (ants *
     window)`` iterations (1,122 for 1,000 viewpoints, 2,242 for 2,000). At least 50.
     Calibrated on this project's 2-core machine (bench/planner.py) so that, with the
@@ -423,7 +423,7 @@ def solve_mmas(
     progress : ``progress(iteration, total, best)`` once per iteration; ``total`` is the
         iteration cap in force (``min(iterations, work budget)``).
     cost_m : (n, n) float or None, the edge costs between viewpoints to minimise
-        (default F of eq. 11), symmetric.
+        (default F of eq. 8), symmetric.
 
     Returns
     -------

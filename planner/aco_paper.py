@@ -1,4 +1,4 @@
-"""The paper's ant colony (Algorithm 1, eqs. 12-14), as written. ``--solver aco-paper``.
+"""The paper's ant colony (Algorithm 1, eqs. 9-11), as written. ``--solver aco-paper``.
 
 It reproduces the paper's Table I set-up (100 ants, 500 iterations, alpha = beta = 1,
 rho = 0.05, Q = 1). Choices where the paper is silent, documented here:
@@ -10,7 +10,7 @@ rho = 0.05, Q = 1). Choices where the paper is silent, documented here:
   ``tau0 = 10 Q / (m * mean(F))`` (mean over all entries of F, diagonal included).
 - **Edges are undirected** (F is symmetric, the paper's E is a set of pairs (i, j) and
   (j, i)): a deposit on (i, j) is also made on (j, i).
-- **Pheromone update** (eq. 12-13) once per iteration after all ants moved:
+- **Pheromone update** (eqs. 9-10) once per iteration after all ants moved:
   ``tau = (1 - rho) tau + sum_k chi_ij^k Q / F_ij`` over the edges of each ant's open path
   (no closing edge: the problem is an open Hamiltonian path).
 - **Zero-cost edges** (coincident viewpoints): F is floored at ``F_FLOOR_FRACTION`` times
@@ -136,7 +136,7 @@ def choice_matrix(tau: np.ndarray, eta: np.ndarray, alpha: float, beta: float) -
 def update_pheromone(
     tau: np.ndarray, cost: np.ndarray, paths: np.ndarray, *, rho: float, q: float, closed: bool = False
 ) -> np.ndarray:
-    """Eq. (12)-(13) on a copy of ``tau``; returns the new matrix (for tests and callers).
+    """Eqs. (9)-(10) on a copy of ``tau``; returns the new matrix (for tests and callers).
 
     tau : (n, n); cost : (n, n) floored F; paths : (ants, n) int open paths.
     """
@@ -160,7 +160,7 @@ def solve_paper(
     time_limit_s: float | None = None,
     depot: int | None = None,
 ) -> PaperAcoOutput:
-    """Algorithm 1 of the paper on the cost matrix ``cost`` : (n, n) float (eq. 11).
+    """Algorithm 1 of the paper on the cost matrix ``cost`` : (n, n) float (F, eq. 8).
 
     Returns the best open path found (best-so-far over all iterations) and its J computed
     with the unfloored ``cost``. ``time_limit_s`` (None: no limit) is a safety net for

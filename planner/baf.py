@@ -11,7 +11,7 @@ Choices where the paper (and its reference) is vague, documented here:
 - **Blocks**: within a layer, the ``clusters`` ids (DBSCAN, several blocks) when given;
   otherwise the whole layer is one block. Blocks of a layer are visited one after the
   other, nearest next (the block holding the viewpoint cheapest to reach from the current
-  end, in F of eq. 11).
+  end, in F of eq. 8).
 - **Sweep**: a block's viewpoints are ordered by angle around the block's centroid (x, y).
   A closed ring is swept in the layer's direction, starting at the viewpoint cheapest to
   reach from where the path is (the previous end, or home), once around, ending beside

@@ -1,16 +1,16 @@
-"""Path cost of the paper (eqs. 10-11) and the authors' MATLAB variant.
+"""Path cost of the paper (eqs. 7-8) and the authors' MATLAB variant.
 
-The specification is the paper's equation (11)::
+The specification is the paper's equation (8)::
 
     F_ij = w1 * ||P_i^xy - P_j^xy|| + w2 * |P_i^z - P_j^z|
 
-and equation (10): ``J`` is the sum of ``F`` over the edges of the path. The path is an
+and equation (7): ``J`` is the sum of ``F`` over the edges of the path. The path is an
 open Hamiltonian path (free ends) unless a launch point closes it (``endpoints: home``).
 
 :func:`matlab_path_cost` reproduces the cost the authors' published MATLAB code
 (duynamrcv/aco_3d_ipp, ``CreateModel.m`` and ``TourCost.m``) actually computes; the
 magnitudes of the paper's Table I (about 1.2e4 for the Turtle Tower) are of that cost,
-not of equation (10). It is only for comparing with Table I.
+not of equation (7). It is only for comparing with Table I.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _as_points(points_m: np.ndarray) -> np.ndarray:
 
 
 def pair_cost(a_m: np.ndarray, b_m: np.ndarray, *, w1: float = 1.0, w2: float = 2.0) -> np.ndarray:
-    """Edge cost F (eq. 11) between matching rows of ``a_m`` and ``b_m``.
+    """Edge cost F (eq. 8) between matching rows of ``a_m`` and ``b_m``.
 
     Parameters
     ----------
@@ -46,7 +46,7 @@ def pair_cost(a_m: np.ndarray, b_m: np.ndarray, *, w1: float = 1.0, w2: float = 
 
 
 def cost_matrix(points_m: np.ndarray, *, w1: float = 1.0, w2: float = 2.0) -> np.ndarray:
-    """The matrix F of eq. (11); symmetric, zero diagonal.
+    """The matrix F of eq. (8); symmetric, zero diagonal.
 
     Parameters
     ----------
@@ -84,7 +84,7 @@ def path_cost(
     w2: float = 2.0,
     home_m: np.ndarray | None = None,
 ) -> float:
-    """J (eq. 10) of the path visiting ``points_m`` in ``order``.
+    """J (eq. 7) of the path visiting ``points_m`` in ``order``.
 
     Parameters
     ----------
@@ -130,7 +130,7 @@ MATLAB_FAR_XY_M = 50.0
 
 
 def matlab_cost_matrix(points_m: np.ndarray) -> np.ndarray:
-    """The authors' MATLAB edge cost (``CreateModel.m``), NOT eq. (11).
+    """The authors' MATLAB edge cost (``CreateModel.m``), NOT eq. (8).
 
     ``D_ij = 1.2 |d| + k |dxy| + 2 |dz|`` with ``k = 1`` if ``|dxy| < 50`` m else ``k = 4``
     (``d`` the 3D difference). Weights are fixed in their code.

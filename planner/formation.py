@@ -1,4 +1,4 @@
-"""Camera footprint and the virtual-leader formation (paper eqs. 1-4).
+"""Camera footprint and the virtual-leader formation (paper eqs. 1-3).
 
 Conventions
 -----------
@@ -12,7 +12,8 @@ Conventions
   ``h_ij = overlap_h * h`` vertically, so (eq. 2) ``delta_ij = [0, sgn * (w - w_ij),
   sgn * (h - h_ij)]`` and (eq. 3) ``Delta_j = Delta_i + delta_ij``, started from the
   virtual leader at the centre of the grid.
-* The formation footprint is ``w_f = cols * w - (cols - 1) * w_ij`` and
+* The formation footprint (the paper's "largest width w_f and height h_f", given
+  without a formula after eq. 3) is ``w_f = cols * w - (cols - 1) * w_ij`` and
   ``h_f = rows * h - (rows - 1) * h_ij``.
 * Offsets are in the leader's body frame: x forward along the (horizontal) look
   direction, y to the left, z up. Followers are numbered row-major starting at the
@@ -26,9 +27,9 @@ Conventions
   and the per-drone missions all place followers with it.
 
 The paper's setup (alpha 49.4 deg, beta 63 deg, d 20 m, 2 x 2) states w_f = 48 m and
-h_f = 34 m without the overlaps. Solving eq. 4 for them gives overlap_w = 0.04178 and
-overlap_h = 0.15197 (of one footprint); the defaults 0.0418 and 0.1520 give
-w_f = 47.999 m and h_f = 33.999 m.
+h_f = 34 m without the overlaps. Solving the formation footprint above for them gives
+overlap_w = 0.04178 and overlap_h = 0.15197 (of one footprint); the defaults 0.0418 and
+0.1520 give w_f = 47.999 m and h_f = 33.999 m.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ class FormationSpec:
 
 @dataclass(frozen=True)
 class Formation:
-    """The computed formation (paper eqs. 1-4) and the camera it was computed for.
+    """The computed formation (paper eqs. 1-3) and the camera it was computed for.
 
     footprint_h_m, footprint_w_m : one camera's footprint at distance d (eq. 1).
     h_f_m, w_f_m : the whole formation's footprint (height along z, width horizontal).

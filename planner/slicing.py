@@ -1,4 +1,5 @@
-"""Horizontal slicing of a mesh (paper eqs. 6-7): plane heights and section samples."""
+"""Horizontal slicing of a mesh (paper eq. 5 and the plane range before it): plane heights and
+section samples."""
 
 from __future__ import annotations
 
@@ -92,7 +93,7 @@ def _thin(pts: np.ndarray, nn: np.ndarray, spacing_m: float) -> tuple[np.ndarray
 
 
 def section_segments(vertices: np.ndarray, faces: np.ndarray, z: float) -> tuple[np.ndarray, np.ndarray]:
-    """Segments where the plane at height z cuts the triangles (eq. 7).
+    """Segments where the plane at height z cuts the triangles (C_j, eq. 5).
 
     vertices : (n, 3) float; faces : (m, 3) int.
 

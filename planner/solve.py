@@ -2,7 +2,7 @@
 
 :func:`solve` is the one entry point: it takes the viewpoints, a validated
 :class:`SolverParams` (scenario section ``solver:``) and a ``numpy.random.Generator``,
-and returns a :class:`SolveResult` scored with the paper's J (eqs. 10-11).
+and returns a :class:`SolveResult` scored with the paper's J (eqs. 7-8).
 
 Solvers
 -------
@@ -28,10 +28,10 @@ viewpoints in the chosen order, so both variants can be compared with Table I.
 
 Cost of the legs as flown
 -------------------------
-``cost_m`` (n x n) replaces eq. (10)'s F between viewpoints in the search of ``aco`` and
+``cost_m`` (n x n) replaces eq. (8)'s F between viewpoints in the search of ``aco`` and
 ``aco-paper`` (e.g. :func:`planner.routing.routed_cost_matrix`: the F of the detour
 where the straight leg is blocked); the home legs keep the straight F. ``baf`` ignores
-it (the paper's baseline). ``cost_j`` stays the paper's J (eq. 10 on straight legs, for
+it (the paper's baseline). ``cost_j`` stays the paper's J (eq. 7 on straight legs, for
 Table I); ``cost_routed_j`` / ``cost_routed_with_home_j`` are the J on ``cost_m``;
 :attr:`SolveResult.objective_j` is what the solver minimised.
 """
@@ -62,7 +62,7 @@ class SolverParams:
     """Which solver, its parameters, and the path ends (paper section IV, Table I setup).
 
     Common
-        name : 'aco' | 'aco-paper' | 'baf'; w1, w2 : weights of eq. (11);
+        name : 'aco' | 'aco-paper' | 'baf'; w1, w2 : weights of eq. (8);
         endpoints : 'free' | 'home'; seed : base seed; runs : seeds run by the pipeline
         (seed, seed+1, ...).
     Paper's Algorithm 1 (``aco-paper``), defaults = the paper's setup
@@ -147,7 +147,7 @@ class SolveResult:
     solver : the solver's name.
     order : (n,) int, permutation of range(n): the visiting order of the viewpoints
         (for ``endpoints: home`` the flight is home -> order -> home).
-    cost_j : J (eq. 10, straight legs) of the open path through the viewpoints in
+    cost_j : J (eq. 7, straight legs) of the open path through the viewpoints in
         ``order``: the paper's J, for Table I.
     cost_with_home_j : J including both home legs, or None for free ends.
     cost_routed_j : J of the open path on the caller's ``cost_m`` (the legs as flown,
@@ -258,7 +258,7 @@ def solve(
         Called once per iteration (``total``: the iteration cap in force).
     cost_m : (n, n) float or None
         Symmetric edge costs between viewpoints that ``aco`` and ``aco-paper`` minimise
-        instead of eq. (10)'s F (e.g. the routed legs of
+        instead of eq. (8)'s F (e.g. the routed legs of
         :func:`planner.routing.routed_cost_matrix`); ``baf`` ignores it. Home legs keep
         the straight F.
 
@@ -368,7 +368,7 @@ def _objective(p, order, home, cm, params) -> float:
 
 def _cost_with_depot(p: np.ndarray, home: np.ndarray | None, params: SolverParams,
                      cm: np.ndarray | None = None) -> np.ndarray:
-    """F of eq. (11) (or ``cm``); with a home point, one more row/column (index n) for it."""
+    """F of eq. (8) (or ``cm``); with a home point, one more row/column (index n) for it."""
     if home is None:
         return cost_matrix(p, w1=params.w1, w2=params.w2) if cm is None else cm.copy()
     q = np.vstack([p, home[None, :]])

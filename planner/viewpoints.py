@@ -1,17 +1,18 @@
-"""Viewpoint generation (paper eqs. 5-9).
+"""Viewpoint generation (paper eqs. 4-6).
 
 Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
 
-1. delta_w = w_f - w_o, delta_h = h_f - h_o (eq. 5), with w_o = ``overlap_w * w_f`` and
+1. delta_w = w_f - w_o, delta_h = h_f - h_o (eq. 4), with w_o = ``overlap_w * w_f`` and
    h_o = ``overlap_h * h_f``.
-2. Slice planes lambda_j (eq. 6, :func:`planner.slicing.slice_heights`).
-3. Section points every ``section_spacing_m`` along each plane's cut (eq. 7), each with
-   the horizontal part of its face's outward normal.
+2. Slice planes lambda_j from min z + h_f/2 to max z - h_f/2 in steps of delta_h (the
+   paper's text before eq. 5, :func:`planner.slicing.slice_heights`).
+3. Section points every ``section_spacing_m`` along each plane's cut (C_j, eq. 5), each
+   with the horizontal part of its face's outward normal.
 4. DBSCAN per slice on the xy of those points (``dbscan_eps_m``, ``dbscan_min_samples``):
    one cluster per block (two towers -> two clusters).
-5. Offset every point by d along its normal (eq. 8), drop offsets that are inside the
-   structure or closer than ``clearance_frac * d`` to any part of the surface (concave
-   corners, nearby blocks), order each cluster along its contour and keep evenly
+5. Offset every point by d along its normal (P = C + d v, eq. 6), drop offsets that are
+   inside the structure or closer than ``clearance_frac * d`` to any part of the surface
+   (concave corners, nearby blocks), order each cluster along its contour and keep evenly
    spaced points at most delta_w apart (the paper's "down-sampling by delta_w").
    The look vector is minus the normal: horizontal, towards the wall.
 6. Roofs: slicing never sees upward faces. Exposed upward faces (tilt below
@@ -82,10 +83,10 @@ MODES = ("full", "paper")
 class ViewpointParams:
     """Overlaps between consecutive formation footprints (fractions), DBSCAN settings, mode.
 
-    overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 5 (0: footprints touch); also
+    overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 4 (0: footprints touch); also
         the overlaps of the roof tiles (delta_h along x, delta_w along y).
     mode : ``full`` (default; evenly spread slices up to max z - h_f/2 plus roof
-        viewpoints) or ``paper`` (eq. 6 slices exactly, no roofs). Both keep the safety
+        viewpoints) or ``paper`` (the paper's slice planes exactly, no roofs). Both keep the safety
         filter below; ``clearance_frac: 0`` turns its distance part off.
     dbscan_eps_m, dbscan_min_samples : DBSCAN of each slice's section points.
     section_spacing_m : spacing of the section points along the cut.

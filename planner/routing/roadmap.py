@@ -27,7 +27,7 @@ class Router:
 
     field : the distance field. nodes_m : (k, 3) float, the first ``n_fixed`` are the
     viewpoints (in the order given to :func:`build_router`), then the transit nodes.
-    graph : (k, k) scipy.sparse CSR, symmetric, edge weight F (eq. 11) of each clear edge.
+    graph : (k, k) scipy.sparse CSR, symmetric, edge weight F (eq. 8) of each clear edge.
     pairs : (e, 2) int, every candidate edge (k nearest neighbours); pair_clear : (e,)
         bool, the clear ones (in ``graph``); pair_min_m : (e,) float, the least field
         distance along each blocked one (inf for clear ones; for the relaxed fallback).

@@ -1,4 +1,4 @@
-"""The paper's Algorithm 1, piece by piece (eqs. 12-14) and as a whole."""
+"""The paper's Algorithm 1, piece by piece (eqs. 9-11) and as a whole."""
 
 from __future__ import annotations
 

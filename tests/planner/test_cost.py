@@ -1,4 +1,4 @@
-"""Cost of eq. (10)-(11) and the authors' MATLAB cost, against hand-computed values."""
+"""Cost of eqs. (7)-(8) and the authors' MATLAB cost, against hand-computed values."""
 
 from __future__ import annotations
 

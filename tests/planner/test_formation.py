@@ -1,4 +1,4 @@
-"""Camera footprint and formation (paper eqs. 1-4) against hand-computed values."""
+"""Camera footprint and formation (paper eqs. 1-3) against hand-computed values."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Viewpoints (paper eqs. 5-9): distance and look, clusters per block, odd models."""
+"""Viewpoints (paper eqs. 4-6): distance and look, clusters per block, odd models."""
 
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ def test_paper_mode_has_no_roof_and_fewer_points(twin, twin_vps):
     paper = generate_viewpoints(twin, FORMATION, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
     assert not paper.roof.any() and twin_vps.roof.any()
     assert len(paper) < len(twin_vps)
-    # paper's eq. 6: planes from min z + h_f/2 in steps of delta_h, not above max z - h_f/2
+    # the paper's slice planes (text before eq. 5): from min z + h_f/2 in steps of delta_h, not above max z - h_f/2
     h_f = FORMATION.h_f_m
     np.testing.assert_allclose(paper.heights_m[:2], [h_f / 2, 1.5 * h_f])
     assert paper.heights_m[-1] <= 669.75 - h_f / 2
