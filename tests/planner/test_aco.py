@@ -196,7 +196,13 @@ def test_work_budget_depends_only_on_n_and_params():
     assert big > work_budget_iterations(1000, **kw)  # window iterations cost ~ window: more for more
     assert work_budget_iterations(600, **kw, effort=2.0) >= 2 * mid - 1
     assert work_budget_iterations(100, **kw, effort=1e-6) == 50
-    assert work_budget_iterations(600, **kw) == work_budget_iterations(600, **kw)
+    # hand-computed: whole paths, ceil(1.8e6 / (5 ants * (n + 1) nodes)); windows (n + 1 > 700),
+    # ceil(280 * (n + 1) / (5 ants * 50 nodes))
+    assert work_budget_iterations(485, **kw) == 741  # 740.74
+    assert work_budget_iterations(600, **kw) == 600  # 599.0017
+    assert work_budget_iterations(699, **kw) == 515  # 514.29, n + 1 = 700: still whole paths
+    assert work_budget_iterations(1000, **kw) == 1122  # 1121.12, windows
+    assert work_budget_iterations(2000, **kw) == 2242  # 2241.12
 
 
 def test_work_budget_stops_the_search_and_sets_the_progress_total():

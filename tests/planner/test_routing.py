@@ -237,7 +237,8 @@ def test_scenario_routing_section():
 @pytest.fixture(scope="module")
 def small_plans():
     mesh = load_model(ModelSpec(procedural="small_tower"))
-    solver = SolverParams(name="aco", time_limit_s=0.3, aco_iterations=50)
+    # a deterministic budget (at most 50 iterations), no clock: the same plans under any load
+    solver = SolverParams(name="aco", aco_iterations=50)
 
     def run(mode):
         settings = PlanSettings(coverage=CoverageParams(enabled=False), solver=solver, routing=RoutingParams(mode=mode))
@@ -256,6 +257,8 @@ def test_straight_mode_is_the_papers(small_plans):
     assert r["blocked_straight"] > 0  # the paper's straight legs graze the L-shaped building
     assert r["J_routed"] == pytest.approx(r["J_straight"])
     assert r["J_straight"] == pytest.approx(straight.results["aco"][0].cost_j)
+    for plan_ in small_plans[1:]:  # stopped by its iteration budget or stagnation, never by a clock
+        assert {r.stop_reason for r in plan_.results["aco"]} <= {"max_iterations", "stagnation", "work_budget"}
 
 
 def test_detour_mode_higher_J_clear_legs(small_plans):
