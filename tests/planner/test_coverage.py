@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
 
 from planner.coverage import CoverageParams, estimate_coverage, sample_surface
-from planner.errors import ParamError
+from planner.errors import ParamError, PlannerError
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.model_io import ModelSpec, load_model
 from planner.raycast import SegmentIndex
@@ -100,3 +102,17 @@ def test_roof_coverage_is_the_flown_layout_and_does_not_depend_on_the_order():
         pts, looks = np.vstack([w, top]), np.vstack([wl, down])
         covs.append(estimate_coverage(roof, pts, looks, FORM, params, rng=np.random.default_rng(1))["upward"])
     assert covs[0] == covs[1] == cov["upward"]
+
+
+def test_field_of_view_and_range_come_from_the_formations_camera():
+    block = trimesh.creation.box(extents=(40, 40, 30)).apply_translation([0, 0, 15])
+    p = np.array([[20.0 + CAM.distance_m, 0, 15]])
+    look = np.array([[-1.0, 0, 0]])
+    narrow = make_formation(Camera(alpha_deg=20.0, beta_deg=20.0), FormationSpec())
+    wide = estimate_coverage(block, p, look, FORM, PARAMS, rng=np.random.default_rng(0))
+    slim = estimate_coverage(block, p, look, narrow, PARAMS, rng=np.random.default_rng(0))
+    assert 0.0 < slim["vertical"] < wide["vertical"]  # the narrower camera sees less of the wall
+    far = make_formation(Camera(distance_m=40.0), FormationSpec())
+    assert estimate_coverage(block, p, look, far, PARAMS, rng=np.random.default_rng(0))["max_range_m"] == 1.5 * 40.0
+    with pytest.raises(PlannerError, match="no camera"):
+        estimate_coverage(block, p, look, dataclasses.replace(FORM, camera=None), PARAMS, rng=np.random.default_rng(0))

@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from planner.errors import ParamError
+from planner.errors import ParamError, PlannerError
 from planner.formation import (
     Camera,
+    Formation,
     FormationSpec,
     follower_positions,
     formation_frames,
@@ -112,3 +113,14 @@ def test_tilted_frame_forward_is_the_look(elev_deg):
     assert ff.pitch_deg[0] == pytest.approx(elev_deg)
     # untilted: body z stays up
     np.testing.assert_allclose(formation_frames(look, tilt=False).frames[0][:, 2], [0, 0, 1], atol=1e-12)
+
+
+def test_formation_carries_the_camera_of_its_footprints():
+    cam = Camera(alpha_deg=60.0, beta_deg=90.0, distance_m=12.5)
+    f = make_formation(cam, FormationSpec())
+    assert f.camera is cam and f.distance_m == 12.5
+    assert (f.footprint_h_m, f.footprint_w_m) == footprint(cam)
+    bare = Formation(footprint_h_m=9.0, footprint_w_m=13.0, h_f_m=17.0, w_f_m=25.0, offsets_m=np.zeros((1, 3)))
+    assert bare.camera is None and bare.n_uav == 1  # a hand-built formation (mission tests) still works
+    with pytest.raises(PlannerError, match="no camera"):
+        _ = bare.distance_m

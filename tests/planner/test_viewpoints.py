@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import trimesh
 
 from planner.coverage import CoverageParams, estimate_coverage
-from planner.errors import ParamError
+from planner.errors import ParamError, PlannerError
 from planner.formation import Camera, FormationSpec, follower_positions, make_formation
 from planner.mesh import clean_mesh
 from planner.model_io import ModelSpec, load_model
@@ -236,3 +237,22 @@ def test_roof_tiles_match_the_flown_formation_footprint():
     cov = estimate_coverage(block, vps.positions_m[roof], vps.look[roof], FORMATION,
                             CoverageParams(samples=4000), rng=np.random.default_rng(1))
     assert cov["upward"] >= 0.995
+
+
+def test_d_comes_from_the_formation_and_nowhere_else():
+    # generate_viewpoints has no parameter through which a d other than the formation's
+    # (the d its footprints h_f, w_f were computed at) could come in
+    params = inspect.signature(generate_viewpoints).parameters
+    assert not [p for p in params if p in ("d", "distance", "distance_m", "camera")]
+    l_shape = load_model(ModelSpec(procedural="small_tower"))
+    with pytest.raises(TypeError):
+        generate_viewpoints(l_shape, FORMATION, 30.0, ViewpointParams(), rng=np.random.default_rng(0))
+    # the viewpoints are where the formation's camera puts them: at 15 m and 25 m
+    for d in (15.0, 25.0):
+        form = make_formation(Camera(distance_m=d), FormationSpec())
+        vps = generate_viewpoints(l_shape, form, ViewpointParams(mode="paper"), rng=np.random.default_rng(0))
+        assert np.median(np.abs(_look_hits(l_shape, vps) - d)) < 0.05 * d
+    # a formation built by hand from its figures has no camera, hence no d to plan with
+    bare = dataclasses.replace(FORMATION, camera=None)
+    with pytest.raises(PlannerError, match="no camera"):
+        generate_viewpoints(l_shape, bare, ViewpointParams(), rng=np.random.default_rng(0))
