@@ -22,6 +22,8 @@ import scipy.sparse
 import trimesh
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from planner.errors import ModelError
+
 
 def face_components(mesh: trimesh.Trimesh) -> np.ndarray:
     """Label of the connected part (through shared edges) of each face: (n_faces,) int."""
@@ -251,12 +253,15 @@ def splat_mesh(points: np.ndarray, normals: np.ndarray, size_m: float) -> trimes
 
 
 def clean_point_cloud(
-    points: np.ndarray, *, voxel_m: float | None = None, k: int = 16, std_ratio: float = 2.0
+    points: np.ndarray, *, voxel_m: float | None = None, k: int = 16, std_ratio: float = 2.0,
+    min_points: int = 10,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Down-sample, filter and estimate normals of a point cloud.
 
     voxel_m : voxel size; ``None`` picks the largest extent / 300 (the extent between the
         0.5 and 99.5 percentiles, so far outliers do not inflate it).
+    min_points : fewer points than this after filtering raise :class:`ModelError` (before
+        the normals, whose neighbourhoods need a few points).
 
     Returns
     -------
@@ -267,6 +272,8 @@ def clean_point_cloud(
         voxel_m = max(float((hi - lo).max()) / 300.0, 1e-6)
     pts = voxel_downsample(points, voxel_m)
     pts = pts[remove_outliers(pts, k=k, std_ratio=std_ratio)]
+    if len(pts) < min_points:
+        raise ModelError(f"the point cloud has fewer than {min_points} points after filtering")
     return pts, estimate_normals(pts, k=k), voxel_m
 
 

@@ -30,6 +30,8 @@ FORMATS = ("stl", "ply", "obj")
 MAX_EXTENT_M = 5000.0
 #: Thinnest extent (metres) of something a drone can inspect all around.
 MIN_EXTENT_M = 0.01
+#: Fewest points a point cloud may keep after down-sampling and outlier removal.
+MIN_CLOUD_POINTS = 10
 
 UP_AXIS = {
     "z": np.eye(3),
@@ -159,9 +161,10 @@ def to_planning_frame(
             f"{spec.units!r} ({hint})"
         )
     if faces is None:
-        pts, normals, voxel = mesh_mod.clean_point_cloud(v, voxel_m=spec.voxel_m)
-        if len(pts) < 10:
-            raise ModelError(f"{label}: the point cloud has fewer than 10 points after filtering")
+        try:
+            pts, normals, voxel = mesh_mod.clean_point_cloud(v, voxel_m=spec.voxel_m, min_points=MIN_CLOUD_POINTS)
+        except ModelError as e:
+            raise ModelError(f"{label}: {e}") from e
         surface = mesh_mod.splat_mesh(pts, normals, 1.5 * voxel)
     else:
         if faces.min() < 0 or faces.max() >= len(v):

@@ -137,6 +137,17 @@ def test_bad_models(tmp_path, name, maker, needle):
     assert str(path) in str(e.value)
 
 
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_a_point_cloud_of_a_few_points_is_a_model_error(tmp_path, n):
+    # fewer points than the normals' neighbourhoods need: a ModelError naming the file,
+    # not scikit-learn's ValueError about n_neighbors
+    path = tmp_path / f"few_{n}.ply"
+    trimesh.PointCloud(np.random.default_rng(n).uniform(0.0, 10.0, (n, 3))).export(path)
+    with pytest.raises(ModelError, match="fewer than 10 points after filtering") as e:
+        load_model(ModelSpec(path=str(path)))
+    assert str(path) in str(e.value)
+
+
 def test_pure_frame_function_checks_nan():
     with pytest.raises(ModelError, match="NaN"):
         to_planning_frame(np.array([[0.0, 0, 0], [np.nan, 0, 0], [0, 1, 0]]), np.array([[0, 1, 2]]),
