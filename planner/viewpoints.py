@@ -15,42 +15,14 @@ Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
    (concave corners, nearby blocks), order each cluster along its contour and keep evenly
    spaced points at most delta_w apart (the paper's "down-sampling by delta_w").
    The look vector is minus the normal: horizontal, towards the wall.
-6. Roofs: slicing never sees upward faces. Exposed upward faces (tilt below
-   ``roof_max_tilt_deg``, nothing above them within d) are clustered (DBSCAN in 3D) and
-   tiled with viewpoints d above them, looking straight down (0, 0, -1): tiles are
-   delta_h along x and delta_w along y, the footprint of the formation actually flown
-   over a roof (:func:`planner.formation.formation_frames`, tilted: the formation lies
-   flat at d with its heading snapped to 0 or pi, so its vertical axis, h_f, lies along
-   x and its width, w_f, along y). A tile whose centre is too close to a taller part
-   moves to its roof point nearest the centre that is clear at d above it.
-
-7. Followers (``follower_clearance_m``, default 5 m, the mission's safety margin): the
-   filter of 5 and 6 keeps only the leader at ``clearance_frac * d``; at concave corners
-   or beside a taller part a follower at its offset (up to |Delta_i| = 14 m from the
-   leader for the paper's 2 x 2) can be much closer. So every candidate's followers
-   (in the frame the mission flies, :func:`planner.formation.follower_positions`, tilted
-   with the camera) must also be outside the structure and at least
-   ``follower_clearance_m`` (+ half the surface-sample spacing, the KD distance's error)
-   from the surface. A wall candidate that fails only because of its followers is first
-   pushed outward along its normal by 10 % then 20 % of d (a little farther, a slightly
-   larger footprint); otherwise it is dropped and the contour down-sampling picks its
-   clear neighbours instead (a shift along the contour). A roof tile that fails moves
-   to another clear point of the tile (as for a tile beside a taller part), or up by
-   10 % / 20 % of d. ``Viewpoints.follower_report`` counts what happened.
-
-8. Minimum height (``min_drone_height_m``, default 3 m, above the mission's default
-   ``min_alt_m`` of 2 m): every drone of the formation, at its offset in the flown frame,
-   must be at least this high above the model's base (its lowest point, the ground
-   when ``model.ground``) at every viewpoint. A viewpoint whose lowest drone would be
-   lower is lifted straight up until it is not (before the clearance filter, so a lifted
-   viewpoint is checked where it is flown). The look stays horizontal: the virtual
-   leader of a 2 x 2 carries no camera, and the lower followers' cameras still see the
-   base as long as the lift is below half a footprint height. This matters for
-   structures lower than h_f (the paper's 2 x 2 at d = 20 m has h_f = 34 m and its lower
-   row 7.8 m below the leader: a low building's mid-height plane at 4 m would put them
-   under the ground) and for short working distances. ``Viewpoints.height_report``
-   counts the lifted viewpoints. Roof viewpoints (d above the roof, formation flat) are
-   checked the same way.
+6. Roofs (``mode: full``): exposed upward faces tiled with viewpoints d above them,
+   looking straight down (:mod:`planner.roofs`).
+7. Followers: every follower of a candidate, as flown, outside the structure and at
+   least ``follower_clearance_m`` from it; failing candidates are pushed outward or
+   dropped (:mod:`planner.viewpoint_clearance`, ``Viewpoints.follower_report``).
+8. Minimum height: every drone at least ``min_drone_height_m`` above the model's base;
+   lower viewpoints are lifted (:func:`planner.viewpoint_clearance.lift_to_floor`,
+   ``Viewpoints.height_report``).
 
 Choices where the paper is vague: DBSCAN noise points are dropped; a structure lower
 than h_f gets one slice at mid-height, whose section merges cuts at several heights
@@ -71,8 +43,10 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from planner.coverage import sample_surface
-from planner.formation import Formation, follower_positions
+from planner.formation import Formation
 from planner.raycast import SegmentIndex
+from planner.roofs import roof_viewpoints
+from planner.viewpoint_clearance import FollowerCheck, filter_with_followers, lift_to_floor
 from planner.slicing import band_cut_heights, band_section_samples, section_samples, slice_heights
 from planner.validation import check_choice, check_number
 
@@ -86,19 +60,19 @@ class ViewpointParams:
     overlap_w, overlap_h : w_o / w_f and h_o / h_f of eq. 4 (0: footprints touch); also
         the overlaps of the roof tiles (delta_h along x, delta_w along y).
     mode : ``full`` (default; evenly spread slices up to max z - h_f/2 plus roof
-        viewpoints) or ``paper`` (the paper's slice planes exactly, no roofs). Both keep the safety
-        filter below; ``clearance_frac: 0`` turns its distance part off.
+        viewpoints) or ``paper`` (the paper's slice planes exactly, no roofs). Both keep
+        the safety filter below; ``clearance_frac: 0`` turns its distance part off.
     dbscan_eps_m, dbscan_min_samples : DBSCAN of each slice's section points.
     section_spacing_m : spacing of the section points along the cut.
     clearance_frac : a viewpoint must be at least this times d from every surface.
     roof_max_tilt_deg : faces tilted less than this from horizontal count as roofs.
     follower_clearance_m : every follower at its offset must be at least this far from
-        the surface (step 7 of the module docstring; 0 turns the follower check off).
+        the surface (step 7, :mod:`planner.viewpoint_clearance`; 0 turns the check off).
         The default is the mission's default safety margin.
     min_drone_height_m : every drone at every viewpoint at least this high above the
-        model's base (step 8 of the module docstring; viewpoints are lifted). The default
-        3 m passes the mission's default ``min_alt_m`` of 2 m with a margin; 0 allows
-        drones down to the base itself.
+        model's base (step 8, :mod:`planner.viewpoint_clearance`; viewpoints are
+        lifted). The default 3 m passes the mission's default ``min_alt_m`` of 2 m with a
+        margin; 0 allows drones down to the base itself.
     """
 
     overlap_w: float = 0.0
@@ -135,13 +109,13 @@ class Viewpoints:
     cluster : (n,) int, DBSCAN cluster id within the layer (several blocks -> several ids).
     roof : (n,) bool, True for roof viewpoints (look straight down), or None.
     heights_m : (k,) float, the slicing planes used.
-    follower_report : JSON-able counts of the follower check (module docstring, step 7):
+    follower_report : JSON-able counts of the follower check (step 7):
         ``without_check`` (viewpoints the leader-only filter would give),
         ``without_check_failing`` (of those, how many have a follower too close),
         ``moved_outward`` (viewpoints kept farther out), ``roof_moved`` (roof tiles
         moved within the tile), ``dropped_candidates`` (section candidates removed), or
         None when the check is off.
-    height_report : JSON-able figures of the minimum height (module docstring, step 8):
+    height_report : JSON-able figures of the minimum height (step 8):
         ``min_drone_height_m``, ``floor_z_m`` (the lowest z any drone may take),
         ``lifted`` (viewpoints lifted), ``max_lift_m``, ``cut_heights_m`` (the heights
         sectioned for a structure lower than h_f, else None).
@@ -203,100 +177,6 @@ def downsample_contour(points: np.ndarray, spacing_m: float, *, closed_tol_m: fl
     return np.unique(order[idx])
 
 
-def lift_to_floor(cand: np.ndarray, look: np.ndarray, formation: Formation, floor_z_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lift viewpoints so that no drone of the formation is below ``floor_z_m``.
-
-    cand, look : (m, 3) float. The followers are placed as flown
-    (:func:`planner.formation.follower_positions`, tilted with the look); a vertical
-    lift does not change the frame, so one pass is exact.
-
-    Returns ``(lifted (m, 3) float, lift_m (m,) float >= 0)``.
-    """
-    cand = np.asarray(cand, float)
-    if len(cand) == 0:
-        return cand.copy(), np.zeros(0)
-    if formation.n_uav > 0:
-        low = follower_positions(cand, look, formation)[:, :, 2].min(axis=1)
-        low = np.minimum(low, cand[:, 2])
-    else:
-        low = cand[:, 2]
-    lift = np.maximum(floor_z_m - low, 0.0)
-    out = cand.copy()
-    out[:, 2] += lift
-    return out, lift
-
-
-def _filter(cand: np.ndarray, tree: cKDTree, index: SegmentIndex, min_clear: float) -> np.ndarray:
-    """Mask of candidates far enough from the surface and outside the structure."""
-    if len(cand) == 0:
-        return np.zeros(0, dtype=bool)
-    dist, _ = tree.query(cand)
-    ok = dist >= min_clear
-    if ok.any():
-        ok[np.nonzero(ok)[0][index.inside(cand[ok])]] = False
-    return ok
-
-
-@dataclass(frozen=True)
-class _FollowerCheck:
-    """Follower clearance (module docstring, step 7): formation, threshold (m).
-
-    ``need_inside``: whether a follower can be inside the structure at all. It cannot
-    when the leader's clearance (less 3 sample spacings, the KD error) exceeds the largest offset
-    |Delta_i|: the segment leader -> follower would have to cross the surface within
-    |Delta_i| of a leader that is farther than that from it. Then the ray-cast inside
-    test of the followers is skipped.
-    """
-
-    formation: Formation
-    min_m: float
-    need_inside: bool = True
-
-    def ok(self, cand: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex) -> np.ndarray:
-        """(m,) bool: every follower of each candidate (look (m, 3)) is outside and clear."""
-        if len(cand) == 0:
-            return np.zeros(0, dtype=bool)
-        fol = follower_positions(cand, look, self.formation)  # (m, n_uav, 3)
-        flat = fol.reshape(-1, 3)
-        dist, _ = tree.query(flat)
-        good = dist >= self.min_m
-        if self.need_inside and good.any():
-            good[np.nonzero(good)[0][index.inside(flat[good])]] = False
-        return good.reshape(fol.shape[:2]).all(axis=1)
-
-
-def _filter_with_followers(
-    cand: np.ndarray, normal: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex,
-    min_clear: float, followers: "_FollowerCheck | None", push_m: tuple[float, ...],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Leader and follower filter, pushing follower failures outward along ``normal``.
-
-    Returns ``(ok, cand, moved, leader_ok)``: the mask, the (possibly moved) candidates,
-    which ones were pushed, and the leader-only mask.
-    """
-    lead_ok = _filter(cand, tree, index, min_clear)
-    moved = np.zeros(len(cand), dtype=bool)
-    if followers is None or not lead_ok.any():
-        return lead_ok, cand, moved, lead_ok
-    cand = cand.copy()
-    ok = lead_ok.copy()
-    idx = np.flatnonzero(lead_ok)
-    ok[idx] = followers.ok(cand[idx], look[idx], tree, index)
-    for push in push_m:
-        bad = np.flatnonzero(lead_ok & ~ok)
-        if len(bad) == 0:
-            break
-        c2 = cand[bad] + push * normal[bad]
-        good = _filter(c2, tree, index, min_clear)
-        if good.any():
-            g = np.flatnonzero(good)
-            good[g] = followers.ok(c2[g], look[bad[g]], tree, index)
-        cand[bad[good]] = c2[good]
-        ok[bad[good]] = True
-        moved[bad[good]] = True
-    return ok, cand, moved, lead_ok
-
-
 def generate_viewpoints(
     mesh: Any,
     formation: Formation,
@@ -336,7 +216,7 @@ def generate_viewpoints(
     if params.follower_clearance_m > 0 and formation.n_uav > 0:
         spacing = math.sqrt(float(mesh.area) / max(clearance_samples, 1))
         reach = float(np.linalg.norm(formation.offsets_m, axis=1).max())
-        followers = _FollowerCheck(formation, params.follower_clearance_m + 0.5 * spacing,
+        followers = FollowerCheck(formation, params.follower_clearance_m + 0.5 * spacing,
                                    need_inside=min_clear - 3.0 * spacing <= reach)
         report = {"follower_clearance_m": params.follower_clearance_m, "threshold_m": round(followers.min_m, 3),
                   "without_check": 0, "without_check_failing": 0, "moved_outward": 0, "roof_moved": 0,
@@ -364,7 +244,7 @@ def generate_viewpoints(
             sel = labels == k
             cand0, lift = lift_to_floor(pts[sel] + d * nrm[sel], -nrm[sel], formation, floor_z)
             closed_tol = max(delta_w, 5 * params.section_spacing_m)
-            ok, cand, moved, lead_ok = _filter_with_followers(
+            ok, cand, moved, lead_ok = filter_with_followers(
                 cand0, nrm[sel], -nrm[sel], tree, index, min_clear, followers, push_m)
             if report is not None and lead_ok.any():
                 # what the leader-only filter would have kept, and how many of those fail
@@ -389,7 +269,7 @@ def generate_viewpoints(
             roof.append(np.zeros(len(keep), dtype=bool))
     n_layers = len(heights)
     if params.mode == "full":
-        for i, (p, lk, cl) in enumerate(_roof_viewpoints(mesh, formation, params, tree, index, rng,
+        for i, (p, lk, cl) in enumerate(roof_viewpoints(mesh, formation, params, tree, index, rng,
                                                          followers=followers, push_m=push_m, report=report,
                                                          floor_z_m=floor_z, height_report=height_report)):
             pos.append(p)
@@ -411,114 +291,3 @@ def generate_viewpoints(
         follower_report=report,
         height_report=height_report,
     )
-
-
-def _roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
-                     tree: cKDTree, index: SegmentIndex, rng: np.random.Generator, *,
-                     followers: "_FollowerCheck | None" = None, push_m: tuple[float, ...] = (),
-                     report: dict | None = None, floor_z_m: float = -math.inf,
-                     height_report: dict | None = None):
-    """Yield (positions, looks, cluster ids) per roof level, lowest level first.
-
-    With ``followers``, a tile also needs every follower clear (module docstring, step 7);
-    ``report`` gets the roof counts. Every candidate is first lifted so that no drone is
-    below ``floor_z_m`` (module docstring, step 8; ``height_report`` counts them).
-    """
-    d = float(formation.distance_m)
-    down = np.array([0.0, 0.0, -1.0])
-    up = np.array([0.0, 0.0, 1.0])
-
-    def lifted(c: np.ndarray) -> np.ndarray:
-        return lift_to_floor(c, np.tile(down, (len(c), 1)), formation, floor_z_m)[0]
-
-    def check(c: np.ndarray) -> np.ndarray:
-        ok = _filter(c, tree, index, min_clear)
-        if followers is not None and ok.any():
-            i = np.flatnonzero(ok)
-            ok[i] = followers.ok(c[i], np.tile(down, (len(i), 1)), tree, index)
-        return ok
-
-    upf = mesh.face_normals[:, 2] >= math.cos(math.radians(params.roof_max_tilt_deg))
-    if not upf.any():
-        return
-    area_up = float(mesh.area_faces[upf].sum())
-    s = params.section_spacing_m
-    n = int(np.clip(area_up / (4 * s * s), 200, 50000))  # one per (2 s)^2
-    sub = mesh.submesh([np.nonzero(upf)[0]], append=True)
-    pts, _, _ = sample_surface(sub, n, rng)
-    # exposed: nothing above within d
-    lift = pts + [0.0, 0.0, 1e-3]
-    blocked = index.segment_hits(lift, lift + [0.0, 0.0, d])
-    pts = pts[~blocked]
-    if len(pts) == 0:
-        return
-    eps = max(params.dbscan_eps_m, 2.5 * s)
-    labels = DBSCAN(eps=eps, min_samples=params.dbscan_min_samples).fit_predict(pts)
-    groups = [labels == k for k in range(labels.max() + 1)]
-    groups.sort(key=lambda g: float(pts[g, 2].mean()))
-    # the flown roof formation (planner.formation.formation_frames, tilted: flat at d,
-    # heading 0 or pi) has its vertical axis (h_f) along x and its width (w_f) along y
-    tile_x = formation.h_f_m * (1.0 - params.overlap_h)
-    tile_y = formation.w_f_m * (1.0 - params.overlap_w)
-    min_clear = params.clearance_frac * d
-    for ci, g in enumerate(groups):
-        p = pts[g]
-        lo = p[:, :2].min(axis=0)
-        span = p[:, :2].max(axis=0) - lo
-        nx = max(1, int(math.ceil(span[0] / tile_x - 1e-9)))
-        ny = max(1, int(math.ceil(span[1] / tile_y - 1e-9)))
-        # tiles centred on the roof's bounding box
-        cx = np.floor((p[:, 0] - lo[0]) / max(span[0], 1e-9) * nx).clip(0, nx - 1)
-        cy = np.floor((p[:, 1] - lo[1]) / max(span[1], 1e-9) * ny).clip(0, ny - 1)
-        key = (cx * ny + cy).astype(np.int64)
-        uk, inv = np.unique(key, return_inverse=True)
-        inv = inv.ravel()
-        # each tile's viewpoint above the middle of its points' bounding box: a tile no
-        # larger than the flown footprint is then covered whatever its points' shape
-        t_lo = np.full((len(uk), 2), np.inf)
-        t_hi = np.full((len(uk), 2), -np.inf)
-        np.minimum.at(t_lo, inv, p[:, :2])
-        np.maximum.at(t_hi, inv, p[:, :2])
-        centre = 0.5 * (t_lo + t_hi)
-        top = np.full(len(uk), -np.inf)
-        np.maximum.at(top, inv, p[:, 2])
-        cand, tile_lift = lift_to_floor(np.column_stack([centre, top + d]), np.tile(down, (len(uk), 1)),
-                                        formation, floor_z_m)
-        ok = check(cand)
-        lead_ok = _filter(cand, tree, index, min_clear) if followers is not None else ok
-        if report is not None:
-            report["without_check"] += int(lead_ok.sum())
-            report["without_check_failing"] += int((lead_ok & ~ok).sum())
-        # a tile whose centre is too close to a taller part (a wall beside a lower roof),
-        # or whose followers are: take the roof point of that tile that is clear at d
-        # above it, nearest the centre; failing that (followers), a little higher
-        for t in np.nonzero(~ok)[0]:
-            mine = inv == t
-            alt = lifted(p[mine] + [0.0, 0.0, d])
-            good = check(alt)
-            if good.any():
-                alt = alt[good]
-                best = int(np.argmin(np.linalg.norm(alt[:, :2] - centre[t], axis=1)))
-                cand[t] = alt[best]
-                ok[t] = True
-                if report is not None and lead_ok[t]:
-                    report["roof_moved"] += 1
-                continue
-            if followers is not None and lead_ok[t]:
-                for push in push_m:
-                    c2 = cand[t] + push * up
-                    if check(c2[None])[0]:
-                        cand[t] = c2
-                        ok[t] = True
-                        if report is not None:
-                            report["moved_outward"] += 1
-                        break
-        if not ok.any():
-            continue
-        cand = cand[ok]
-        if height_report is not None:  # tiles lifted by the floor (step 8)
-            rise = tile_lift[ok]
-            height_report["lifted"] += int((rise > 1e-9).sum())
-            height_report["max_lift_m"] = max(height_report["max_lift_m"], float(rise.max(initial=0.0)))
-        look = np.tile([0.0, 0.0, -1.0], (len(cand), 1))
-        yield cand, look, np.full(len(cand), ci)
