@@ -324,7 +324,8 @@ def route_path(viewpoints: PlanViewpoints, costs: LegCosts, order: ViewpointOrde
     p = np.asarray(viewpoints.viewpoints.positions_m, dtype=np.float64)
     n_legs = max(len(o) - 1, 0)
     t = time.perf_counter()
-    legs = route_legs(costs.router, o, relax_below_m=costs.params.margin_m) if costs.params.mode == "detour" and n_legs else None
+    detour = costs.params.mode == "detour" and n_legs > 0
+    legs = route_legs(costs.router, o, relax_below_m=costs.params.margin_m) if detour else None
     legs_s = time.perf_counter() - t
     if legs is None:  # straight: only count what the paper's legs do
         legs = _straight_legs(costs, p[o[:-1]], p[o[1:]])

@@ -134,7 +134,8 @@ def test_order_viewpoints_chooses_the_least_J_flown_run(stages):
     np.testing.assert_array_equal(order.order, order.results["aco"][s["best_run"]].order)
     assert order.best_run is order.results["aco"][s["best_run"]]
     b = order.summaries["baf"]
-    assert s["improvement_vs_baf_flown_pct"] == pytest.approx(100 * (b["J_flown_mean"] - s["J_flown_mean"]) / b["J_flown_mean"])
+    gain = 100 * (b["J_flown_mean"] - s["J_flown_mean"]) / b["J_flown_mean"]
+    assert s["improvement_vs_baf_flown_pct"] == pytest.approx(gain)
     assert set(order.timings_s) == {"solve_aco", "solve_baf", "flown_J"}
 
 
@@ -185,7 +186,7 @@ def test_plan_is_the_stages_in_order(mesh, stages):
         return [no_wall(v) for v in x] if isinstance(x, list) else x
 
     assert no_wall(r.routing) == no_wall(stages["path"].summary)
-    assert {k: no_wall(v) for k, v in r.solver_runs.items()} == {k: no_wall(v) for k, v in stages["order"].summaries.items()}
+    assert no_wall(r.solver_runs) == no_wall(stages["order"].summaries)
     assert set(r.timings_s) == {"formation", "ray_index", "viewpoints", "routed_cost_matrix", "solve_aco", "solve_baf",
                                 "flown_J", "routing", "coverage", "coverage_other_mode"}
 
