@@ -52,7 +52,8 @@ def instance(seed: int, n: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform([0, 0, 0], [100, 80, 60], (n, 3))
 
 
-FAST = dict(ants=5, iterations=200, time_limit_s=5.0, stagnation_iterations=20)
+# iteration caps, no clock: the same result under any load
+FAST = dict(ants=5, iterations=200, stagnation_iterations=20)
 
 
 @pytest.mark.parametrize("seed, n", [(0, 6), (1, 8), (2, 9), (3, 10), (4, 10)])
@@ -76,7 +77,7 @@ def test_home_depot_exact_optimum(seed, n):
 
 def test_same_seed_same_order_and_different_seeds_run():
     pts = instance(11, 120)
-    kw = dict(ants=5, iterations=40, time_limit_s=30.0, stagnation_iterations=0)
+    kw = dict(ants=5, iterations=40, stagnation_iterations=0)
     a = solve_mmas(pts, rng=np.random.default_rng(3), **kw)
     b = solve_mmas(pts, rng=np.random.default_rng(3), **kw)
     c = solve_mmas(pts, rng=np.random.default_rng(4), **kw)
@@ -86,8 +87,7 @@ def test_same_seed_same_order_and_different_seeds_run():
 
 def test_stagnation_stops_early():
     pts = instance(12, 8)
-    out = solve_mmas(pts, rng=np.random.default_rng(0), ants=3, iterations=10_000, time_limit_s=60.0,
-                     stagnation_iterations=7)
+    out = solve_mmas(pts, rng=np.random.default_rng(0), ants=3, iterations=10_000, stagnation_iterations=7)
     assert out.stop_reason == "stagnation"
     # the first iteration sets the best (over "no tour yet"); then 7 without improvement
     assert out.iterations == 8
@@ -171,7 +171,7 @@ def test_stopping_rules():
 
 def test_window_construction_on_large_sets_is_valid_and_seeded():
     pts = instance(17, 760)
-    kw = dict(ants=3, iterations=25, time_limit_s=60.0, stagnation_iterations=0, window_threshold=700)
+    kw = dict(ants=3, iterations=25, stagnation_iterations=0, window_threshold=700)
     a = solve_mmas(pts, rng=np.random.default_rng(1), **kw)
     b = solve_mmas(pts, rng=np.random.default_rng(1), **kw)
     assert sorted(a.order) == list(range(760))
@@ -184,7 +184,7 @@ def test_window_construction_with_home():
     pts = instance(18, 720)
     home = np.array([-50.0, -50.0, 0.0])
     out = solve_mmas(pts, rng=np.random.default_rng(0), home_m=home, ants=3, iterations=20,
-                     stagnation_iterations=0, time_limit_s=60.0, window_threshold=700)
+                     stagnation_iterations=0, window_threshold=700)
     assert sorted(out.order) == list(range(720))
     assert out.cost == pytest.approx(path_cost(pts, out.order, home_m=home))
 
