@@ -17,7 +17,12 @@ from __future__ import annotations
 
 from planner.pipeline.result import PlanResult
 from planner.pipeline.run import plan
-from planner.pipeline.runs import add_flown, add_improvements_vs_baf, best_run_index, summarize_runs
+from planner.pipeline.runs import (
+    add_flown,
+    add_improvements_vs_baf,
+    best_run_index,
+    summarize_runs,
+)
 from planner.pipeline.settings import PlanSettings
 from planner.pipeline.stages import (
     LegCosts,

@@ -10,8 +10,14 @@ import numpy as np
 from planner.pipeline.result import PlanResult
 from planner.pipeline.settings import PlanSettings
 from planner.pipeline.stages import (
-    Progress, build_formation, estimate_plan_coverage, leg_costs, make_viewpoints, order_viewpoints,
-    prepare_model, route_path,
+    Progress,
+    build_formation,
+    estimate_plan_coverage,
+    leg_costs,
+    make_viewpoints,
+    order_viewpoints,
+    prepare_model,
+    route_path,
 )
 from planner.validation import check_vector
 

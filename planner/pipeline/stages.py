@@ -35,16 +35,24 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from planner.coverage import CoverageParams, estimate_coverage
 from planner.cost import pair_cost, path_cost
+from planner.coverage import CoverageParams, estimate_coverage
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
 from planner.pipeline.route_report import route_summary
 from planner.pipeline.runs import add_flown, add_improvements_vs_baf, summarize_runs
 from planner.raycast import SegmentIndex, ray_index
 from planner.routing import (
-    DistanceField, Router, RoutingParams, build_field, build_router, formation_clearance_m, route_legs,
-    routed_costs, segments_clear, segments_min_distance,
+    DistanceField,
+    Router,
+    RoutingParams,
+    build_field,
+    build_router,
+    formation_clearance_m,
+    route_legs,
+    routed_costs,
+    segments_clear,
+    segments_min_distance,
 )
 from planner.solve import SolveResult, SolverParams, solve
 from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints

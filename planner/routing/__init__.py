@@ -26,7 +26,13 @@ Every public name is re-exported here: ``from planner.routing import X``.
 
 from __future__ import annotations
 
-from planner.routing.costs import ROUTED_ROWS_BYTES, RoutedCosts, blocked_matrix, routed_cost_matrix, routed_costs
+from planner.routing.costs import (
+    ROUTED_ROWS_BYTES,
+    RoutedCosts,
+    blocked_matrix,
+    routed_cost_matrix,
+    routed_costs,
+)
 from planner.routing.field import (
     DistanceField,
     build_field,

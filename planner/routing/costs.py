@@ -18,7 +18,12 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from planner.cost import cost_matrix
-from planner.routing.field import DistanceField, field_distance, leg_required_m, segments_clear
+from planner.routing.field import (
+    DistanceField,
+    field_distance,
+    leg_required_m,
+    segments_clear,
+)
 from planner.routing.polyline import polyline_cost, shortcut_many, smooth_many
 from planner.routing.roadmap import Router, node_path
 

@@ -29,7 +29,13 @@ from scipy.sparse.csgraph import dijkstra
 from planner.cost import pair_cost
 from planner.errors import PlannerError
 from planner.routing.field import segments_clear, segments_min_distance
-from planner.routing.polyline import polyline_cost, shortcut, shortcut_many, smooth, smooth_many
+from planner.routing.polyline import (
+    polyline_cost,
+    shortcut,
+    shortcut_many,
+    smooth,
+    smooth_many,
+)
 from planner.routing.roadmap import Router, edges_csr, node_path
 
 

@@ -13,7 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from planner.cost import pair_cost
-from planner.routing.field import DistanceField, field_distance, leg_required_m, segments_clear
+from planner.routing.field import (
+    DistanceField,
+    field_distance,
+    leg_required_m,
+    segments_clear,
+)
 
 
 def shortcut(field: DistanceField, pts: np.ndarray, floor_m: float | None = None) -> np.ndarray:

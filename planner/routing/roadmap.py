@@ -18,7 +18,12 @@ import scipy.sparse
 from scipy.spatial import cKDTree
 
 from planner.cost import pair_cost
-from planner.routing.field import DistanceField, field_distance, segments_clear, segments_min_distance
+from planner.routing.field import (
+    DistanceField,
+    field_distance,
+    segments_clear,
+    segments_min_distance,
+)
 
 
 @dataclass(frozen=True)

@@ -9,22 +9,28 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from _launch import west_home
 
-from planner.coverage import CoverageParams
 from planner.cost import pair_cost, path_cost
+from planner.coverage import CoverageParams
 from planner.errors import ParamError, PlannerError
 from planner.formation import Camera, FormationSpec, footprint
 from planner.pipeline import (
-    PlanSettings, build_formation, estimate_plan_coverage, leg_costs, make_viewpoints, order_viewpoints, plan,
-    prepare_model, route_path,
+    PlanSettings,
+    build_formation,
+    estimate_plan_coverage,
+    leg_costs,
+    make_viewpoints,
+    order_viewpoints,
+    plan,
+    prepare_model,
+    route_path,
 )
 from planner.procedural import small_tower
 from planner.raycast import SegmentIndex
 from planner.routing import RoutingParams, blocked_matrix, flown_path
 from planner.solve import SolverParams
 from planner.viewpoints import ViewpointParams, generate_viewpoints
-
-from _launch import west_home
 
 SOLVER = SolverParams(name="aco", aco_iterations=60, runs=2)
 CAMERA = Camera(distance_m=18.0)
@@ -148,7 +154,7 @@ def test_route_path_detours_cost_what_the_summary_says(stages):
     path, order, costs = stages["path"], stages["order"], stages["costs"]
     p = stages["vps"].viewpoints.positions_m[order.order]
     assert len(path.detours) == len(p) - 1
-    flown, is_vp = flown_path(p, path.detours)
+    flown, _ = flown_path(p, path.detours)
     j_flown = float(pair_cost(flown[:-1], flown[1:]).sum())  # F along the polyline, recomputed here
     r = path.summary
     assert r["J_routed"] == pytest.approx(j_flown)
