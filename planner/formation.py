@@ -1,4 +1,4 @@
-"""Camera footprint and the virtual-leader formation (paper eqs. 1-4).
+"""Camera footprint and the virtual-leader formation (paper eqs. 1-3).
 
 Conventions
 -----------
@@ -12,7 +12,8 @@ Conventions
   ``h_ij = overlap_h * h`` vertically, so (eq. 2) ``delta_ij = [0, sgn * (w - w_ij),
   sgn * (h - h_ij)]`` and (eq. 3) ``Delta_j = Delta_i + delta_ij``, started from the
   virtual leader at the centre of the grid.
-* The formation footprint is ``w_f = cols * w - (cols - 1) * w_ij`` and
+* The formation footprint (the paper's "largest width w_f and height h_f", given
+  without a formula after eq. 3) is ``w_f = cols * w - (cols - 1) * w_ij`` and
   ``h_f = rows * h - (rows - 1) * h_ij``.
 * Offsets are in the leader's body frame: x forward along the (horizontal) look
   direction, y to the left, z up. Followers are numbered row-major starting at the
@@ -26,9 +27,9 @@ Conventions
   and the per-drone missions all place followers with it.
 
 The paper's setup (alpha 49.4 deg, beta 63 deg, d 20 m, 2 x 2) states w_f = 48 m and
-h_f = 34 m without the overlaps. Solving eq. 4 for them gives overlap_w = 0.04178 and
-overlap_h = 0.15197 (of one footprint); the defaults 0.0418 and 0.1520 give
-w_f = 47.999 m and h_f = 33.999 m.
+h_f = 34 m without the overlaps. Solving the formation footprint above for them gives
+overlap_w = 0.04178 and overlap_h = 0.15197 (of one footprint); the defaults 0.0418 and
+0.1520 give w_f = 47.999 m and h_f = 33.999 m.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.errors import PlannerError
 from planner.validation import check_number
 
 
@@ -76,13 +78,17 @@ class FormationSpec:
 
 @dataclass(frozen=True)
 class Formation:
-    """The computed formation (paper eqs. 1-4).
+    """The computed formation (paper eqs. 1-3) and the camera it was computed for.
 
     footprint_h_m, footprint_w_m : one camera's footprint at distance d (eq. 1).
     h_f_m, w_f_m : the whole formation's footprint (height along z, width horizontal).
     offsets_m : (n_uav, 3) float, Delta_i of each follower from the virtual leader, in the
         leader's body frame: x forward along the (horizontal) look direction, y to the
         left, z up. The paper's Delta has x = 0 (all drones at the same distance d).
+    camera : the :class:`Camera` whose footprints these are (:func:`make_formation` sets
+        it); the viewpoints and the coverage estimate take d and the field of view from
+        it, so they cannot disagree with the footprints. None only for a formation built
+        by hand from its figures, which then has no :attr:`distance_m`.
     """
 
     footprint_h_m: float
@@ -90,10 +96,22 @@ class Formation:
     h_f_m: float
     w_f_m: float
     offsets_m: "np.ndarray"
+    camera: Camera | None = None
 
     @property
     def n_uav(self) -> int:
         return int(len(self.offsets_m))
+
+    @property
+    def distance_m(self) -> float:
+        """The working distance d of :attr:`camera` (the d of the footprints)."""
+        return self.require_camera().distance_m
+
+    def require_camera(self) -> Camera:
+        """:attr:`camera`, or a :class:`planner.errors.PlannerError` if the formation has none."""
+        if self.camera is None:
+            raise PlannerError("the formation has no camera (d, field of view): build it with make_formation(camera, spec)")
+        return self.camera
 
 
 def footprint(camera: Camera) -> tuple[float, float]:
@@ -137,7 +155,7 @@ def make_formation(camera: Camera, spec: FormationSpec) -> Formation:
     w_f = spec.cols * w - (spec.cols - 1) * spec.overlap_w * w
     h_f = spec.rows * h - (spec.rows - 1) * spec.overlap_h * h
     return Formation(
-        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets
+        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets, camera=camera
     )
 
 

@@ -37,7 +37,7 @@ from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
-from planner.pipeline import PlanResult, plan
+from planner.pipeline import PlanResult, PlanSettings, plan
 from planner.solve import SOLVERS
 
 log = logging.getLogger("plan-mission")
@@ -243,9 +243,9 @@ def run(args: argparse.Namespace) -> int:
     bar = _Bar()
     try:
         result = plan(
-            mesh, scenario.camera, scenario.formation, scenario.viewpoints, scenario.coverage, solver,
-            rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-            home_m=home.position_m, progress=bar, routing=scenario.routing,
+            mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
+                               coverage=scenario.coverage, solver=solver, routing=scenario.routing),
+            home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
         )
     finally:
         bar.close()

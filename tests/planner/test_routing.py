@@ -13,7 +13,7 @@ from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.model_io import ModelSpec, load_model
-from planner.pipeline import plan
+from planner.pipeline import PlanSettings, plan
 from planner.routing import (
     RoutingParams,
     blocked_matrix,
@@ -27,7 +27,8 @@ from planner.routing import (
     segments_clear,
 )
 from planner.solve import SolverParams
-from planner.viewpoints import ViewpointParams
+
+from _launch import west_home
 
 CLEAR_M = 5.0
 A = np.array([-30.0, 0.0, 10.0])
@@ -236,12 +237,12 @@ def test_scenario_routing_section():
 @pytest.fixture(scope="module")
 def small_plans():
     mesh = load_model(ModelSpec(procedural="small_tower"))
-    solver = SolverParams(name="aco", time_limit_s=0.3, aco_iterations=50)
-    kw = dict(rng=None, compare_modes=False)
+    # a deterministic budget (at most 50 iterations), no clock: the same plans under any load
+    solver = SolverParams(name="aco", aco_iterations=50)
 
     def run(mode):
-        return plan(mesh, Camera(), FormationSpec(), ViewpointParams(), CoverageParams(enabled=False), solver,
-                    **{**kw, "rng": np.random.default_rng(0)}, routing=RoutingParams(mode=mode))
+        settings = PlanSettings(coverage=CoverageParams(enabled=False), solver=solver, routing=RoutingParams(mode=mode))
+        return plan(mesh, settings, home_m=west_home(mesh), rng=np.random.default_rng(0), compare_modes=False)
 
     return mesh, run("straight"), run("detour")
 
@@ -256,6 +257,8 @@ def test_straight_mode_is_the_papers(small_plans):
     assert r["blocked_straight"] > 0  # the paper's straight legs graze the L-shaped building
     assert r["J_routed"] == pytest.approx(r["J_straight"])
     assert r["J_straight"] == pytest.approx(straight.results["aco"][0].cost_j)
+    for plan_ in small_plans[1:]:  # stopped by its iteration budget or stagnation, never by a clock
+        assert {r.stop_reason for r in plan_.results["aco"]} <= {"max_iterations", "stagnation", "work_budget"}
 
 
 def test_detour_mode_higher_J_clear_legs(small_plans):
