@@ -39,11 +39,11 @@ def check_number(
     kind = "an integer" if integer else "a number"
     if isinstance(value, bool) or not isinstance(value, Real):
         raise ParamError(field, f"must be {kind} in {rng}, got {value!r}")
-    if integer and int(value) != value:
-        raise ParamError(field, f"must be {kind} in {rng}, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
         raise ParamError(field, f"must be a finite number in {rng}, got {value!r}")
+    if integer and int(v) != v:
+        raise ParamError(field, f"must be {kind} in {rng}, got {value!r}")
     bad = (
         (lo is not None and (v < lo or (lo_open and v == lo)))
         or (hi is not None and (v > hi or (hi_open and v == hi)))

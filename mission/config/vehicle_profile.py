@@ -7,11 +7,12 @@ from dataclasses import dataclass
 from mission.config.validation import check_bool, check_choice, check_number
 from mission.errors import FieldError
 
-AUTOPILOTS = ("ardupilot", "px4")
 PHOTO_COMMANDS = ("auto", "digicam", "image_start_capture")
 
 #: MAV_AUTOPILOT of each dialect, written as the .plan ``firmwareType``.
 FIRMWARE_TYPE = {"ardupilot": 3, "px4": 12}
+#: The autopilot dialects the mission side writes (the keys of :data:`FIRMWARE_TYPE`).
+AUTOPILOTS = tuple(FIRMWARE_TYPE)
 
 
 @dataclass(frozen=True)
