@@ -16,6 +16,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from mission.telemetry.scene_schemas import SCENE_UPDATE, SCENE_UPDATE_NAME  # noqa: F401 (re-exported)
+
 #: MCAP schema encoding of every channel (Foxglove's name for JSON Schema).
 SCHEMA_ENCODING = "jsonschema"
 #: MCAP message encoding of every channel.
@@ -253,6 +255,7 @@ ALL: dict[str, dict[str, Any]] = {
         MISSION_PROGRESS,
         GIMBAL,
         PHOTO,
+        SCENE_UPDATE,
     )
 }
 

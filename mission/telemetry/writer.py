@@ -11,6 +11,8 @@ Choices:
   only appears after a clean landing would be lost in exactly the crash it is meant for.
 * JSON has no NaN: a missing value is written as null; a non-finite position is refused
   (:class:`mission.errors.LogError`).
+* Every message written is also handed, encoded, to the writer's ``sinks``
+  (:mod:`mission.telemetry.sinks`: a live view gets the same messages as the file).
 """
 
 from __future__ import annotations
@@ -20,12 +22,13 @@ import math
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Sequence
 
 from mcap.writer import CompressionType, Writer
 
 from mission.errors import LogError
 from mission.telemetry import schemas as S
+from mission.telemetry.sinks import MessageSink, deliver
 from mission.telemetry.topics import DRONE_STREAMS, ENU_FRAME, EVENTS_TOPIC, drone_topic
 
 #: Colours of the drones' LocationFix (Foxglove's Map panel draws each in its own).
@@ -64,6 +67,8 @@ class FlightLogWriter:
         Bytes per MCAP chunk before it is written out.
     flush_interval_s : float
         Wall-clock seconds between forced flushes (chunk closed, stream flushed).
+    sinks : sequence of MessageSink
+        Also receive every message written (:mod:`mission.telemetry.sinks`).
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class FlightLogWriter:
         *,
         chunk_size: int = 64 * 1024,
         flush_interval_s: float = 1.0,
+        sinks: Sequence[MessageSink] = (),
     ) -> None:
         self._own = not hasattr(output, "write")
         try:
@@ -86,6 +92,7 @@ class FlightLogWriter:
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
         self._closed = False
+        self._sinks: list[MessageSink] = list(sinks)
         self.message_count = 0
 
     # -- plumbing ---------------------------------------------------------------
@@ -106,22 +113,21 @@ class FlightLogWriter:
 
     def write(self, topic: str, schema_name: str, t_ns: int, message: dict[str, Any]) -> None:
         """Write one message (its ``timestamp`` is set from ``t_ns``)."""
+        self.write_message(topic, schema_name, t_ns, {"timestamp": stamp(t_ns), **message})
+
+    def write_message(self, topic: str, schema_name: str, t_ns: int, message: dict[str, Any]) -> None:
+        """Write one message as it is (a ``foxglove.SceneUpdate`` has no top-level timestamp)."""
         if self._closed:
             raise LogError("the flight log is already closed")
         cid = self._channel(topic, schema_name)
-        message = {"timestamp": stamp(t_ns), **message}
         t = max(0, int(t_ns))
         try:
-            self._writer.add_message(
-                channel_id=cid,
-                log_time=t,
-                publish_time=t,
-                data=json.dumps(message, separators=(",", ":"), allow_nan=False).encode(),
-                sequence=self._seq[cid],
-            )
+            data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+            self._writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data, sequence=self._seq[cid])
         except (OSError, ValueError) as e:
             raise LogError(f"cannot write to the flight log: {e}") from e
         self._seq[cid] += 1
+        deliver(self._sinks, topic, schema_name, t, data)
         self.message_count += 1
         if time.monotonic() - self._last_flush >= self._flush_interval_s:
             self.flush()
