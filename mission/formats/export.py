@@ -110,10 +110,12 @@ def build_missions(plan, scenario, *, with_plot: bool = True) -> BuiltMissions:
     doc = missions_document(paths, scenario, per_drone)
     files["missions.json"] = dumps_missions(doc)
     if with_plot:
+        from mission.formats.mission_view import mission_view
         from mission.formats.plot_missions import render_missions_png
 
         files["missions.png"] = render_missions_png(
-            plan.mesh, paths.sorties, title=f"{scenario.name}: {doc['n_drones']} UAVs, {len(paths.sorties)} sortie(s)")
+            plan.mesh, mission_view(doc), axis_length_m=scenario.camera.distance_m,
+            title=f"{scenario.name}: {doc['n_drones']} UAVs, {len(paths.sorties)} sortie(s)")
     summary = mission_summary(paths, doc, files, plan)
     return BuiltMissions(files=files, summary=summary, doc=doc, sorties=paths.sorties, launch_m=paths.launch.launch_m)
 
