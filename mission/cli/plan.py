@@ -7,8 +7,11 @@
 Without SCENARIO the built-in ``small_tower`` scenario is planned. Writes into OUT
 (default ``out/<scenario name>``), atomically: ``report.json``, ``leader_path.csv``,
 ``model.ply``, ``viewpoints.png``, ``inspection_path.png`` (the paper's straight legs),
-``inspection_path_routed.png`` (with the detours, if any), ``convergence.png`` and the
-per-drone mission files of :func:`mission.formats.export.export_missions`. Prints a summary like
+``inspection_path_routed.png`` (with the detours, if any), ``convergence.png``, the
+per-drone mission files of :func:`mission.formats.export.export_missions`, and the views
+of those missions: ``plan.mcap`` (the 3D scene for Foxglove,
+:mod:`mission.formats.scene`) and ``missions.kml`` (Google Earth, :mod:`mission.formats.kml`),
+both drawn from the missions.json written. Prints a summary like
 the paper's Table I: per solver the paper's J (eq. 7 on straight legs, as in Table I) and
 the J as flown (each run's order, BAF's too, routed around the structure; F of eq. 8 along
 the final polylines), each with its improvement over BAF; the search's internal objective is only in
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import logging
 import sys
 import time
@@ -32,9 +36,14 @@ import numpy as np
 
 from mission.errors import MissionError
 from mission.formats.export import export_missions
+from mission.formats.kml import missions_kml
+from mission.formats.mission_view import mission_view
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
+from mission.formats.plan_file import write_atomic
+from mission.formats.scene import plan_scene
 from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
+from mission.telemetry.plan_log import PLAN_LOG_NAME, write_plan_log
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
 from planner.pipeline import PlanResult, PlanSettings, plan
@@ -213,6 +222,19 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
     return "\n".join(lines)
 
 
+def write_mission_views(stage: Path, mesh: Any, scenario: Scenario) -> dict[str, float]:
+    """``missions.kml`` and ``plan.mcap`` from the staged missions.json; their write times (s)."""
+    view = mission_view(json.loads((stage / "missions.json").read_text(encoding="utf-8")),
+                        source=str(stage / "missions.json"))
+    t = time.perf_counter()
+    write_atomic(stage / "missions.kml", missions_kml(view))
+    t_kml = time.perf_counter() - t
+    t = time.perf_counter()
+    scene = plan_scene(mesh.vertices, mesh.faces, view, axis_length_m=scenario.camera.distance_m, t_ns=time.time_ns())
+    write_plan_log(stage / PLAN_LOG_NAME, scene, metadata={"scenario": scenario.name, "model": scenario.model.label})
+    return {"missions_kml": t_kml, "plan_mcap": time.perf_counter() - t}
+
+
 def run(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
     scenario = load_scenario(args.scenario)
@@ -276,6 +298,8 @@ def run(args: argparse.Namespace) -> int:
         t = time.perf_counter()
         missions = export_missions(result, scenario, stage)
         timings["export_missions"] = time.perf_counter() - t
+        timings.update(write_mission_views(stage, mesh, scenario))
+        missions["files"] = sorted(missions["files"] + ["missions.kml", PLAN_LOG_NAME])
         timings["total"] = time.perf_counter() - t_all
         report = build_report(scenario, result, solver.name, seeds, timings)
         report["missions"] = missions
