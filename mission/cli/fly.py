@@ -20,10 +20,13 @@ from typing import Sequence
 from mission.errors import CheckError, MissionError
 from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import FleetMission, load_fleet_mission
+from mission.flight.foxglove_live import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive, LiveViewParams
 from mission.flight.landing import BatterySwap
 from mission.flight.live_view import LiveView
 from mission.flight.params import FlightParams
 from mission.flight.simulated import SimulatedFleet
+from mission.telemetry import schemas as S
+from mission.telemetry.topics import DRONE_STREAMS, EVENTS_TOPIC, drone_topic
 
 log = logging.getLogger("fly-mission")
 
@@ -48,6 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--on-stop", choices=("hold", "return", "land"), default="return",
                     help="without an operator at a terminal: what the fleet does when a drone stops")
     ap.add_argument("--no-live", action="store_true", help="no live view")
+    ap.add_argument("--foxglove", type=int, nargs="?", const=DEFAULT_PORT, default=None, metavar="PORT",
+                    help=f"serve the flight live to Foxglove (WebSocket, default port {DEFAULT_PORT}): every "
+                         "channel of the flight log plus the plan's 3D scene")
+    ap.add_argument("--foxglove-host", default=DEFAULT_HOST, metavar="HOST",
+                    help=f"interface the Foxglove server binds (default {DEFAULT_HOST}, this machine only)")
     ap.add_argument("-v", "--verbose", action="count", default=0)
     return ap
 
@@ -99,6 +107,20 @@ def _usage_problem(args: argparse.Namespace, mission: FleetMission) -> str:
     return ""
 
 
+def _start_foxglove(args: argparse.Namespace, mission: FleetMission) -> FoxgloveLive | None:
+    """The live Foxglove server of ``--foxglove`` (None without it), every drone's
+    streams and the events advertised."""
+    if args.foxglove is None:
+        return None
+    live = FoxgloveLive.start(LiveViewParams(host=args.foxglove_host, port=args.foxglove))
+    for d in mission.drones:
+        for stream, schema_name in DRONE_STREAMS.items():
+            live.advertise(drone_topic(d.drone_id, stream), schema_name)
+    live.advertise(EVENTS_TOPIC, S.LOG_NAME)
+    print(f"Foxglove live view: {live.url} (Foxglove: Open connection > Foxglove WebSocket)", flush=True)
+    return live
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(
@@ -117,13 +139,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     problem = _usage_problem(args, mission)
     if problem:
         return _fail(problem)
+    try:
+        foxglove = _start_foxglove(args, mission)
+    except MissionError as e:
+        return _fail(str(e))
+    try:
+        return _fly_mission(args, mission, params, foxglove)
+    finally:
+        if foxglove is not None:
+            foxglove.close()
+
+
+def _fly_mission(args: argparse.Namespace, mission: FleetMission, params: FlightParams,
+                 foxglove: FoxgloveLive | None) -> int:
     log_path = args.log or (args.out / f"flight-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
     live = None if args.no_live else LiveView(interval_s=params.live_interval_s)
     ask = _ask_terminal if sys.stdin.isatty() else None
 
     def run(urls: Sequence[str], battery_swap: BatterySwap | None = None) -> int:
         flight = FleetFlight(mission, urls, params=params, log_path=log_path, battery_swap=battery_swap,
-                             ask=ask, live=live, expect_sysids=args.sim)
+                             ask=ask, live=live, expect_sysids=args.sim, sinks=[foxglove] if foxglove else [])
         try:
             asyncio.run(_fly(flight))
         except CheckError as e:

@@ -49,6 +49,7 @@ from mission.flight.recorder import FlightRecorder
 from mission.flight.upload import upload_verified
 from mission.flight.vehicles import Vehicle, configure_executor
 from mission.flight.watch import SortieWatch
+from mission.telemetry.sinks import MessageSink
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +92,8 @@ class FleetFlight:
     live : LiveView or None
     expect_sysids : each vehicle must have its drone id as MAVLink system id (the
         simulated fleet numbers them so).
+    sinks : sequence of MessageSink
+        Receive every message of the flight log too (``fly-mission --foxglove``).
     """
 
     def __init__(
@@ -104,6 +107,7 @@ class FleetFlight:
         ask: Ask | None = None,
         live: LiveView | None = None,
         expect_sysids: bool = False,
+        sinks: Sequence[MessageSink] = (),
     ) -> None:
         if len(urls) != len(mission.drones):
             raise CheckError(f"{len(mission.drones)} drones planned but {len(urls)} connection URLs given")
@@ -113,6 +117,7 @@ class FleetFlight:
         self.log_path = log_path
         self.battery_swap = battery_swap
         self.live = live
+        self.sinks = tuple(sinks)
         origin = mission.origin[:3]
         self.runs = [
             DroneRun(d, Vehicle(u, drone_id=d.drone_id, expected_sysid=d.drone_id if expect_sysids else None), origin)
@@ -244,7 +249,7 @@ class FleetFlight:
         configure_executor(len(self.runs))
         try:
             if self.log_path is not None:
-                self.recorder = FlightRecorder(self.log_path, self.mission, self.clock)
+                self.recorder = FlightRecorder(self.log_path, self.mission, self.clock, sinks=self.sinks)
             self.event("INFO", f"connecting to {len(self.runs)} vehicles")
             await self.connect_all()
             await self.preflight()

@@ -4,6 +4,11 @@ the start, every telemetry update of every drone, the fleet's events.
 Times come from a :class:`mission.flight.clock.FlightClock`, so durations in the log
 are flight durations also under the simulator's time warp. Gimbal attitude is logged
 at most every 0.1 s of wall time per drone (MAVSDK reports it far more often).
+
+The plan's 3D scene (OUT/plan.mcap, :mod:`mission.telemetry.plan_log`) is written at the
+start, re-stamped to the flight's start, so a replay in Foxglove shows plan and drones
+together. Every message also goes to the ``sinks`` (a live view,
+:mod:`mission.telemetry.sinks`).
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import logging
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from mission.errors import MissionError
 from mission.flight.clock import FlightClock
@@ -21,6 +26,9 @@ from mission.flight.drone_run import DroneRun
 from mission.flight.fleet_mission import FleetMission
 from mission.flight.frames import enu_quat_from_ned, geodetic_to_enu
 from mission.flight.vehicles import Photo
+from mission.formats.scene import restamp
+from mission.telemetry.plan_log import PLAN_LOG_NAME, read_plan_scene, write_scene
+from mission.telemetry.sinks import MessageSink
 from mission.telemetry.writer import FlightLogWriter
 
 log = logging.getLogger(__name__)
@@ -35,15 +43,17 @@ class FlightRecorder:
     """Write one fleet flight to ``path`` (MCAP, :mod:`mission.telemetry.writer`).
 
     The log opens in the constructor (a :class:`mission.errors.LogError` if it cannot)
-    with the mission's attachments and a ``flight`` metadata record; :meth:`close`
-    finishes it.
+    with the mission's attachments, a ``flight`` metadata record and the plan's scene;
+    :meth:`close` finishes it. ``sinks`` also receive every message.
     """
 
-    def __init__(self, path: Path, mission: FleetMission, clock: FlightClock) -> None:
+    def __init__(self, path: Path, mission: FleetMission, clock: FlightClock, *,
+                 sinks: Sequence[MessageSink] = ()) -> None:
         self.clock = clock
         self._origin = mission.origin[:3]
-        self.writer = FlightLogWriter(path)
+        self.writer = FlightLogWriter(path, sinks=sinks)
         t = clock.now_ns()
+        self._write_scene(mission.out_dir / PLAN_LOG_NAME, t)
         for p in mission.attachments:
             try:
                 self.writer.attach_file(p, t_ns=t)
@@ -59,6 +69,15 @@ class FlightRecorder:
             "time_scale": f"{clock.time_scale:g}",
             "out_dir": str(mission.out_dir),
         })
+
+    def _write_scene(self, plan_log: Path, t_ns: int) -> None:
+        if not plan_log.is_file():
+            log.warning("%s: missing (planned before plan-mission wrote it): the log has no scene", plan_log)
+            return
+        try:
+            write_scene(self.writer, restamp(read_plan_scene(plan_log), t_ns))
+        except MissionError as e:
+            log.warning("%s (the log has no scene)", e)
 
     def event(self, level: str, message: str) -> None:
         """A fleet event on ``/events``."""
