@@ -81,7 +81,6 @@ def _photo_description(tr: SortieTrack, j: int) -> str:
 
 def _sortie_folder(tr: SortieTrack) -> Any:
     from fastkml import containers, enums, features, geometry, styles
-    from pygeoif.geometry import LineString
 
     did, k = tr.drone_id, tr.sortie
     style = styles.StyleUrl(url=f"#uav{did}")
@@ -90,7 +89,10 @@ def _sortie_folder(tr: SortieTrack) -> Any:
     line = features.Placemark(
         name=f"uav{did} s{k} path", style_url=style,
         description=f"{len(coords)} points: the launch point, then {len(coords) - 1} waypoints",
-        kml_geometry=geometry.LineString(geometry=LineString(coords), altitude_mode=enums.AltitudeMode.absolute),
+        # the coordinates as they are: a pygeoif LineString would drop a repeated point (a
+        # waypoint where the drone only turns), and the path has one coordinate per point
+        kml_geometry=geometry.LineString(kml_coordinates=geometry.Coordinates(coords=coords),
+                                         altitude_mode=enums.AltitudeMode.absolute),
     )
     photos = [
         features.Placemark(name=f"uav{did} s{k} photo {n + 1}", style_url=styles.StyleUrl(url=f"#uav{did}"),

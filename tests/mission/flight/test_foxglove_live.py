@@ -175,3 +175,73 @@ def test_fly_mission_serves_foxglove_live_and_logs_the_scene(box_out, tmp_path, 
         assert len(poses) > 20
         dev = point_polyline_distance(poses, path)
         assert float(dev.max()) <= PATH_TOL_M, (d, float(dev.max()))
+
+
+def test_a_client_that_subscribes_late_still_gets_the_plan(box_out, tmp_path):
+    """The scene is written once, before anyone connects; subscribing re-sends it."""
+    from mission.flight.foxglove_live import FoxgloveLive, LiveViewParams
+    from mission.formats.scene import restamp
+    from mission.telemetry.plan_log import read_plan_scene, write_scene
+    from mission.telemetry.writer import FlightLogWriter
+
+    scene = restamp(read_plan_scene(box_out / "plan.mcap"), 10**18)
+    n_fixes = sum(m.topic == "/plan/uav2/path" for m in scene)
+    with FoxgloveLive.start(LiveViewParams(port=0)) as live, \
+            FlightLogWriter(tmp_path / "log.mcap", sinks=[live]) as w:
+        write_scene(w, scene)
+        w.location(1, 10**18, 47.4, 8.5, 500.0)
+        client = _Client(live.port, ("/scene", "/plan/uav2/path", "/uav1/location"),
+                         want={"/scene": 1, "/plan/uav2/path": n_fixes}, timeout_s=20)
+        client.thread.start()
+        client.thread.join(timeout=30)
+    assert client.error is None, client.error
+    assert client.received["/scene"][0][1] == next(m.message for m in scene if m.topic == "/scene")
+    assert client.received["/scene"][0][0] == 10**18
+    assert len(client.received["/plan/uav2/path"]) == n_fixes
+    assert client.received["/uav1/location"] == []  # telemetry is live only, never re-sent
+
+
+def test_foxglove_port_in_use_is_one_line_and_exit_2(box_out, capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        rc = fly_main([str(box_out), "--sim", "--no-live", "--foxglove", str(port)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith(f"fly-mission: --foxglove: cannot listen on 127.0.0.1:{port}:"), err
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["--foxglove", "70000"], "--foxglove: port must be in [0, 65535], got 70000"),
+    (["--foxglove", "8765", "--foxglove-host", ""], "--foxglove-host: must be a host name or address"),
+])
+def test_foxglove_bad_options_are_one_line_and_exit_2(box_out, capsys, argv, expect):
+    rc = fly_main([str(box_out), "--sim", "--no-live", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and expect in err[0], err
+
+
+def test_a_failing_sink_is_dropped_and_the_log_goes_on(tmp_path, caplog):
+    from mission.telemetry.writer import FlightLogWriter
+
+    class Broken:
+        calls = 0
+
+        def add_message(self, topic, schema_name, log_time_ns, data):
+            Broken.calls += 1
+            raise ConnectionError("client gone")
+
+    got = []
+
+    class Keeps:
+        def add_message(self, topic, schema_name, log_time_ns, data):
+            got.append((topic, schema_name, log_time_ns, json.loads(data)))
+
+    with FlightLogWriter(tmp_path / "log.mcap", sinks=[Broken(), Keeps()]) as w:
+        for k in range(3):
+            w.battery(1, k * 10**9, 15.0, 90.0 - k)
+    assert Broken.calls == 1 and "client gone" in caplog.text
+    flog = read_flight_log(tmp_path / "log.mcap")
+    assert [m.data for m in flog.drone(1, "battery")] == [g[3] for g in got]
+    assert [(g[0], g[1], g[2]) for g in got] == [("/uav1/battery", "colony.Battery", k * 10**9) for k in range(3)]
