@@ -96,17 +96,21 @@ def render_missions_png(mesh, view: MissionView, *, axis_length_m: float, title:
     ids = view.drone_ids
     ncol = min(COLUMNS, len(ids))
     groups = -(-len(ids) // ncol)
-    fig = Figure(figsize=(4.1 * ncol, 8.4 * groups), dpi=dpi)
-    FigureCanvasAgg(fig)
     all_pts = np.vstack([verts] + [t.points_m for t in view.tracks] if len(verts) else [t.points_m for t in view.tracks])
     pad = 0.05 * float(np.ptp(all_pts, axis=0).max() or 1.0)
     top_lim = _limits(all_pts[:, [0, 1]], pad)
     side_lim = _limits(all_pts[:, [side, 2]], pad)
+    # each view's row as tall as its aspect needs (a tall tower's side view gets a tall row)
+    ratios = [min(3.0, max(0.3, (lim[1][1] - lim[1][0]) / (lim[0][1] - lim[0][0]))) for lim in (top_lim, side_lim)]
+    col_in = 4.1
+    fig = Figure(figsize=(col_in * ncol, (col_in * sum(ratios) + 1.0) * groups + 0.6), dpi=dpi)
+    FigureCanvasAgg(fig)
+    grid = fig.add_gridspec(2 * groups, ncol, height_ratios=ratios * groups)
     ax0_top = ax0_side = None
     for n, did in enumerate(ids):
         g, col = divmod(n, ncol)
-        top = fig.add_subplot(2 * groups, ncol, 2 * g * ncol + col + 1, sharex=ax0_top, sharey=ax0_top)
-        sid = fig.add_subplot(2 * groups, ncol, (2 * g + 1) * ncol + col + 1, sharex=ax0_side, sharey=ax0_side)
+        top = fig.add_subplot(grid[2 * g, col], sharex=ax0_top, sharey=ax0_top)
+        sid = fig.add_subplot(grid[2 * g + 1, col], sharex=ax0_side, sharey=ax0_side)
         ax0_top, ax0_side = ax0_top or top, ax0_side or sid
         _silhouette(top, verts[:, [0, 1]], faces)
         _silhouette(sid, verts[:, [side, 2]], faces)
@@ -135,7 +139,7 @@ def render_missions_png(mesh, view: MissionView, *, axis_length_m: float, title:
         top.set_ylabel("y [m]", fontsize=8)
         sid.set_xlabel(f"{'xy'[side]} [m] (side view)", fontsize=8)
         sid.set_ylabel("z [m]", fontsize=8)
-        if len(tracks) > 1:
+        if 1 < len(tracks) <= len(_SORTIE_STYLES):  # more sorties than line styles: no legend
             top.legend(handles=[Line2D([], [], ls=_SORTIE_STYLES[k % 4], color=drone_colour(did), lw=1.4,
                                        label=f"sortie {tr.sortie}") for k, tr in enumerate(tracks)],
                        loc="upper right", fontsize=7, framealpha=0.8)
