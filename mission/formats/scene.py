@@ -34,9 +34,9 @@ aimed); ``uavN/launch`` (a sphere and a label); ``geofence`` (the inclusion poly
 launch points' height and at the fence's ceiling, with its vertical edges).
 
 Decimation: a model with more than ``max_triangles`` triangles is simplified by vertex
-clustering (:func:`planner.mesh.vertex_cluster_proxy`, the cell size found by bisection
-so that at most ``max_triangles`` remain): no optional dependency, and the same result
-on every machine. The count shown and the model's count are in the entity's metadata.
+clustering (the method of :func:`planner.mesh.vertex_cluster_proxy`; the cell size
+searched so that 90-100 % of ``max_triangles`` remain): no optional dependency, and the
+same result on every machine. The count shown and the model's count are in the entity's metadata.
 Vertices are shared between triangles (``indices``) except across edges sharper than
 30 deg (:func:`trimesh.graph.smooth_shade`), so that walls and corners shade flat.
 Coordinates are rounded to the millimetre.
@@ -163,22 +163,20 @@ def model_triangles(vertices: np.ndarray, faces: np.ndarray, *,
     Returns
     -------
     vertices : (n', 3) float; faces : (k', 3) int, ``k' == k`` if ``k <= max_triangles``
-        else ``k' <= max_triangles`` (see the module docstring: vertex clustering, vertices
-        split at sharp edges).
+        else ``0.9 max_triangles <= k' <= max_triangles`` as a rule (see the module
+        docstring: vertex clustering, vertices split at sharp edges).
     """
     import trimesh
 
-    from planner.mesh import vertex_cluster_proxy
-
     if max_triangles < 1:
         raise ValueError(f"max_triangles must be >= 1, got {max_triangles}")
-    v = np.asarray(vertices, dtype=np.float64)
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    mesh = trimesh.Trimesh(v, f, process=False)
     if len(f) > max_triangles:
-        mesh = _decimate(mesh, max_triangles, vertex_cluster_proxy)
-    if len(mesh.faces) == 0:
+        v, f = _decimate(v, f, max_triangles)
+    if len(f) == 0:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    mesh = trimesh.Trimesh(v, f, process=False)
     try:
         shaded = trimesh.graph.smooth_shade(mesh, angle=math.radians(SHARP_EDGE_DEG))
         if len(shaded.faces) == len(mesh.faces):
@@ -188,23 +186,68 @@ def model_triangles(vertices: np.ndarray, faces: np.ndarray, *,
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
 
 
-def _decimate(mesh, max_triangles: int, cluster) -> Any:
-    """Vertex clustering with the cell size bisected (in log scale) to the largest count
-    <= ``max_triangles``."""
-    ext = float(np.max(mesh.extents)) or 1.0
-    lo = max(float(np.sqrt(2.0 * max(mesh.area, 1e-12) / max_triangles)) / 4.0, ext * 1e-6)
-    hi = lo
-    best = cluster(mesh, hi)
-    while len(best.faces) > max_triangles:  # grow until few enough
-        lo, hi = hi, hi * 2.0
-        best = cluster(mesh, hi)
+def _cluster(v: np.ndarray, f: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering on a grid of ``cell_m`` (the method of
+    :func:`planner.mesh.vertex_cluster_proxy`, with 1-D keys: ~10x faster on 10^6 faces):
+    one vertex per occupied cell (the mean), collapsed and repeated faces dropped, the
+    first of each kept in order. Returns (vertices (n', 3), faces (k', 3))."""
+    q = np.floor((v - v.min(axis=0)) / cell_m).astype(np.int64)
+    dims = q.max(axis=0) + 1
+    key = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    _, inv = np.unique(key, return_inverse=True)
+    inv = inv.ravel()
+    n = int(inv.max()) + 1
+    counts = np.bincount(inv, minlength=n).astype(np.float64)
+    newv = np.column_stack([np.bincount(inv, weights=v[:, c], minlength=n) for c in range(3)]) / counts[:, None]
+    ff = inv[f]
+    ok = (ff[:, 0] != ff[:, 1]) & (ff[:, 1] != ff[:, 2]) & (ff[:, 0] != ff[:, 2])
+    ff = ff[ok]
+    srt = np.sort(ff, axis=1)
+    if n < 2_000_000:  # n^3 fits in int64
+        _, first = np.unique((srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2], return_index=True)
+    else:
+        _, first = np.unique(srt, axis=0, return_index=True)
+    ff = ff[np.sort(first)]
+    used = np.unique(ff)
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return newv[used], remap[ff]
+
+
+def _decimate(v: np.ndarray, f: np.ndarray, max_triangles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering with the cell size searched so that between 90 % and 100 % of
+    ``max_triangles`` remain (the count falls about as 1 / cell^2: each step interpolates
+    in log-log between the sizes tried; at most 12 tries, the last size within the cap
+    wins)."""
+    tri = v[f]
+    area = 0.5 * float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
+    ext = float(np.ptp(v, axis=0).max()) or 1.0
+    cell = max(math.sqrt(2.0 * max(area, 1e-12) / max_triangles) / 2.0, ext * 1e-6)
+    target = 0.95 * max_triangles
+    over: tuple[float, int] | None = None  # (cell, count) with too many triangles
+    under: tuple[float, int] | None = None  # the largest count within the cap
+    best: tuple[np.ndarray, np.ndarray] | None = None
     for _ in range(12):
-        mid = math.sqrt(lo * hi)
-        m = cluster(mesh, mid)
-        if len(m.faces) > max_triangles:
-            lo = mid
+        out = _cluster(v, f, cell)
+        k = len(out[1])
+        if k > max_triangles:
+            over = (cell, k)
         else:
-            hi, best = mid, m
+            under, best = (cell, k), out
+            if k >= 0.9 * max_triangles:
+                break
+        if over and under and over[1] > under[1]:
+            (c0, k0), (c1, k1) = over, under
+            t = (math.log(target) - math.log(k0)) / (math.log(k1) - math.log(max(k0, 1)) or 1.0)
+            cell = math.exp(math.log(c0) + t * (math.log(c1) - math.log(c0)))
+        else:
+            cell *= math.sqrt(max(k, 1) / target) if k > target else max(1.0 / 1.5, math.sqrt(k / target))
+    if best is None:  # never under the cap in 12 tries: keep doubling
+        while True:
+            cell *= 2.0
+            best = _cluster(v, f, cell)
+            if len(best[1]) <= max_triangles:
+                break
     return best
 
 

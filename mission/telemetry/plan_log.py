@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mission.errors import LogError
-from mission.formats.scene import SceneMessage, is_plan_topic
+from mission.formats.scene import SCENE_TOPIC, SceneMessage, is_plan_topic
 from mission.telemetry.reader import read_flight_log
 from mission.telemetry.writer import FlightLogWriter
 
@@ -54,7 +54,7 @@ def read_plan_scene(path: Path) -> list[SceneMessage]:
         raise LogError(f"{path}: cut short ({log.truncation_reason}); plan again to rewrite it")
     out = [SceneMessage(topic, m.schema_name, m.log_time_ns, m.data)
            for topic, msgs in log.messages.items() if is_plan_topic(topic) for m in msgs]
-    if not any(m.topic == "/scene" for m in out):
+    if not any(m.topic == SCENE_TOPIC for m in out):
         raise LogError(f"{path}: no /scene channel (not a plan.mcap of plan-mission)")
     return out
 

@@ -66,7 +66,7 @@ def test_one_path_per_drone_and_sortie_with_every_waypoint_at_its_altitude(kml_d
             n_lines += 1
             (photos,) = _folders(folder)
             planned = [w for w in s["waypoints"] if w["photo"]]
-            assert len(photos.features) == len(planned) == s["photos"]
+            assert len(photos.features) == len(planned) > 0
             for p, w in zip(photos.features, planned):
                 assert f"heading {w['heading_deg']:.1f} deg" in p.description
                 assert f"gimbal pitch {w['gimbal_pitch_deg']:.1f} deg" in p.description

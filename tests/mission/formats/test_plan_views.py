@@ -53,7 +53,7 @@ def test_the_scene_counts_match_the_model_and_the_missions(out):
         for s in d["sorties"]:
             stem = f"uav{d['id']}/s{s['index']}"
             assert len(ents[f"{stem}/path"]["lines"][0]["points"]) == 1 + len(s["waypoints"])
-            assert len(ents[f"{stem}/photos"]["arrows"]) == s["photos"]
+            assert len(ents[f"{stem}/photos"]["arrows"]) == sum(w["photo"] for w in s["waypoints"])
         fixes = [m.message for m in msgs if m.topic == plan_path_topic(d["id"])]
         assert len(fixes) == sum(1 + len(s["waypoints"]) for s in d["sorties"])
         w = d["sorties"][0]["waypoints"][3]

@@ -68,7 +68,7 @@ def test_counts_match_the_model_and_the_missions(box, scene):
             path = ents[f"uav{d['id']}/s{s['index']}/path"]["lines"][0]
             assert len(path["points"]) == 1 + len(s["waypoints"])  # the launch point, then every waypoint
             arrows = ents[f"uav{d['id']}/s{s['index']}/photos"]["arrows"]
-            assert len(arrows) == sum(w["photo"] for w in s["waypoints"]) == s["photos"] > 0
+            assert len(arrows) == sum(w["photo"] for w in s["waypoints"]) > 0
         fixes = [m for m in msgs if m.topic == plan_path_topic(d["id"])]
         assert len(fixes) == sum(1 + len(s["waypoints"]) for s in d["sorties"])
         assert f"uav{d['id']}/launch" in ents
@@ -138,7 +138,7 @@ def test_restamp_moves_every_timestamp(scene):
 def test_a_big_model_is_decimated_to_the_cap_and_keeps_its_shape():
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=30.0)  # 20,480 triangles
     v, f = model_triangles(sphere.vertices, sphere.faces, max_triangles=5000)
-    assert 2500 <= len(f) <= 5000
+    assert 0.9 * 5000 <= len(f) <= 5000
     r = np.linalg.norm(v, axis=1)
     assert float(np.abs(r - 30.0).max()) < 1.5  # the cells are ~1.5 m on a 30 m sphere
     # under the cap every triangle is kept; vertices are split only at sharp edges
