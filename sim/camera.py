@@ -2,12 +2,27 @@
 
 A photo is taken instantly (no exposure or storage delay) and reported with
 CAMERA_IMAGE_CAPTURED; the vehicle keeps the full list in ``SimVehicle.photos``.
+
+CAMERA_IMAGE_CAPTURED.q is the camera's attitude in the earth frame: the rotation from
+the camera body frame (x along the optical axis, y right, z down) to NED, w x y z
+(common.xml: "Quaternion of camera orientation (w, x, y, z order, zero-rotation is
+1, 0, 0, 0)", i.e. a level camera looking north). PX4 fills it so
+(src/modules/camera_feedback/CameraFeedback.cpp, ``CameraFeedback::Run``: the
+gimbal's attitude, its yaw rotated by the vehicle's heading unless the gimbal reports
+an earth-frame yaw lock; the vehicle's attitude without a gimbal), and ArduPilot
+builds the same earth-frame quaternion for its camera's field of view
+(libraries/AP_Camera/AP_Camera_Backend.cpp, ``send_camera_fov_status``: the AHRS yaw
+times the mount's attitude). The simulated gimbal holds roll level and its pitch in
+the earth frame, so the camera's attitude is roll 0, pitch = gimbal pitch, yaw =
+vehicle heading + gimbal yaw (:attr:`Photo.camera_q_wxyz`).
 """
 
 from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+
+from sim.local_frame import q_from_euler
 
 
 @dataclass(frozen=True)
@@ -30,6 +45,17 @@ class Photo:
     heading_deg: float
     index: int = 0
     seq: int = -1
+
+    @property
+    def bearing_deg(self) -> float:
+        """Compass bearing of the optical axis, [0, 360)."""
+        return (self.heading_deg + self.gimbal_yaw_deg) % 360.0
+
+    @property
+    def camera_q_wxyz(self) -> list[float]:
+        """The camera's earth-frame attitude as CAMERA_IMAGE_CAPTURED.q carries it
+        (camera FRD -> NED, w x y z; see the module docstring)."""
+        return q_from_euler(0.0, self.gimbal_pitch_deg, self.heading_deg + self.gimbal_yaw_deg)
 
 
 class Camera:

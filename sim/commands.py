@@ -8,8 +8,11 @@ x/y and a frame; COMMAND_LONG degrees in p5/p6 (AMSL altitude in p7 for DO_REPOS
 Known: arm/disarm (force with p2 21196), DO_SET_MODE, NAV_TAKEOFF (ArduPilot: GUIDED,
 on the ground; PX4: switches to AUTO.TAKEOFF), NAV_LAND, NAV_RETURN_TO_LAUNCH,
 MISSION_START, DO_SET_MISSION_CURRENT, DO_REPOSITION, CONDITION_YAW, the payload DO
-commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates, at most 50 Hz),
-REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_SET_HOME and
+commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates, at most 50 Hz; -1
+disables a stream, 0 restores its default; an unknown stream is UNSUPPORTED) and
+GET_MESSAGE_INTERVAL (answered with MESSAGE_INTERVAL before the ACK, interval 0 and
+MAV_RESULT_FAILED for a message it does not send, as ArduPilot's
+``GCS_MAVLINK::handle_command_get_message_interval`` does), REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_SET_HOME and
 PREFLIGHT_REBOOT_SHUTDOWN (accepted, and ignored, when disarmed).
 """
 
@@ -57,6 +60,22 @@ class CommandsMixin:
             return
         self._cmd_cache[cmd] = (res, now)
         self._ack(cmd, res, m)
+
+    def _set_message_interval(self, msg_id: int, interval_us: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (common.xml): -1 disables the stream, 0 restores
+        its default rate, > 0 is the interval in microseconds (a wall-clock rate here, at
+        most 50 Hz)."""
+        if msg_id not in KNOWN_STREAMS:
+            return UNSUPPORTED if msg_id not in (0, 2) else ACCEPTED
+        if not math.isfinite(interval_us):
+            return DENIED
+        if interval_us < 0:
+            self._msg_rates[msg_id] = 0.0
+        elif interval_us == 0:
+            self._msg_rates.pop(msg_id, None)
+        else:
+            self._msg_rates[msg_id] = min(50.0, 1e6 / interval_us)
+        return ACCEPTED
 
     def _execute(self, cmd: int, p, m, frame: int, now: float) -> int | None:
         apm = self.personality.name == "ardupilot"
@@ -122,16 +141,11 @@ class CommandsMixin:
                    DO_DIGICAM_CONTROL, IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE):
             return self.do_command(cmd, p)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            msg_id, interval_us = int(p[0]), p[1]
-            if msg_id not in KNOWN_STREAMS:
-                return UNSUPPORTED if msg_id not in (0, 2) else ACCEPTED
-            if interval_us < 0:
-                self._msg_rates[msg_id] = 0.0
-            elif interval_us == 0:
-                self._msg_rates.pop(msg_id, None)
-            else:
-                self._msg_rates[msg_id] = min(50.0, 1e6 / interval_us)
-            return ACCEPTED
+            return self._set_message_interval(int(p[0]), p[1])
+        if cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0])
+            self._send(self._mav.message_interval_encode(msg_id, self._message_interval_us(msg_id)))
+            return ACCEPTED if msg_id in KNOWN_STREAMS else FAILED  # interval 0: not available
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             return ACCEPTED if self._send_requested(int(p[0])) else UNSUPPORTED
         if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:

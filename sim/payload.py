@@ -20,7 +20,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim.camera import Photo
 from sim.executor import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
                           DO_MOUNT_CONTROL, IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE)
-from sim.local_frame import q_from_euler
 from sim.results import ACCEPTED
 
 M = mavlink
@@ -79,7 +78,7 @@ class PayloadMixin:
                    index=self._photo_index, seq=seq)
         self._photo_index += 1
         self.camera.record(ph)
-        q = q_from_euler(0.0, ph.gimbal_pitch_deg, ph.heading_deg + ph.gimbal_yaw_deg)
+        q = ph.camera_q_wxyz  # the camera's earth-frame attitude (sim.camera)
         self._send(self._mav.camera_image_captured_encode(
             self._boot_ms(), int(time.time() * 1e6), 0, int(round(lat * 1e7)),
             int(round(lon * 1e7)), int(round(alt * 1000)), int(round(ph.rel_alt * 1000)), q,

@@ -5,10 +5,35 @@ Rates are wall-clock rates (so MAVSDK keeps the link at any speedup): HEARTBEAT 
 at most 50 Hz; SYS_STATUS, EXTENDED_SYS_STATE, GPS_RAW_INT, VFR_HUD,
 LOCAL_POSITION_NED and the gimbal's status at ``status_rate_hz`` (2 Hz); BATTERY_STATUS
 and MISSION_CURRENT at 1 Hz, plus MISSION_CURRENT on every change; HOME_POSITION at
-0.5 Hz. SET_MESSAGE_INTERVAL overrides a stream's rate (``_msg_rates``). Timestamps
-(``time_boot_ms``, ``time_usec``) are simulated time. GPS noise (``gps_noise_m``, seeded)
-is a random offset redrawn 5 times a wall second. Everything is sent from component 1,
-the way ArduPilot does it (no separate camera or gimbal component).
+0.5 Hz. Timestamps (``time_boot_ms``, ``time_usec``) are simulated time. GPS noise
+(``gps_noise_m``, seeded) is a random offset redrawn 5 times a wall second. Everything
+is sent from component 1, the way ArduPilot does it (no separate camera or gimbal
+component).
+
+Message intervals. MAV_CMD_SET_MESSAGE_INTERVAL (common.xml: param1 the message id,
+param2 the interval in microseconds, -1 disables the stream, 0 restores its default)
+sets the rate of any stream of :data:`KNOWN_STREAMS` (taken as a wall-clock rate, at
+most 50 Hz; ``_msg_rates``), and MAV_CMD_GET_MESSAGE_INTERVAL answers MESSAGE_INTERVAL
+(-1 disabled, > 0 the interval), as both autopilots do (``sim.commands``).
+
+ATTITUDE_QUATERNION (the body FRD -> NED attitude, w x y z, of the same roll, pitch
+and yaw as ATTITUDE) follows each autopilot's default:
+
+* ArduPilot streams ATTITUDE, never ATTITUDE_QUATERNION, in its SRn_EXTRA1 group
+  (ArduCopter/GCS_Mavlink.cpp, ``STREAM_EXTRA1_msgs``, 4.5 and master); it sends
+  ATTITUDE_QUATERNION only when a ground station asks for it by SET_MESSAGE_INTERVAL
+  or REQUEST_MESSAGE (libraries/GCS_MAVLink/GCS_Common.cpp,
+  ``GCS_MAVLINK::mavlink_id_to_ap_message_id``: MAVLINK_MSG_ID_ATTITUDE_QUATERNION ->
+  MSG_ATTITUDE_QUATERNION; ``send_attitude_quaternion``). Default rate here: off.
+* PX4 streams it by default (src/modules/mavlink/mavlink_main.cpp,
+  ``streams_mode_normal``: ATTITUDE 15 Hz, ATTITUDE_QUATERNION 10 Hz;
+  ``streams_mode_onboard``: ATTITUDE 100 Hz, ATTITUDE_QUATERNION 50 Hz; v1.14-v1.15).
+  Default rate here: the attitude rate.
+
+``repr_offset_q`` is sent as [0, 0, 0, 0] ("field not supported", common.xml).
+
+Truth. Every tick records the true position and attitude in ``truth``
+(:class:`sim.truth.TruthTrack`), at the simulated time that tick's telemetry reports.
 """
 
 from __future__ import annotations
@@ -22,6 +47,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim.executor import COMPLETE
 from sim.local_frame import q_from_euler
 from sim.pointmass import heading_to_deg, wrap_deg
+from sim.truth import TruthSample
 
 log = logging.getLogger("sim.vehicle")
 M = mavlink
@@ -40,9 +66,12 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT)
 KNOWN_STREAMS = {  # message id -> default wall rate key
-    33: "pos", 30: "pos", 74: "status", 24: "status", 1: "status", 245: "status",
+    33: "pos", 30: "pos", 31: "pos", 74: "status", 24: "status", 1: "status", 245: "status",
     147: "batt", 242: "home", 42: "mission", 285: "status", 158: "status", 32: "status",
 }
+ATTITUDE_QUATERNION_ID = 31
+#: Streams an autopilot sends only when asked (SET_MESSAGE_INTERVAL): see the module doc.
+OFF_BY_DEFAULT = {"ardupilot": frozenset({ATTITUDE_QUATERNION_ID}), "px4": frozenset()}
 
 
 class TelemetryMixin:
@@ -76,8 +105,11 @@ class TelemetryMixin:
         return True
 
     def _rate(self, msg_id: int) -> float:
+        """The stream's wall rate: requested, else the autopilot's default (0: off)."""
         if msg_id in self._msg_rates:
             return self._msg_rates[msg_id]
+        if msg_id in OFF_BY_DEFAULT.get(self.personality.name, ()):
+            return 0.0
         return self._rates[KNOWN_STREAMS[msg_id]]
 
     def _telemetry(self, now: float) -> None:
@@ -89,11 +121,11 @@ class TelemetryMixin:
             self._gps_offset = (sd * r[0], sd * r[1], 1.5 * sd * r[2])
         if self._due("gpi", self._rate(33), now):
             self._send_position()
+        self._record_truth()
         if self._due("att", self._rate(30), now):
-            roll, pitch = self.pm.tilt_deg()
-            yaw = math.radians(wrap_deg(self.pm.heading_deg))
-            self._send(self._mav.attitude_encode(self._boot_ms(), math.radians(roll),
-                                                 math.radians(pitch), yaw, 0.0, 0.0, 0.0))
+            self._send_attitude()
+        if self._due("att_q", self._rate(ATTITUDE_QUATERNION_ID), now):
+            self._send_attitude_quaternion()
         if self._due("sys", self._rate(1), now):
             b = self.battery
             self._send(self._mav.sys_status_encode(
@@ -138,6 +170,30 @@ class TelemetryMixin:
         self._send(self._mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, self.personality.autopilot,
                                               base, self.personality.custom_mode(self.mode),
                                               status, 3))
+
+    def _record_truth(self) -> None:
+        roll, pitch = self.pm.tilt_deg()
+        self.truth.record(TruthSample(self.sim_time_s, self.pm.e_m, self.pm.n_m, self.pm.u_m,
+                                      roll, pitch, self.pm.heading_deg % 360.0))
+
+    def _send_attitude(self) -> None:
+        roll, pitch = self.pm.tilt_deg()
+        yaw = math.radians(wrap_deg(self.pm.heading_deg))
+        self._send(self._mav.attitude_encode(self._boot_ms(), math.radians(roll),
+                                             math.radians(pitch), yaw, 0.0, 0.0, 0.0))
+
+    def _send_attitude_quaternion(self) -> None:
+        roll, pitch = self.pm.tilt_deg()
+        q = q_from_euler(roll, pitch, wrap_deg(self.pm.heading_deg))
+        self._send(self._mav.attitude_quaternion_encode(self._boot_ms(), *q, 0.0, 0.0, 0.0,
+                                                        [0.0, 0.0, 0.0, 0.0]))
+
+    def _message_interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL.interval_us of a stream: -1 disabled, 0 not available."""
+        if msg_id not in KNOWN_STREAMS:
+            return 0
+        rate = self._rate(msg_id)
+        return int(round(1e6 / rate)) if rate > 0 else -1
 
     def _send_position(self) -> None:
         e, n, u = self._gps_enu()
@@ -201,7 +257,8 @@ class TelemetryMixin:
         senders = {
             148: self._send_autopilot_version, 242: self._send_home, 33: self._send_position,
             147: self._send_battery, 42: self._send_mission_current, 0: self._send_heartbeat,
-            285: self._send_gimbal,
+            285: self._send_gimbal, 30: self._send_attitude,
+            ATTITUDE_QUATERNION_ID: self._send_attitude_quaternion,
         }
         fn = senders.get(msg_id)
         if fn is None:

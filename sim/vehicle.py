@@ -83,6 +83,7 @@ from sim.payload import PayloadMixin
 from sim.personality import Settings, make_personality
 from sim.pointmass import PointMass
 from sim.telemetry import TelemetryMixin
+from sim.truth import TruthTrack
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +133,7 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
         self.gimbal = Gimbal(cfg.gimbal_pitch_min_deg, cfg.gimbal_pitch_max_deg,
                              cfg.gimbal_yaw_min_deg, cfg.gimbal_yaw_max_deg, cfg.gimbal_rate_deg_s)
         self.camera = Camera()
+        self.truth = TruthTrack()  # true position and attitude per tick (sim.truth)
         apm = self.personality.name == "ardupilot"
         self.settings = Settings(
             cruise_speed_m_s=cfg.cruise_speed_m_s, max_speed_m_s=cfg.max_speed_m_s,

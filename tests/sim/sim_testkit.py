@@ -15,6 +15,7 @@ import logging
 import math
 import os
 import socket
+import time
 
 import mavsdk
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -161,3 +162,42 @@ async def wait_connected(drone: Drone, timeout_s: float = 10.0) -> None:
     async for h in drone.telemetry.subscribe_health():
         if h.is_global_position_ok and h.is_home_position_ok:
             return
+
+
+class BareGcs:
+    """A bare pymavlink ground station on a UDP port (no MAVSDK): sends messages, collects
+    what the vehicle sends. Learns the vehicle's address from its first datagram."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.02)
+        self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+        self.parser = mavlink.MAVLink(None)
+        self.peer = None
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+        self.mav.seq = (self.mav.seq + 1) % 256
+
+    def command(self, command: int, *params: float) -> None:
+        """A COMMAND_LONG to system 1, component 1 (params padded to seven with 0)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.send(self.mav.command_long_encode(1, 1, command, 0, *p))
+
+    def collect(self, seconds: float, types: set[str]) -> list:
+        out, t_end = [], time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            try:
+                data, self.peer = self.sock.recvfrom(4096)
+            except socket.timeout:
+                continue
+            for m in self.parser.parse_buffer(data) or []:
+                if m.get_type() in types:
+                    out.append(m)
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
