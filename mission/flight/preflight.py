@@ -40,8 +40,9 @@ async def connect_all(runs: Sequence[DroneRun], *, timeout_s: float = 30.0) -> N
 
 
 async def ask_position_rate(runs: Sequence[DroneRun], *, time_scale: float) -> None:
-    """Ask every vehicle for :data:`POSITION_RATE_FLIGHT_HZ` of flight time (a vehicle
-    that refuses keeps its default rate)."""
+    """Ask every vehicle for :data:`POSITION_RATE_FLIGHT_HZ` of flight time, of position
+    and of attitude (the logged pose; ArduPilot sends ATTITUDE_QUATERNION only when
+    asked); a vehicle that refuses keeps its default rate."""
     rate = min(POSITION_RATE_MAX_WALL_HZ, POSITION_RATE_FLIGHT_HZ * time_scale)
 
     async def ask_rate(r: DroneRun) -> None:
@@ -49,6 +50,10 @@ async def ask_position_rate(runs: Sequence[DroneRun], *, time_scale: float) -> N
             await r.vehicle.set_position_rate(rate)
         except FlightError as e:
             log.info("%s: %s (keeping its default position rate)", r.name, e)
+        try:
+            await r.vehicle.set_attitude_rate(rate)
+        except FlightError as e:
+            log.info("%s: %s (logging the attitude it sends)", r.name, e)
 
     await asyncio.gather(*(ask_rate(r) for r in runs))
 

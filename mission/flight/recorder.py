@@ -4,6 +4,14 @@ the start, every telemetry update of every drone, the fleet's events.
 Times come from a :class:`mission.flight.clock.FlightClock`, so durations in the log
 are flight durations also under the simulator's time warp. Gimbal attitude is logged
 at most every 0.1 s of wall time per drone (MAVSDK reports it far more often).
+
+Attitude: every sample the vehicle takes (:mod:`mission.flight.attitude_feed`: the
+autopilot's ATTITUDE_QUATERNION, else ATTITUDE, else its heading) goes to
+``/uavN/attitude`` with its source and the autopilot's timestamp, and every
+``/uavN/pose`` carries the latest one, body FLU -> ENU around the plan's origin
+(:func:`mission.telemetry.attitude.enu_from_ned`); before the first sample the pose's
+orientation is the identity. A photo carries the camera's earth-frame attitude of its
+CAMERA_IMAGE_CAPTURED (:mod:`mission.flight.camera_capture`).
 """
 
 from __future__ import annotations
@@ -19,8 +27,10 @@ from mission.errors import MissionError
 from mission.flight.clock import FlightClock
 from mission.flight.drone_run import DroneRun
 from mission.flight.fleet_mission import FleetMission
-from mission.flight.frames import enu_quat_from_ned, geodetic_to_enu
-from mission.flight.vehicles import Photo
+from mission.flight.attitude_feed import Attitude
+from mission.flight.camera_capture import Photo
+from mission.flight.frames import geodetic_to_enu
+from mission.telemetry.attitude import enu_from_ned
 from mission.telemetry.writer import FlightLogWriter
 
 log = logging.getLogger(__name__)
@@ -74,8 +84,12 @@ class FlightRecorder:
         if kind == "position":
             if math.isfinite(st.lat_deg) and math.isfinite(st.lon_deg) and math.isfinite(st.alt_amsl_m):
                 w.location(d, t, st.lat_deg, st.lon_deg, st.alt_amsl_m)
-                w.pose(d, t, geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, self._origin),
-                       enu_quat_from_ned(*st.quat_wxyz))
+                q = (1.0, 0.0, 0.0, 0.0) if st.attitude_source == "none" else tuple(enu_from_ned(st.quat_wxyz))
+                w.pose(d, t, geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, self._origin), q)
+        elif kind == "attitude":
+            a: Attitude = payload
+            w.attitude(d, t, roll_deg=a.roll_deg, pitch_deg=a.pitch_deg, heading_deg=a.heading_deg,
+                       source=a.source, vehicle_time_s=a.vehicle_time_s)
         elif kind == "battery":
             w.battery(d, t, st.battery_v, st.battery_percent)
         elif kind == "flight_mode":
@@ -93,7 +107,9 @@ class FlightRecorder:
             p: Photo = payload
             w.photo(d, t, index=p.index, lat_deg=p.lat_deg, lon_deg=p.lon_deg, alt_amsl_m=p.alt_amsl_m,
                     relative_alt_m=p.rel_alt_m, gimbal_pitch_deg=p.gimbal_pitch_deg,
-                    gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success)
+                    gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success, camera_q_ned=p.camera_q_ned,
+                    camera_heading_deg=p.camera_heading_deg, camera_pitch_deg=p.camera_pitch_deg,
+                    camera_roll_deg=p.camera_roll_deg, vehicle_time_s=p.vehicle_time_s)
 
     def close(self) -> None:
         self.writer.close()

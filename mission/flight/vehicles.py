@@ -18,6 +18,11 @@ Designed around the mavsdk 4.1 pitfalls seen in trial runs:
 * ``udpin://:PORT`` is rejected: :func:`normalize_url` writes ``udpin://0.0.0.0:PORT``.
 * MAVSDK prints its log lines to stdout: :func:`route_mavsdk_logging` sends them to the
   ``mavsdk`` Python logger instead.
+* MAVSDK's attitude-quaternion stream fires only on ATTITUDE_QUATERNION, which
+  ArduPilot sends only when asked: the vehicle subscribes to the quaternion, the Euler
+  attitude (ATTITUDE) and the heading (GLOBAL_POSITION_INT) and keeps the best source
+  that speaks (:mod:`mission.flight.attitude_feed`); :meth:`Vehicle.set_attitude_rate`
+  asks for the attitude messages.
 * Every mavsdk exception is wrapped in :class:`mission.errors.UploadError` (mission
   transfer) or :class:`mission.errors.FlightError` (everything else), ``from`` the
   original.
@@ -44,7 +49,10 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.exceptions import MavsdkError
 
 from mission.errors import FlightError, UploadError
+from mission.flight.attitude_feed import Attitude, AttitudeFeed
+from mission.flight.camera_capture import Photo, photo_from_capture
 from mission.formats.plan_items import PlanItem
+from mission.telemetry.attitude import euler_deg_from_quat, wrap180
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
@@ -121,7 +129,11 @@ class VehicleState:
     """The latest telemetry of one vehicle (updated in place by the telemetry tasks).
 
     ``last_seen`` is ``time.monotonic()`` of the last telemetry message of any kind.
-    Gimbal angles: pitch negative down, yaw relative to the vehicle's nose.
+    Gimbal angles: pitch negative down, yaw relative to the vehicle's nose. Attitude
+    (:mod:`mission.flight.attitude_feed`): ``quat_wxyz`` body FRD -> NED, ``roll_deg``,
+    ``pitch_deg``, ``yaw_deg`` (the compass heading, [0, 360)), from ``attitude_source``
+    (``quaternion``, ``euler``, ``heading`` or ``none``) at the autopilot's time
+    ``attitude_time_s``.
     """
 
     connected: bool = False
@@ -147,7 +159,11 @@ class VehicleState:
     gimbal_yaw_deg: float = math.nan
     gimbal_roll_deg: float = math.nan
     quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    roll_deg: float = math.nan
+    pitch_deg: float = math.nan
     yaw_deg: float = math.nan
+    attitude_source: str = "none"
+    attitude_time_s: float | None = None
     photos: int = 0
     last_seen: float = 0.0
     status_text: str = ""
@@ -161,31 +177,8 @@ class VehicleState:
 Listener = Callable[["Vehicle", str, Any], None]
 
 
-@dataclass(frozen=True)
-class Photo:
-    """A photo the camera reported (CAMERA_IMAGE_CAPTURED)."""
-
-    index: int
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-    rel_alt_m: float
-    success: bool
-    gimbal_pitch_deg: float
-    gimbal_yaw_deg: float
-
-
-def _quat_to_euler_deg(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (deg) of a body->NED quaternion (ZYX order)."""
-    roll = math.degrees(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
-    s = max(-1.0, min(1.0, 2 * (w * y - z * x)))
-    pitch = math.degrees(math.asin(s))
-    yaw = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-    return roll, pitch, yaw
-
-
-def _wrap180(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
+def _wrap(a: float) -> float:
+    return float(wrap180(a))
 
 
 class Vehicle:
@@ -218,6 +211,7 @@ class Vehicle:
         self.command_timeout_s = command_timeout_s
         self.state = VehicleState()
         self.photos: list[Photo] = []
+        self.attitude = AttitudeFeed()
         self._listeners: list[Listener] = []
         self._lock = asyncio.Lock()
         self._mavsdk: Mavsdk | None = None
@@ -348,10 +342,20 @@ class Vehicle:
             st.home_position_ok = bool(h.is_home_position_ok)
             self._emit("health", h)
 
-        def on_attitude(q: Any) -> None:
-            st.quat_wxyz = (q.w, q.x, q.y, q.z)
-            st.yaw_deg = _quat_to_euler_deg(q.w, q.x, q.y, q.z)[2]
-            self._emit("attitude", q)
+        def on_quaternion(q: Any) -> None:
+            self._on_attitude(Attitude.from_quaternion(q.w, q.x, q.y, q.z, timestamp_us=int(q.timestamp_us),
+                                                       received_s=time.monotonic()))
+
+        def on_euler(e: Any) -> None:
+            now = time.monotonic()
+            if self.attitude.wants("euler", now):  # not while the quaternion flows
+                self._on_attitude(Attitude.from_euler(e.roll_deg, e.pitch_deg, e.yaw_deg,
+                                                      timestamp_us=int(e.timestamp_us), received_s=now))
+
+        def on_heading(h: Any) -> None:
+            now = time.monotonic()
+            if self.attitude.wants("heading", now):
+                self._on_attitude(Attitude.from_heading(h.heading_deg, received_s=now))
 
         def on_progress(p: Any) -> None:
             changed = (p.current, p.total) != (st.mission_current, st.mission_total)
@@ -376,7 +380,9 @@ class Vehicle:
             ("in_air", tel.subscribe_in_air, on_in_air),
             ("gps", tel.subscribe_gps_info, on_gps),
             ("health", tel.subscribe_health, on_health),
-            ("attitude", tel.subscribe_attitude_quaternion, on_attitude),
+            ("attitude", tel.subscribe_attitude_quaternion, on_quaternion),
+            ("attitude_euler", tel.subscribe_attitude_euler, on_euler),
+            ("heading", tel.subscribe_heading, on_heading),
             ("status", tel.subscribe_status_text, on_status),
             ("progress", mis.subscribe_mission_progress, on_progress),
             ("connected", sys_.is_connected_state, on_connected),
@@ -403,32 +409,23 @@ class Vehicle:
         except (ValueError, AttributeError):
             return {}
 
+    def _on_attitude(self, sample: Attitude | None) -> None:
+        """One attitude sample of any source (:class:`AttitudeFeed` decides)."""
+        if not self.attitude.offer(sample):
+            return
+        st = self.state
+        st.quat_wxyz = sample.quat_ned
+        st.roll_deg, st.pitch_deg, st.yaw_deg = sample.roll_deg, sample.pitch_deg, sample.heading_deg
+        st.attitude_source, st.attitude_time_s = sample.source, sample.vehicle_time_s
+        self._emit("attitude", sample)
+
     def _on_image(self, msg: Any) -> None:
         f = self._fields(msg)
         if not f:
             return
         st = self.state
-        # The camera's attitude at the shot: CAMERA_IMAGE_CAPTURED.q (earth frame, NED);
-        # the gimbal status stream is too slow for it at a high time warp. Its yaw is the
-        # camera's bearing: relative to the nose it is bearing - vehicle heading; looking
-        # (nearly) straight down the yaw is undefined and the gimbal status gives it.
-        pitch, yaw = st.gimbal_pitch_deg, st.gimbal_yaw_deg
-        q = f.get("q")
-        if q and len(q) == 4 and all(v is not None and math.isfinite(float(v)) for v in q) and any(q):
-            _, qp, qy = _quat_to_euler_deg(*(float(v) for v in q))
-            pitch = qp
-            if abs(qp) < 85.0 and math.isfinite(st.yaw_deg):
-                yaw = _wrap180(qy - st.yaw_deg)
-        photo = Photo(
-            index=int(f.get("image_index", len(self.photos))),
-            lat_deg=float(f.get("lat", 0)) / 1e7,
-            lon_deg=float(f.get("lon", 0)) / 1e7,
-            alt_amsl_m=float(f.get("alt", 0)) / 1e3,
-            rel_alt_m=float(f.get("relative_alt", 0)) / 1e3,
-            success=int(f.get("capture_result", 1)) == 1,
-            gimbal_pitch_deg=pitch,
-            gimbal_yaw_deg=yaw,
-        )
+        photo = photo_from_capture(f, feed=self.attitude, gimbal_pitch_deg=st.gimbal_pitch_deg,
+                                   gimbal_yaw_deg=st.gimbal_yaw_deg, default_index=len(self.photos))
         if any(p.index == photo.index for p in self.photos[-8:]):
             return  # a repeated message
         self.photos.append(photo)
@@ -440,20 +437,20 @@ class Vehicle:
         q = f.get("q")
         if not q or len(q) != 4 or any(v is None or not math.isfinite(float(v)) for v in q):
             return
-        roll, pitch, yaw = _quat_to_euler_deg(*(float(v) for v in q))
+        roll, pitch, yaw = (float(a) for a in euler_deg_from_quat([float(v) for v in q]))
         flags = int(f.get("flags", 0))
         # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME (2048) or YAW_LOCK (16) without
         # YAW_IN_VEHICLE_FRAME (1024): yaw is relative to north; make it vehicle-relative.
         if (flags & 2048 or (flags & 16 and not flags & 1024)) and math.isfinite(self.state.yaw_deg):
             yaw = yaw - self.state.yaw_deg
-        self._set_gimbal(roll, pitch, _wrap180(yaw))
+        self._set_gimbal(roll, pitch, _wrap(yaw))
 
     def _on_mount_status(self, msg: Any) -> None:
         f = self._fields(msg)
         if "pointing_a" not in f:
             return
         # MOUNT_STATUS: pointing_a pitch, pointing_b roll, pointing_c yaw, in centidegrees.
-        self._set_gimbal(float(f.get("pointing_b", 0)) / 100, float(f["pointing_a"]) / 100, _wrap180(float(f.get("pointing_c", 0)) / 100))
+        self._set_gimbal(float(f.get("pointing_b", 0)) / 100, float(f["pointing_a"]) / 100, _wrap(float(f.get("pointing_c", 0)) / 100))
 
     def _set_gimbal(self, roll: float, pitch: float, yaw: float) -> None:
         st = self.state
@@ -523,6 +520,16 @@ class Vehicle:
     async def set_position_rate(self, rate_hz: float) -> None:
         """Ask for GLOBAL_POSITION_INT at ``rate_hz`` (SET_MESSAGE_INTERVAL)."""
         await self._call("set position rate", lambda: self._telemetry.set_rate_position(float(rate_hz)))
+
+    async def set_attitude_rate(self, rate_hz: float) -> None:
+        """Ask for ATTITUDE_QUATERNION and ATTITUDE at ``rate_hz`` (SET_MESSAGE_INTERVAL;
+        ArduPilot sends the quaternion only when asked; MAVSDK's convention: 0 restores
+        the autopilot's default rates, a negative rate stops both). A refusal is a
+        FlightError; whatever the vehicle still sends (ATTITUDE, else its heading) then
+        feeds the attitude."""
+        await self._call("set attitude rate", lambda: self._telemetry.set_rate_attitude_euler(float(rate_hz)))
+        await self._call("set attitude quaternion rate",
+                         lambda: self._telemetry.set_rate_attitude_quaternion(float(rate_hz)))
 
     async def set_takeoff_altitude(self, alt_m: float) -> None:
         await self._call("set takeoff altitude", lambda: self._action.set_takeoff_altitude(float(alt_m)))

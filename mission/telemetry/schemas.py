@@ -223,10 +223,36 @@ GIMBAL = _colony(
     {"roll_deg": _NUM_OR_NULL, "pitch_deg": _NUM, "yaw_deg": _NUM},
 )
 
+ATTITUDE_NAME = "colony.Attitude"
+ATTITUDE = _colony(
+    ATTITUDE_NAME,
+    "The vehicle's attitude as the autopilot reported it (mission.telemetry.attitude): "
+    "heading_deg the compass heading of the nose in [0, 360), pitch_deg nose up positive, "
+    "roll_deg right wing down positive; source the message it came from (quaternion: "
+    "ATTITUDE_QUATERNION, euler: ATTITUDE, heading: GLOBAL_POSITION_INT.hdg with roll and "
+    "pitch taken as level); vehicle_time_s the autopilot's own timestamp of it "
+    "(time_boot_ms, seconds; simulated time in the simulator; null when not given)",
+    {
+        "roll_deg": _NUM,
+        "pitch_deg": _NUM,
+        "heading_deg": {"type": "number", "minimum": 0, "exclusiveMaximum": 360},
+        "source": {"enum": ["quaternion", "euler", "heading"]},
+        "vehicle_time_s": _NUM_OR_NULL,
+    },
+)
+
 PHOTO_NAME = "colony.Photo"
 PHOTO = _colony(
     PHOTO_NAME,
-    "A photo the camera reported (MAVLink CAMERA_IMAGE_CAPTURED)",
+    "A photo the camera reported (MAVLink CAMERA_IMAGE_CAPTURED). latitude, longitude, "
+    "altitude (AMSL): where it was taken. camera_q_ned: the camera's attitude in the earth "
+    "frame from CAMERA_IMAGE_CAPTURED.q, [w, x, y, z] rotating the camera frame (x the "
+    "optical axis, y right, z down) into north-east-down; [1, 0, 0, 0] is a level camera "
+    "looking north; null if the camera sent none. camera_heading_deg (compass bearing of "
+    "the optical axis, [0, 360); straight down: of the image's top edge), camera_pitch_deg "
+    "(elevation of the optical axis, negative down) and camera_roll_deg derive from it. "
+    "gimbal_pitch_deg / gimbal_yaw_deg: the gimbal relative to the vehicle's nose. "
+    "vehicle_time_s: the autopilot's timestamp of the shot (time_boot_ms, seconds)",
     {
         "index": {"type": "integer"},
         "latitude": _NUM,
@@ -236,6 +262,11 @@ PHOTO = _colony(
         "gimbal_pitch_deg": _NUM_OR_NULL,
         "gimbal_yaw_deg": _NUM_OR_NULL,
         "success": {"type": "boolean"},
+        "camera_q_ned": {"type": ["array", "null"], "items": _NUM, "minItems": 4, "maxItems": 4},
+        "camera_heading_deg": {"type": ["number", "null"], "minimum": 0, "exclusiveMaximum": 360},
+        "camera_pitch_deg": {"type": ["number", "null"], "minimum": -90, "maximum": 90},
+        "camera_roll_deg": _NUM_OR_NULL,
+        "vehicle_time_s": _NUM_OR_NULL,
     },
 )
 
@@ -252,6 +283,7 @@ ALL: dict[str, dict[str, Any]] = {
         ARMED,
         MISSION_PROGRESS,
         GIMBAL,
+        ATTITUDE,
         PHOTO,
     )
 }

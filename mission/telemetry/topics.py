@@ -7,18 +7,25 @@ topic                       schema                      content
 ==========================  ==========================  ===================================
 ``/uavN/location``          ``foxglove.LocationFix``    WGS-84 position, altitude AMSL
 ``/uavN/pose``              ``foxglove.PoseInFrame``    ENU position around the plan's
-                                                        origin (frame ``enu``) + attitude
+                                                        origin (frame ``enu``) + the
+                                                        latest attitude (body FLU -> ENU)
+``/uavN/attitude``          ``colony.Attitude``         every attitude sample: heading,
+                                                        pitch, roll, source, autopilot time
 ``/uavN/battery``           ``colony.Battery``          voltage, remaining percent
 ``/uavN/flight_mode``       ``colony.FlightMode``       on every change
 ``/uavN/armed``             ``colony.ArmedState``       armed / in air, on every change
 ``/uavN/mission``           ``colony.MissionProgress``  current item / total, sortie
 ``/uavN/gimbal``            ``colony.GimbalAttitude``   gimbal pitch / yaw
-``/uavN/photo``             ``colony.Photo``            every photo the camera reported
+``/uavN/photo``             ``colony.Photo``            every photo the camera reported,
+                                                        with the camera's earth-frame
+                                                        attitude (CAMERA_IMAGE_CAPTURED.q)
 ``/events``                 ``foxglove.Log``            fleet events: pauses, link loss, ...
 ==========================  ==========================  ===================================
 
-Attachments: the ``.plan`` files flown (``uavN.plan``, ``uavN_sK.plan``), ``missions.json``
-and the scenario, so a log alone is enough for ``replay-flight``. Schema encoding
+Attachments: the ``.plan`` files flown (``uavN.plan``, ``uavN_sK.plan``), ``missions.json``,
+``report.json`` (the plan's camera and coverage estimate), ``scenario.yaml`` when the plan
+has one, and ``model.ply`` (up to 20 MiB), so a log alone is enough for ``replay-flight``
+and its flown coverage. Schema encoding
 ``jsonschema``, message encoding ``json`` (:mod:`mission.telemetry.schemas`). Times are
 nanoseconds in the writer's time base (``log_time`` = message ``timestamp``): a flight
 logs on a clock that runs ``speedup`` times faster than the wall clock in the simulator
@@ -43,6 +50,7 @@ DRONE_STREAMS: dict[str, str] = {
     "armed": S.ARMED_NAME,
     "mission": S.MISSION_PROGRESS_NAME,
     "gimbal": S.GIMBAL_NAME,
+    "attitude": S.ATTITUDE_NAME,
     "photo": S.PHOTO_NAME,
 }
 

@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 
 from mission.errors import LogError
 from mission.telemetry import schemas as S
+from mission.telemetry.attitude import compass_deg
 from mission.telemetry.topics import DRONE_STREAMS, ENU_FRAME, EVENTS_TOPIC, drone_topic
 
 #: Colours of the drones' LocationFix (Foxglove's Map panel draws each in its own).
@@ -206,7 +207,8 @@ class FlightLogWriter:
         quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
     ) -> None:
         """``enu_m``: position east/north/up in metres around the plan's origin;
-        ``quat_wxyz``: attitude in the ENU frame (FLU body)."""
+        ``quat_wxyz``: attitude, body FLU -> ENU (:func:`mission.telemetry.attitude.enu_from_ned`
+        of the autopilot's FRD -> NED attitude)."""
         w, x, y, z = (float(v) if math.isfinite(v) else 0.0 for v in quat_wxyz)
         if w == x == y == z == 0.0:
             w = 1.0
@@ -244,6 +246,21 @@ class FlightLogWriter:
             "yaw_deg": _num(yaw_deg) or 0.0,
         })
 
+    def attitude(self, drone_id: int, t_ns: int, *, roll_deg: float, pitch_deg: float, heading_deg: float,
+                 source: str, vehicle_time_s: float | None = None) -> None:
+        """One attitude sample (``colony.Attitude``); ``source``: quaternion, euler or heading."""
+        vals = [_num(roll_deg), _num(pitch_deg), _num(heading_deg)]
+        if any(v is None for v in vals):
+            raise LogError(f"uav{drone_id}: an attitude sample needs finite angles, got {vals}")
+        self._drone(drone_id, "attitude", t_ns, {
+            "drone_id": drone_id,
+            "roll_deg": vals[0],
+            "pitch_deg": vals[1],
+            "heading_deg": compass_deg(vals[2]),
+            "source": str(source),
+            "vehicle_time_s": _num(vehicle_time_s),
+        })
+
     def photo(
         self,
         drone_id: int,
@@ -257,7 +274,20 @@ class FlightLogWriter:
         gimbal_pitch_deg: float | None = None,
         gimbal_yaw_deg: float | None = None,
         success: bool = True,
+        camera_q_ned: tuple[float, float, float, float] | None = None,
+        camera_heading_deg: float | None = None,
+        camera_pitch_deg: float | None = None,
+        camera_roll_deg: float | None = None,
+        vehicle_time_s: float | None = None,
     ) -> None:
+        """One photo (``colony.Photo``): ``camera_q_ned`` is CAMERA_IMAGE_CAPTURED.q
+        (camera FRD -> NED, w x y z), the angles derive from it (see the schema)."""
+        q = None
+        if camera_q_ned is not None:
+            q = [_num(c) for c in camera_q_ned]
+            if len(q) != 4 or any(c is None for c in q):
+                q = None
+        heading = _num(camera_heading_deg)
         self._drone(drone_id, "photo", t_ns, {
             "drone_id": drone_id,
             "index": int(index),
@@ -268,6 +298,11 @@ class FlightLogWriter:
             "gimbal_pitch_deg": _num(gimbal_pitch_deg),
             "gimbal_yaw_deg": _num(gimbal_yaw_deg),
             "success": bool(success),
+            "camera_q_ned": q,
+            "camera_heading_deg": None if heading is None else compass_deg(heading),
+            "camera_pitch_deg": _num(camera_pitch_deg),
+            "camera_roll_deg": _num(camera_roll_deg),
+            "vehicle_time_s": _num(vehicle_time_s),
         })
 
     def event(self, t_ns: int, level: str, message: str, *, name: str = "fleet") -> None:
