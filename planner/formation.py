@@ -39,22 +39,47 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import ParamError, PlannerError
 from planner.validation import check_number
 
 
 @dataclass(frozen=True)
 class Camera:
-    """Camera field of view and working distance d (paper eq. 1: h from alpha, w from beta)."""
+    """Camera field of view and working distance d (paper eq. 1: h from alpha, w from beta).
+
+    The sensor (optional; the paper gives none): ``sensor_width_mm``, ``image_width_px``
+    and ``focal_length_mm`` give the ground sampling distance of a photo taken at
+    distance D, ``GSD = sensor_width_mm * D / (focal_length_mm * image_width_px)`` (m
+    per pixel across the image's width, the beta direction); give all three or none.
+    """
 
     alpha_deg: float = 49.4
     beta_deg: float = 63.0
     distance_m: float = 20.0
+    sensor_width_mm: float | None = None
+    image_width_px: int | None = None
+    focal_length_mm: float | None = None
 
     def __post_init__(self) -> None:
         check_number("alpha_deg", self.alpha_deg, lo=0, hi=180, lo_open=True, hi_open=True)
         check_number("beta_deg", self.beta_deg, lo=0, hi=180, lo_open=True, hi_open=True)
         check_number("distance_m", self.distance_m, lo=0, lo_open=True)
+        sensor = {"sensor_width_mm": self.sensor_width_mm, "image_width_px": self.image_width_px,
+                  "focal_length_mm": self.focal_length_mm}
+        for name, v in sensor.items():
+            if v is not None:
+                check_number(name, v, lo=0, lo_open=True, integer=name == "image_width_px")
+        given = [k for k, v in sensor.items() if v is not None]
+        if given and len(given) < 3:
+            missing = sorted(set(sensor) - set(given))[0]
+            raise ParamError(missing, f"must be given with {', '.join(given)} (all three or none), got None")
+
+    def gsd_m(self, distance_m):
+        """Ground sampling distance (m per pixel) at ``distance_m`` (array or float), or
+        None without the sensor fields."""
+        if self.sensor_width_mm is None:
+            return None
+        return self.sensor_width_mm * np.asarray(distance_m, float) / (self.focal_length_mm * self.image_width_px)
 
 
 @dataclass(frozen=True)

@@ -139,6 +139,40 @@ class SegmentIndex:
                 out[s + np.unique(seg[h])] = True
         return out
 
+    def first_hits(self, a: np.ndarray, b: np.ndarray, *, chunk: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+        """Where each segment a[i] -> b[i] first meets a triangle.
+
+        a, b : (m, 3) float. Returns ``t`` (m,) float, the segment parameter of the
+        nearest crossing in (0, 1] (``inf`` where none), and ``tri`` (m,) int, the
+        triangle crossed there (-1 where none).
+        """
+        a = np.asarray(a, float)
+        b = np.asarray(b, float)
+        m = len(a)
+        t_out = np.full(m, np.inf)
+        tri_out = np.full(m, -1, dtype=np.int64)
+        for s in range(0, m, chunk):
+            aa, bb = a[s:s + chunk], b[s:s + chunk]
+            seg, tri = self._pairs(aa, bb)
+            if not len(seg):
+                continue
+            n = len(aa)
+            hit = self._intersect(aa, bb, seg, tri, np.zeros(n), np.full(n, 1.0 + 1e-9))
+            seg, tri = seg[hit], tri[hit]
+            if not len(seg):
+                continue
+            d = (bb - aa)[seg]
+            q = np.cross(aa[seg] - self.v0[tri], self.e1[tri])
+            det = np.einsum("ij,ij->i", self.e1[tri], np.cross(d, self.e2[tri]))
+            t = np.einsum("ij,ij->i", self.e2[tri], q) / det
+            order = np.lexsort((t, seg))
+            seg, tri, t = seg[order], tri[order], t[order]
+            first = np.ones(len(seg), dtype=bool)
+            first[1:] = seg[1:] != seg[:-1]
+            t_out[s + seg[first]] = t[first]
+            tri_out[s + seg[first]] = tri[first]
+        return t_out, tri_out
+
     def crossing_parity(self, a: np.ndarray, b: np.ndarray, *, chunk: int = 20000) -> np.ndarray:
         """Whether, for some part label, a -> b crosses that part an odd number of times.
 

@@ -121,6 +121,7 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
             "w_f_m": f.w_f_m,
             "offsets_m": f.offsets_m.tolist(),
             "n_uav": f.n_uav,
+            "camera": dataclasses.asdict(f.require_camera()),  # replay-flight's flown coverage
         },
         "viewpoints": {
             "count": len(vp),
@@ -133,7 +134,8 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
                    "endpoints": scenario.solver.endpoints},
         "solvers": result.solver_runs,
         "home_m": None if result.home_m is None else [float(x) for x in result.home_m],
-        "coverage": result.coverage,
+        "coverage": None if result.coverage is None
+        else {**result.coverage, "params": dataclasses.asdict(scenario.coverage)},
         "routing": result.routing,
         "timings_s": timings,
     }

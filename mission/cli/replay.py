@@ -23,8 +23,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("log", type=Path, metavar="FLIGHT.mcap", help="flight log written by fly-mission")
     ap.add_argument("--plan", type=Path, default=None, metavar="OUT",
                     help="plan-mission's OUT folder (default: the plan attached to the log)")
-    ap.add_argument("--plot", type=Path, default=None, metavar="FILE.png", help="draw flown over planned paths")
-    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                    help="draw flown over planned paths, and the surface imaged vs missed")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON (flown coverage under 'coverage')")
+    ap.add_argument("--no-coverage", action="store_true",
+                    help="skip the flown coverage (ray casting every photo into the model)")
     ap.add_argument("--reach-tol", type=float, default=3.0, metavar="M",
                     help="a waypoint is reached within this distance (default 3 m)")
     ap.add_argument("-v", "--verbose", action="count", default=0)
@@ -59,9 +62,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"replay-flight: --reach-tol must be > 0, got {args.reach_tol}", file=sys.stderr)
         return 2
     try:
-        report, extra = analyse_flight(args.log, plan_dir=args.plan, reach_tol_m=args.reach_tol)
+        report, extra = analyse_flight(args.log, plan_dir=args.plan, reach_tol_m=args.reach_tol,
+                                       coverage=not args.no_coverage)
         if args.plot is not None:
-            plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"))
+            plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"),
+                        coverage=extra.get("coverage_plot"))
     except MissionError as e:
         print(error_line(e, args.log, args.plan), file=sys.stderr)
         return 2

@@ -25,19 +25,23 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
   drone in the air (a loaded host can stall the logging process for seconds);
 
 and for the fleet: the smallest separation between two drones both in the air, only
-where telemetry is dense enough to know it (:mod:`mission.replay.separation`), and the
-smallest clearance to the structure flown (:mod:`mission.replay.clearance`).
+where telemetry is dense enough to know it (:mod:`mission.replay.separation`), the
+smallest clearance to the structure flown (:mod:`mission.replay.clearance`), and the
+flown coverage: what the photos imaged, from their positions and camera attitudes in
+the log, next to the plan's estimate (:mod:`mission.replay.coverage`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mission.replay.clearance import clearances, model_source, structure_enu
+from mission.replay.clearance import clearances, geo_origin, model_source, structure_enu
+from mission.replay.coverage import flown_coverage
 from mission.replay.geometry import nearest_segment, point_polyline_distance
 from mission.replay.planned import PlannedDrone, planned_from_files, planned_from_out
 from mission.replay.report import DroneReport, FlightReport
@@ -45,6 +49,8 @@ from mission.replay.separation import SEPARATION_MAX_GAP_S, fleet_separation
 from mission.replay.tracks import DroneTrack, drone_track
 from mission.telemetry.reader import FlightLog, LoggedMessage, read_flight_log
 from mission.telemetry.topics import EVENTS_TOPIC
+
+log = logging.getLogger(__name__)
 
 #: A photo looking down at least this steeply has no defined gimbal yaw.
 STRAIGHT_DOWN_PITCH_DEG = 85.0
@@ -166,12 +172,15 @@ def analyse_flight(
     grid_dt_s: float = 0.5,
     air_height_m: float = 0.5,
     max_gap_s: float = SEPARATION_MAX_GAP_S,
+    coverage: bool = True,
 ) -> tuple[FlightReport, dict[str, Any]]:
     """Measure a flight log against its plan. Returns the report and what it was
     measured on, for plotting: ``tracks[drone_id]`` (``t``, ``enu`` (m, 3) ENU,
     ``in_air``, ``lat``, ``lon``, ``alt``), ``planned`` (list of
-    :class:`mission.replay.planned.PlannedDrone`) and ``structure_enu`` ((n, 3) or None).
+    :class:`mission.replay.planned.PlannedDrone`), ``structure_enu`` ((n, 3) or None) and
+    ``coverage_plot`` (``samples_enu`` (n, 3), ``imaged`` (n,) bool; empty without a model).
 
+    ``coverage``: measure the flown coverage (needs the model; False leaves it None).
     ``max_gap_s``: the separation is computed only where both drones have position
     samples at most this far apart around the grid time (:mod:`mission.replay.separation`)."""
     flog = source if isinstance(source, FlightLog) else read_flight_log(source)
@@ -196,8 +205,19 @@ def analyse_flight(
         for r in reports:
             r.min_clearance_m = clear.get(r.drone_id)
         min_clear = min(clear.values()) if clear else None
+    cov, cov_plot = None, {}
+    if coverage:
+        if model is None:
+            cov = {"available": False, "reason": "no model.ply (neither attached to the log nor in --plan OUT)"}
+        else:
+            try:
+                cov, cov_plot = flown_coverage(flog, model, geo_origin(origin), plan_dir=plan_dir)
+            except Exception as e:  # noqa: BLE001 - a bad model must not hide the other figures
+                log.warning("flown coverage not computed: %s", e)
+                cov = {"available": False, "reason": f"{type(e).__name__}: {e}"}
     events = [m.data.get("message", "") for m in flog.messages.get(EVENTS_TOPIC, [])]
     report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events,
-                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s))
+                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s),
+                          coverage=cov)
     structure = structure_enu(model, origin) if model is not None else None
-    return report, {"tracks": tracks, "planned": planned, "structure_enu": structure}
+    return report, {"tracks": tracks, "planned": planned, "structure_enu": structure, "coverage_plot": cov_plot}

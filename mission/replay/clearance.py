@@ -31,7 +31,8 @@ def model_source(flog: FlightLog, plan_dir: Path | None) -> Path | bytes | None:
     return None
 
 
-def _geo_origin(origin: Origin) -> GeoOrigin:
+def geo_origin(origin: Origin) -> GeoOrigin:
+    """The planning frame's placement of a replay origin (lat, lon, alt, heading)."""
     return GeoOrigin(lat_deg=origin[0], lon_deg=origin[1], alt_amsl_m=origin[2], heading_deg=origin[3])
 
 
@@ -44,7 +45,7 @@ def clearances(model: Path | bytes, tracks: Mapping[int, Mapping[str, np.ndarray
     out: dict[int, float] = {}
     try:
         geom = load_structure(model)
-        go = _geo_origin(origin)
+        go = geo_origin(origin)
         for d, tr in tracks.items():
             m = tr["in_air"]
             if not m.any():
@@ -60,6 +61,6 @@ def structure_enu(model: Path | bytes, origin: Origin) -> np.ndarray | None:
     """(n, 3) float: the model's vertices in ENU around the origin (None if unusable;
     only the plot uses it)."""
     try:
-        return model_to_enu(np.asarray(load_structure(model).vertices), _geo_origin(origin))
+        return model_to_enu(np.asarray(load_structure(model).vertices), geo_origin(origin))
     except Exception:  # noqa: BLE001 - only the plot uses it
         return None

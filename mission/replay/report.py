@@ -46,7 +46,8 @@ class FlightReport:
     """The fleet's figures: the drones', the smallest separation between two drones in
     the air (and the pair), the smallest clearance, whether the log was cut short, the
     fleet's events; ``separation_excluded_s`` is the flight time left out of the
-    separation (telemetry gaps longer than ``separation_max_gap_s``)."""
+    separation (telemetry gaps longer than ``separation_max_gap_s``); ``coverage`` the
+    flown coverage (:func:`mission.replay.coverage.flown_coverage`; None: not measured)."""
 
     drones: list[DroneReport]
     min_separation_m: float | None
@@ -56,6 +57,7 @@ class FlightReport:
     events: list[str]
     separation_excluded_s: float = 0.0
     separation_max_gap_s: float = SEPARATION_MAX_GAP_S
+    coverage: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The report as JSON-ready built-in types (``--json``)."""
@@ -86,6 +88,36 @@ def format_report(rep: FlightReport) -> str:
         lines.append(f"  not measured over {rep.separation_excluded_s:.1f} s of flight "
                      f"(telemetry gaps longer than {rep.separation_max_gap_s:.1f} s)")
     lines.append(f"smallest clearance to the structure: {f(rep.min_clearance_m, '{:.2f}')} m")
+    if rep.coverage is not None:
+        lines += format_coverage(rep.coverage)
     if rep.truncated:
         lines.append("note: the log ends early (no footer): figures cover the flight up to the cut")
     return "\n".join(lines)
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f} %"
+
+
+def format_coverage(c: dict[str, Any]) -> list[str]:
+    """The flown-coverage lines of the table (:mod:`mission.replay.coverage`)."""
+    if not c.get("available"):
+        return [f"flown coverage: not measured ({c.get('reason', 'unknown reason')})"]
+    r = c["rule"]
+    lines = [f"flown coverage ({c['photos']} photos, {c['photos_with_attitude']} with the camera's attitude; "
+             f"{r['samples']} surface samples, alpha x beta {r['alpha_deg']:g} x {r['beta_deg']:g} deg, "
+             f"range {r['max_range_m']:g} m, incidence < {r['max_incidence_deg']:g} deg):"]
+    n = c["photos_with_attitude"]
+    lines.append(f"  optical axis meets the structure within {r['axis_range_m']:g} m: {c['axis_hits']} of {n}"
+                 + (f" ({_pct(c['axis_hit_fraction'])})" if n else ""))
+    inc, dist, gsd = c["incidence_deg"], c["distance_m"], c["gsd_cm_per_px"]
+    if inc is not None:
+        lines.append(f"  incidence at the hit: median {inc['median']:.1f} deg, 90th percentile {inc['p90']:.1f} deg; "
+                     f"distance: median {dist['median']:.1f} m ({dist['min']:.1f}-{dist['max']:.1f})")
+    lines.append("  ground sampling distance: " + (f"median {gsd['median']:.2f} cm/px, 90th percentile "
+                                                   f"{gsd['p90']:.2f}" if gsd else c.get("gsd_note") or "-"))
+    planned = c.get("planned") or {}
+    lines.append(f"  {'surface':10s} {'flown':>8s} {'planned':>8s}")
+    for key, name in (("overall", "overall"), ("vertical", "walls"), ("upward", "upward"), ("downward", "downward")):
+        lines.append(f"  {name:10s} {_pct(c['flown'].get(key)):>8s} {_pct(planned.get(key)):>8s}")
+    return lines
