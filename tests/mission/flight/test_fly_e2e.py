@@ -1,7 +1,12 @@
 """End to end: the default scenario planned (plan-mission), flown on four simulated
 vehicles with time warp (real MAVSDK, real simulator, UDP loopback), logged to MCAP and
 replayed. Once on ArduCopter through the Python API (to compare with the simulator's
-ground truth), once on PX4 through the ``fly-mission`` and ``replay-flight`` CLIs.
+ground truth), once on PX4 through the ``fly-mission`` and ``replay-flight`` CLIs (the
+simulator's ground truth taken as its fleet closes).
+
+Issue 13 part C (helpers below ``check_logged_attitude`` / ``check_flown_coverage``):
+the log's attitude against the simulator's truth (every attitude sample, every pose,
+every photo) and the flown coverage of ``replay-flight`` against the plan's estimate.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParams
 from mission.flight.simulated import SimulatedFleet
 from mission.replay.analysis import analyse_flight
+from mission.telemetry.attitude import heading_deg_from_enu, wrap180
 from mission.telemetry.reader import read_flight_log, validate_flight_log
 
 SPEEDUP = 20.0
@@ -107,6 +113,108 @@ def departure_skew_s(flog, planned) -> float:
     return max(spreads) if spreads else math.nan
 
 
+# --- issue 13 part C: the attitude in the log, the flown coverage ----------------------
+#: The logged heading (attitude samples, poses, the pose at each photo) against the
+#: simulator's true heading at the same instant of the autopilot's clock.
+POSE_HEADING_TOL_DEG = 5.0
+#: A photo record's camera attitude against the simulator's photo record (float32
+#: quaternion in CAMERA_IMAGE_CAPTURED: ~1e-5 deg).
+PHOTO_ATTITUDE_TOL_DEG = 0.01
+#: replay-flight's flown coverage against the plan's estimate, percentage points.
+FLOWN_COVERAGE_TOL_POINTS = 2.0
+#: Autopilots whose flown coverage is known not to reach the plan's estimate yet, and
+#: why. The check then asserts the gap is still there (so that the entry is removed,
+#: and the 2-point assert applies, as soon as the fix lands): not a silent xfail.
+KNOWN_COVERAGE_GAP = {
+    "ardupilot": "issue 13 part A: ArduCopter resets the heading to WP_YAW_BEHAVIOR at every waypoint start "
+                 "(ModeAuto::wp_start), so wall photos are taken up to 90 deg off the planned bearing "
+                 "(measured: flown 81.8 % vs planned 96.1 % overall)",
+}
+
+
+def _truth_at(times_s: np.ndarray, samples, t_s: float):
+    """The simulator's truth sample at the autopilot's time ``t_s`` (time_boot_ms is
+    the simulated time truncated to ms: the nearest sample within 2 ms)."""
+    j = int(np.clip(np.searchsorted(times_s, t_s), 1, len(times_s) - 1))
+    j = j if abs(times_s[j] - t_s) < abs(times_s[j - 1] - t_s) else j - 1
+    assert abs(times_s[j] - t_s) <= 0.002, f"no truth sample at {t_s:.3f} s (nearest {times_s[j]:.3f} s)"
+    return samples[j]
+
+
+def check_logged_attitude(flog, truth: list, sim_photos: list) -> str:
+    """The log's attitude against the simulator's truth, drone by drone (drone i is
+    simulated vehicle i): every ``/uavN/attitude`` sample at its autopilot time, every
+    ``/uavN/pose`` after the first sample (the latest sample's autopilot time: the pose
+    carries it), the pose at every photo against the simulator's photo record, and each
+    photo record's camera attitude against the simulator's. Returns a summary line."""
+    worst = {"attitude": 0.0, "pose": 0.0, "pose_at_photo": 0.0, "photo": 0.0}
+    sources: dict[str, int] = {}
+    for i, d in enumerate(flog.drone_ids()):
+        samples = truth[i]
+        times = np.array([s.time_s for s in samples])
+        att = flog.drone(d, "attitude")
+        assert att, f"uav{d}: no attitude in the log"
+        for m in att:
+            sources[m.data["source"]] = sources.get(m.data["source"], 0) + 1
+        timed = [m for m in att if m.data["vehicle_time_s"] is not None]
+        assert len(timed) >= 0.95 * len(att), f"uav{d}: attitude without the autopilot's time"
+        true_h = np.array([_truth_at(times, samples, m.data["vehicle_time_s"]).heading_deg for m in timed])
+        err = np.abs(wrap180(np.array([m.data["heading_deg"] for m in timed]) - true_h))
+        assert err.max() <= POSE_HEADING_TOL_DEG, (d, float(err.max()))
+        worst["attitude"] = max(worst["attitude"], float(err.max()))
+        # every pose carries the latest attitude sample: its heading is the truth then
+        att_t = np.array([m.log_time_ns for m in timed])
+        poses = [m for m in flog.drone(d, "pose") if m.log_time_ns >= att_t[0]]
+        assert len(poses) > 0.5 * len(flog.drone(d, "pose")), f"uav{d}: most poses before any attitude"
+        pose_h = heading_deg_from_enu(np.array([[m.data["pose"]["orientation"][k] for k in "wxyz"] for m in poses]))
+        k = np.searchsorted(att_t, [m.log_time_ns for m in poses], side="right") - 1
+        perr = np.abs(wrap180(pose_h - true_h[k]))
+        assert perr.max() <= POSE_HEADING_TOL_DEG, (d, float(perr.max()))
+        worst["pose"] = max(worst["pose"], float(perr.max()))
+        # the photos: the pose when each was logged, and the camera attitude recorded
+        photos = flog.drone(d, "photo")
+        assert len(photos) == len(sim_photos[i])
+        pose_t = np.array([m.log_time_ns for m in poses])
+        for m, ph in zip(photos, sim_photos[i]):
+            j = int(np.searchsorted(pose_t, m.log_time_ns, side="right")) - 1
+            e = abs(float(wrap180(pose_h[j] - ph.heading_deg)))
+            assert e <= POSE_HEADING_TOL_DEG, (d, m.data["index"], e)
+            worst["pose_at_photo"] = max(worst["pose_at_photo"], e)
+            r = m.data
+            assert r["vehicle_time_s"] == pytest.approx(ph.time_s, abs=0.002)
+            assert r["camera_q_ned"] == pytest.approx(ph.camera_q_wxyz, abs=1e-5)
+            e = max(abs(float(wrap180(r["camera_heading_deg"] - ph.bearing_deg))),
+                    abs(r["camera_pitch_deg"] - ph.gimbal_pitch_deg), abs(r["camera_roll_deg"]))
+            assert e <= PHOTO_ATTITUDE_TOL_DEG, (d, r["index"], e)
+            worst["photo"] = max(worst["photo"], e)
+    return ("logged heading vs truth, max: attitude {attitude:.3f}, pose {pose:.3f}, pose at photo "
+            "{pose_at_photo:.3f} deg; photo attitude {photo:.4f} deg; sources ".format(**worst)
+            + ", ".join(f"{k} {v}" for k, v in sorted(sources.items())))
+
+
+def check_flown_coverage(rep, autopilot: str) -> str:
+    """replay-flight's flown coverage against the plan's estimate (both in the report):
+    within FLOWN_COVERAGE_TOL_POINTS, or, for an autopilot of KNOWN_COVERAGE_GAP, still
+    short of it (the gap is reported). Returns a summary line."""
+    c = rep.coverage
+    assert c is not None and c["available"], c
+    assert c["photos"] == c["photos_with_attitude"] == sum(r.photos_taken for r in rep.drones)
+    assert c["planned"] is not None
+    flown, planned = c["flown"]["overall"], c["planned"]["overall"]
+    gap = 100.0 * (flown - planned)
+    line = (f"flown coverage {100 * flown:.1f} % vs planned {100 * planned:.1f} % ({gap:+.1f} points; walls "
+            f"{100 * c['flown']['vertical']:.1f} vs {100 * c['planned']['vertical']:.1f} %), axis hits "
+            f"{c['axis_hits']}/{c['photos_with_attitude']}, median incidence "
+            f"{c['incidence_deg']['median'] if c['incidence_deg'] else '-'} deg")
+    reason = KNOWN_COVERAGE_GAP.get(autopilot)
+    if reason is None:
+        assert abs(gap) <= FLOWN_COVERAGE_TOL_POINTS, line
+        return line
+    assert gap < -FLOWN_COVERAGE_TOL_POINTS, (
+        f"the {autopilot} flown coverage now matches the plan ({line}): remove KNOWN_COVERAGE_GAP[{autopilot!r}]")
+    return f"{line}; NOT within {FLOWN_COVERAGE_TOL_POINTS:g} points, known: {reason}"
+
+
 @pytest.fixture(scope="module")
 def ardupilot_out(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("plan_ardupilot") / "out"
@@ -180,6 +288,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
                              log_path=log_path, expect_sysids=True, battery_swap=fleet.battery_swap)
         asyncio.run(flight.run())
         sim_photos = [list(v.photos) for v in fleet.vehicles]
+        sim_truth = [v.truth.samples() for v in fleet.vehicles]
         landed = [v.landed for v in fleet.vehicles]
     wall_s = time.monotonic() - t0
     assert flight.outcome == "completed"
@@ -203,17 +312,30 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
 
     rep, extra = analyse_flight(flog, plan_dir=ardupilot_out)
     summary = _check_report(rep, extra, mj, flog)
+    attitude = check_logged_attitude(flog, sim_truth, sim_photos)
+    coverage = check_flown_coverage(rep, "ardupilot")
     assert replay_main([str(log_path), "--plan", str(ardupilot_out)]) == 0
     table = capsys.readouterr().out
     with capsys.disabled():
         print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n"
-              f"{summary}\n{table}")
+              f"{summary}\n{attitude}\n{coverage}\n{table}")
 
 
 @pytest.mark.timeout(120)
-def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port):
+def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port, monkeypatch):
     log_path = tmp_path / "px4.mcap"
     png = tmp_path / "px4.png"
+    # the simulator's ground truth, taken as fly-mission's simulated fleet closes (a spy:
+    # the fleet runs unchanged)
+    truth: dict = {}
+    close = SimulatedFleet.__exit__
+
+    def keep_truth(self, *exc):
+        truth["photos"] = [list(v.photos) for v in self.vehicles]
+        truth["samples"] = [v.truth.samples() for v in self.vehicles]
+        return close(self, *exc)
+
+    monkeypatch.setattr(SimulatedFleet, "__exit__", keep_truth)
     t0 = time.monotonic()
     rc = fly_main([str(px4_out), "--sim", "--speedup", f"{SPEEDUP:g}", "--base-port", str(udp_base_port(4)),
                    "--log", str(log_path), "--no-live"])
@@ -230,5 +352,9 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     rep, extra = analyse_flight(flog)  # the plan attached to the log
     assert rep.to_dict() == out
     summary = _check_report(rep, extra, mj, flog)
+    attitude = check_logged_attitude(flog, truth["samples"], truth["photos"])
+    coverage = check_flown_coverage(rep, "px4")
+    assert out["coverage"] == rep.to_dict()["coverage"]
     with capsys.disabled():
-        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}")
+        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}\n{attitude}\n"
+              f"{coverage}")
