@@ -79,7 +79,8 @@ class TelemetryMixin:
 
     Owns ``_next_send`` (wall time each stream is next due, and the one-shot triggers
     ``hb_now`` / ``mission_now``), ``_rates`` (default wall rates), ``_msg_rates``
-    (requested rates) and ``_gps_offset``; packs with ``_mav`` and sends over ``_link``.
+    (requested rates) and ``_gps_offset``; packs with ``_mav`` and sends over ``_link``;
+    records every tick's true state into ``truth``.
     """
 
     def _send(self, msg, compid: int = 1) -> None:

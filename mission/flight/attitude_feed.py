@@ -140,6 +140,11 @@ class AttitudeFeed:
             self._history.append(sample)
         return True
 
+    @property
+    def last_vehicle_time_s(self) -> float | None:
+        """The autopilot's time of the latest sample that had one (None: none yet)."""
+        return self._history[-1].vehicle_time_s if self._history else None
+
     def heading_at(self, vehicle_time_s: float | None, *, max_gap_s: float = 2.0) -> float | None:
         """The heading (deg) at the autopilot's time ``vehicle_time_s``: interpolated
         between the samples around it, or the nearest sample within ``max_gap_s`` of it;

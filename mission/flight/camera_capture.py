@@ -15,6 +15,12 @@ on the autopilot's clock). Without ``q``, or looking within 5 deg of straight do
 (where the optical axis has no bearing), or without the vehicle's heading, they are the
 gimbal's last reported status (GIMBAL_DEVICE_ATTITUDE_STATUS / MOUNT_STATUS), which
 is sent too slowly to follow the gimbal at a high time warp.
+
+A capture arrives before the attitude sample that follows the shot (the autopilot
+sends both, in that order, at the end of its cycle), so :class:`PendingCaptures` holds
+each one until an attitude sample at or after the shot's time has come (the heading is
+then interpolated, not taken from the sample before, up to one attitude interval
+earlier while the vehicle may be turning), for at most ``CAPTURE_WAIT_S`` of wall time.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from mission.telemetry.attitude import camera_attitude_deg, valid_quat, wrap180
 
 #: Looking at least this steeply up or down, the gimbal yaw comes from its status.
 STEEP_PITCH_DEG = 85.0
+#: Wall seconds a capture waits for the attitude sample after the shot.
+CAPTURE_WAIT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -93,3 +101,36 @@ def photo_from_capture(f: dict[str, Any], *, feed: AttitudeFeed, gimbal_pitch_de
         camera_roll_deg=roll,
         vehicle_time_s=vehicle_time_s,
     )
+
+
+class PendingCaptures:
+    """Decoded CAMERA_IMAGE_CAPTURED fields waiting for the attitude after the shot (see
+    the module docstring); released in arrival order."""
+
+    def __init__(self, *, wait_s: float = CAPTURE_WAIT_S) -> None:
+        self.wait_s = float(wait_s)
+        self._items: list[tuple[dict[str, Any], float]] = []
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def add(self, fields: dict[str, Any], now_s: float) -> None:
+        self._items.append((fields, now_s))
+
+    def due(self, feed: AttitudeFeed, now_s: float, *, flush: bool = False) -> list[dict[str, Any]]:
+        """The captures that can be decoded now: the feed has a sample at or after the
+        shot, or has no timed samples to wait for, or the capture waited ``wait_s``
+        (``flush``: all of them)."""
+        last = feed.last_vehicle_time_s
+        untimed = feed.latest is None or feed.latest.vehicle_time_s is None
+        out: list[dict[str, Any]] = []
+        while self._items:
+            fields, t = self._items[0]
+            shot_ms = fields.get("time_boot_ms")
+            ready = (flush or untimed or not shot_ms or last is None or last >= float(shot_ms) / 1e3
+                     or now_s - t >= self.wait_s)
+            if not ready:
+                break
+            out.append(fields)
+            self._items.pop(0)
+        return out

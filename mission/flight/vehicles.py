@@ -50,7 +50,7 @@ from mavsdk.exceptions import MavsdkError
 
 from mission.errors import FlightError, UploadError
 from mission.flight.attitude_feed import Attitude, AttitudeFeed
-from mission.flight.camera_capture import Photo, photo_from_capture
+from mission.flight.camera_capture import PendingCaptures, Photo, photo_from_capture
 from mission.formats.plan_items import PlanItem
 from mission.telemetry.attitude import euler_deg_from_quat, wrap180
 
@@ -173,7 +173,9 @@ class VehicleState:
 
 
 #: A telemetry listener: ``(vehicle, kind, payload)``; kinds: position, home, battery,
-#: flight_mode, armed, in_air, progress, gimbal, attitude, photo, connected, status.
+#: flight_mode, armed, in_air, progress, gimbal, attitude (an
+#: :class:`mission.flight.attitude_feed.Attitude`), photo (a
+#: :class:`mission.flight.camera_capture.Photo`), connected, status.
 Listener = Callable[["Vehicle", str, Any], None]
 
 
@@ -212,6 +214,7 @@ class Vehicle:
         self.state = VehicleState()
         self.photos: list[Photo] = []
         self.attitude = AttitudeFeed()
+        self._captures = PendingCaptures()
         self._listeners: list[Listener] = []
         self._lock = asyncio.Lock()
         self._mavsdk: Mavsdk | None = None
@@ -271,7 +274,9 @@ class Vehicle:
         log.info("%s: connected on %s (system id %s)", self.name, self.url, self.sysid)
 
     async def close(self) -> None:
-        """Cancel the telemetry tasks and destroy the MAVSDK instance."""
+        """Cancel the telemetry tasks and destroy the MAVSDK instance (photos still
+        waiting for their attitude are released first)."""
+        self._release_photos(flush=True)
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
@@ -305,6 +310,7 @@ class Vehicle:
             st.lat_deg, st.lon_deg = p.latitude_deg, p.longitude_deg
             st.alt_amsl_m, st.rel_alt_m = p.absolute_altitude_m, p.relative_altitude_m
             self._emit("position", p)
+            self._release_photos()
 
         def on_home(h: Any) -> None:
             st.home_lat_deg, st.home_lon_deg, st.home_alt_amsl_m = h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
@@ -418,19 +424,28 @@ class Vehicle:
         st.roll_deg, st.pitch_deg, st.yaw_deg = sample.roll_deg, sample.pitch_deg, sample.heading_deg
         st.attitude_source, st.attitude_time_s = sample.source, sample.vehicle_time_s
         self._emit("attitude", sample)
+        self._release_photos()
 
     def _on_image(self, msg: Any) -> None:
         f = self._fields(msg)
         if not f:
             return
+        self._captures.add(f, time.monotonic())
+        self._release_photos()
+
+    def _release_photos(self, *, flush: bool = False) -> None:
+        """Decode and emit the captures whose attitude has come (:class:`PendingCaptures`)."""
+        if not len(self._captures):
+            return
         st = self.state
-        photo = photo_from_capture(f, feed=self.attitude, gimbal_pitch_deg=st.gimbal_pitch_deg,
-                                   gimbal_yaw_deg=st.gimbal_yaw_deg, default_index=len(self.photos))
-        if any(p.index == photo.index for p in self.photos[-8:]):
-            return  # a repeated message
-        self.photos.append(photo)
-        st.photos = len(self.photos)
-        self._emit("photo", photo)
+        for f in self._captures.due(self.attitude, time.monotonic(), flush=flush):
+            photo = photo_from_capture(f, feed=self.attitude, gimbal_pitch_deg=st.gimbal_pitch_deg,
+                                       gimbal_yaw_deg=st.gimbal_yaw_deg, default_index=len(self.photos))
+            if any(p.index == photo.index for p in self.photos[-8:]):
+                continue  # a repeated message
+            self.photos.append(photo)
+            st.photos = len(self.photos)
+            self._emit("photo", photo)
 
     def _on_gimbal_device(self, msg: Any) -> None:
         f = self._fields(msg)

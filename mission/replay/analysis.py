@@ -17,6 +17,10 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
   error at a photo: the k-th photo is matched to the k-th planned photo waypoint of
   ``missions.json`` (yaw is not compared for photos looking within 5 deg of straight
   down, where it is undefined);
+* where each camera looked: the k-th photo's camera bearing (its earth-frame attitude,
+  CAMERA_IMAGE_CAPTURED.q) against the k-th photo waypoint's planned bearing (heading +
+  gimbal yaw): the largest error, and the photos more than ``OFF_AIM_DEG`` (10 deg) off
+  (photos looking within 5 deg of straight down have no bearing and are not compared);
 * the largest deviation from the planned path: the distance of every position sample
   flown in MISSION mode from the planned polyline (launch point at take-off altitude,
   then the waypoints, per sortie);
@@ -54,6 +58,8 @@ log = logging.getLogger(__name__)
 
 #: A photo looking down at least this steeply has no defined gimbal yaw.
 STRAIGHT_DOWN_PITCH_DEG = 85.0
+#: A photo whose camera bearing is more than this off the plan's is off-aim.
+OFF_AIM_DEG = 10.0
 
 
 def _flight_time_ns(tr: DroneTrack) -> int:
@@ -138,6 +144,22 @@ def _gimbal_error(photos: list[LoggedMessage], p: PlannedDrone | None) -> float 
     return float(max(errs)) if errs else None
 
 
+def _bearing_errors(photos: list[LoggedMessage], p: PlannedDrone | None) -> tuple[float | None, int]:
+    """(largest camera bearing error in deg, photos more than OFF_AIM_DEG off) of the
+    k-th photo against the k-th planned photo waypoint; photos looking straight down,
+    and photos without the camera's attitude, are not compared."""
+    plan = [(b, g[0]) for s in p.sorties for b, g in zip(s.photo_bearing_deg, s.photo_gimbal)] if p else []
+    errs = []
+    for ph, (bearing, pitch) in zip(photos, plan):
+        h = ph.data.get("camera_heading_deg")
+        if h is None or not math.isfinite(bearing) or (math.isfinite(pitch) and abs(pitch) >= STRAIGHT_DOWN_PITCH_DEG):
+            continue
+        errs.append(abs((h - bearing + 180.0) % 360.0 - 180.0))
+    if not errs:
+        return None, 0
+    return float(max(errs)), int(sum(e > OFF_AIM_DEG for e in errs))
+
+
 def _battery_used(msgs: list[LoggedMessage]) -> float | None:
     """Sum of the drops of the remaining percentage (a rise is a battery swap)."""
     bat = [m.data.get("remaining_percent") for m in msgs]
@@ -154,6 +176,7 @@ def drone_report(flog: FlightLog, tr: DroneTrack, drone_id: int, p: PlannedDrone
     dist = float(np.linalg.norm(np.diff(enu, axis=0), axis=1)[seg_air].sum()) if len(t) > 1 else 0.0
     reached, missed, by_progress = _waypoints_reached(tr, p, reach_tol_m) if p else (0, [], 0)
     photos = flog.drone(drone_id, "photo")
+    bearing_err, off_aim = _bearing_errors(photos, p)
     return DroneReport(
         drone_id=drone_id, flight_time_s=_flight_time_ns(tr) / 1e9, distance_flown_m=dist,
         waypoints_reached=reached, waypoints_planned=sum(len(s.enu) for s in p.sorties) if p else 0,
@@ -161,6 +184,7 @@ def drone_report(flog: FlightLog, tr: DroneTrack, drone_id: int, p: PlannedDrone
         max_gimbal_error_deg=_gimbal_error(photos, p), max_deviation_m=_max_deviation(tr, p) if p else None,
         battery_used_percent=_battery_used(flog.drone(drone_id, "battery")), min_clearance_m=None,
         missed_waypoints=missed, waypoints_by_progress=by_progress, max_telemetry_gap_s=max_gap,
+        max_bearing_error_deg=bearing_err, off_aim_photos=off_aim,
     )
 
 

@@ -40,6 +40,8 @@ class PlannedSortie:
     enu : (n, 3) float, the waypoints, ENU around the origin.
     photo_gimbal : planned (pitch_deg, yaw_deg) per photo waypoint, in photo order.
     seqs : uploaded MAVLink seq of each waypoint (empty when unknown).
+    photo_bearing_deg : planned compass bearing of the camera (heading + gimbal yaw) per
+        photo waypoint, in photo order (empty without missions.json).
     """
 
     index: int
@@ -48,6 +50,7 @@ class PlannedSortie:
     photo_gimbal: list[tuple[float, float]]
     takeoff_alt_m: float
     seqs: list[int] = field(default_factory=list)
+    photo_bearing_deg: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -116,11 +119,14 @@ def _from_missions(missions: dict, plans: dict[str, dict], enu) -> list[PlannedD
                             for w in wps]).reshape(-1, 3)
             gim = [(float(w.get("gimbal_pitch_deg", math.nan)), float(w.get("gimbal_yaw_deg", math.nan)))
                    for w in wps if w.get("photo")]
+            bearing = [(float(w.get("heading_deg", math.nan)) + float(w.get("gimbal_yaw_deg", 0.0))) % 360.0
+                       for w in wps if w.get("photo")]
             if doc is None:
                 photos = len(gim)
             if not math.isfinite(takeoff):
                 takeoff = float(pts[0, 2] - launch[2]) if len(pts) else DEFAULT_TAKEOFF_ALT_M
-            sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs))
+            sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs,
+                                         bearing))
         drones.append(PlannedDrone(int(d["id"]), launch, sorties))
     return drones
 

@@ -23,6 +23,9 @@ class DroneReport:
     missed_waypoints : indices (over all sorties) of the waypoints not reached.
     waypoints_by_progress : reached ones counted from the autopilot's progress (a gap).
     max_telemetry_gap_s : longest interval between two position samples in the air.
+    max_bearing_error_deg : largest camera bearing error at a photo, from the camera's
+        attitude in the log (None: nothing to compare).
+    off_aim_photos : photos whose camera bearing is more than 10 deg off the plan's.
     """
 
     drone_id: int
@@ -39,6 +42,8 @@ class DroneReport:
     missed_waypoints: list[int] = field(default_factory=list)
     waypoints_by_progress: int = 0
     max_telemetry_gap_s: float | None = None
+    max_bearing_error_deg: float | None = None
+    off_aim_photos: int = 0
 
 
 @dataclass
@@ -70,13 +75,14 @@ def format_report(rep: FlightReport) -> str:
     def f(x, fmt="{:.1f}"):
         return "-" if x is None else fmt.format(x)
 
-    head = f"{'drone':6s} {'time s':>8s} {'dist m':>8s} {'wp':>9s} {'photos':>9s} {'max dev m':>9s} {'gimbal err':>10s} {'clear m':>8s} {'batt %':>7s} {'max gap s':>9s}"
+    head = f"{'drone':6s} {'time s':>8s} {'dist m':>8s} {'wp':>9s} {'photos':>9s} {'max dev m':>9s} {'gimbal err':>10s} {'aim err':>7s} {'off-aim':>7s} {'clear m':>8s} {'batt %':>7s} {'max gap s':>9s}"
     lines = [head]
     for r in rep.drones:
         lines.append(
             f"uav{r.drone_id:<3d} {r.flight_time_s:8.1f} {r.distance_flown_m:8.1f} "
             f"{r.waypoints_reached:>4d}/{r.waypoints_planned:<4d} {r.photos_taken:>4d}/{r.photos_planned:<4d} "
             f"{f(r.max_deviation_m, '{:.2f}'):>9s} {f(r.max_gimbal_error_deg, '{:.2f}'):>10s} "
+            f"{f(r.max_bearing_error_deg, '{:.1f}'):>7s} {r.off_aim_photos:>7d} "
             f"{f(r.min_clearance_m, '{:.2f}'):>8s} {f(r.battery_used_percent):>7s} "
             f"{f(r.max_telemetry_gap_s, '{:.2f}'):>9s}"
             + ("  (telemetry gap)" if r.max_telemetry_gap_s is not None

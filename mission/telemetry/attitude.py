@@ -164,7 +164,7 @@ def wrap180(a):
 
 
 __all__ = [
-    "Q_ENU_NED", "Q_FRD_FLU", "camera_attitude_deg", "camera_axes_enu", "compass_deg", "enu_from_ned", "euler_deg_from_quat",
-    "heading_deg_from_enu", "heading_pitch_roll_deg", "ned_from_enu", "ned_to_enu_vectors",
-    "normalized", "quat_from_euler_deg", "quat_mul", "rotate", "valid_quat", "wrap180",
+    "Q_ENU_NED", "Q_FRD_FLU", "camera_attitude_deg", "camera_axes_enu", "compass_deg", "enu_from_ned",
+    "euler_deg_from_quat", "heading_deg_from_enu", "heading_pitch_roll_deg", "ned_from_enu",
+    "ned_to_enu_vectors", "normalized", "quat_from_euler_deg", "quat_mul", "rotate", "valid_quat", "wrap180",
 ]

@@ -12,7 +12,7 @@ import math
 import pytest
 
 from mission.flight.attitude_feed import Attitude, AttitudeFeed
-from mission.flight.camera_capture import photo_from_capture
+from mission.flight.camera_capture import PendingCaptures, photo_from_capture
 from mission.flight.vehicles import Vehicle, configure_executor
 from mission.telemetry.attitude import quat_from_euler_deg, wrap180
 
@@ -78,6 +78,30 @@ def test_photo_from_capture_takes_the_cameras_earth_frame_attitude():
     ph = photo_from_capture({**fields, "q": list(_q(0.0, -90.0, 215.0))}, feed=feed, gimbal_pitch_deg=-89.0,
                             gimbal_yaw_deg=4.0, default_index=0)
     assert ph.gimbal_yaw_deg == 4.0 and ph.camera_heading_deg == pytest.approx(215.0, abs=1e-3)
+
+
+def test_a_capture_waits_for_the_attitude_after_the_shot():
+    """The capture comes before the attitude sample that follows the shot: held until
+    that sample, the nose heading at the shot is interpolated, not the one before."""
+    feed, pending = AttitudeFeed(), PendingCaptures(wait_s=0.5)
+    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 100.0), timestamp_us=10_000_000, received_s=1.0))
+    shot = {"time_boot_ms": 10_200, "q": list(_q(0.0, -10.0, 110.0)), "image_index": 0}
+    pending.add(shot, 1.01)
+    assert pending.due(feed, 1.02) == [] and len(pending) == 1
+    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 110.0), timestamp_us=10_400_000, received_s=1.03))
+    (f,) = pending.due(feed, 1.03)
+    ph = photo_from_capture(f, feed=feed, gimbal_pitch_deg=0.0, gimbal_yaw_deg=0.0, default_index=0)
+    assert ph.gimbal_yaw_deg == pytest.approx(5.0)  # the nose at 105 deg at the shot
+    # no later sample: released after wait_s, with the sample before; flush releases all
+    pending.add({**shot, "time_boot_ms": 20_000}, 2.0)
+    pending.add({**shot, "time_boot_ms": 20_100}, 2.1)
+    assert pending.due(feed, 2.2) == []
+    assert len(pending.due(feed, 2.55)) == 1 and len(pending.due(feed, 2.56, flush=True)) == 1
+    # a feed without the autopilot's clock (heading only) has nothing to wait for
+    heading_only = AttitudeFeed()
+    heading_only.offer(Attitude.from_heading(100.0, received_s=0.0))
+    pending.add(shot, 3.0)
+    assert len(pending.due(heading_only, 3.0)) == 1
 
 
 async def _wait_source(v: Vehicle, source: str, timeout_s: float = 10.0) -> None:
