@@ -195,3 +195,29 @@ def test_without_a_model_the_coverage_says_why(tmp_path):
     rep, _ = analyse_flight(log_path)
     assert rep.coverage == {"available": False,
                             "reason": "no model.ply (neither attached to the log nor in --plan OUT)"}
+
+
+def test_each_photos_bearing_against_the_plans(tmp_path):
+    """The k-th photo's camera bearing (its logged attitude) against the k-th photo
+    waypoint's heading + gimbal yaw: the largest error and the photos > 10 deg off."""
+    from _synthetic_flight import WPS, _missions_doc, _plan_doc
+
+    doc = _missions_doc([(1, np.zeros(3), WPS, {0, 1, 2})])
+    wps = doc["drones"][0]["sorties"][0]["waypoints"]
+    wps[0]["heading_deg"], wps[1]["heading_deg"], wps[2]["heading_deg"] = 350.0, 90.0, 180.0
+    wps[2]["gimbal_pitch_deg"] = -90.0  # straight down: no bearing to compare
+    (tmp_path / "missions.json").write_text(json.dumps(doc))
+    (tmp_path / "uav1.plan").write_text(json.dumps(_plan_doc(np.zeros(3), WPS, {0, 1, 2})))
+    log_path = tmp_path / "aim.mcap"
+    with FlightLogWriter(log_path) as w:
+        for name in ("missions.json", "uav1.plan"):
+            w.attach_file(tmp_path / name)
+        for k, (bearing, pitch) in enumerate([(5.0, -30.0), (88.0, -30.0), (270.0, -90.0)]):
+            w.location(1, T0 + k, ORIGIN.lat_deg, ORIGIN.lon_deg, 500.0)
+            q = tuple(float(c) for c in quat_from_euler_deg(0.0, pitch, bearing))
+            w.photo(1, T0 + k, index=k, lat_deg=ORIGIN.lat_deg, lon_deg=ORIGIN.lon_deg, alt_amsl_m=500.0,
+                    camera_q_ned=q, camera_heading_deg=bearing, camera_pitch_deg=pitch)
+    rep, _ = analyse_flight(log_path, coverage=False)
+    (r,) = rep.drones
+    assert r.max_bearing_error_deg == pytest.approx(15.0) and r.off_aim_photos == 1
+    assert rep.coverage is None
