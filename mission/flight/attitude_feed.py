@@ -18,7 +18,7 @@ ignored while a better one is fresh, so the log never interleaves two sources.
 Each accepted sample keeps the autopilot's own timestamp (``vehicle_time_s``: its
 ``time_boot_ms``, simulated time in the simulator; None for heading, which MAVSDK gives
 without one), so that a camera capture stamped by the same clock finds the vehicle's
-heading at the shot (:meth:`AttitudeFeed.heading_at`).
+heading at the shot (:meth:`AttitudeFeed.steady_heading_at`).
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ SOURCES = ("quaternion", "euler", "heading")
 STALE_S = 1.0
 #: Samples kept for :meth:`AttitudeFeed.heading_at`.
 HISTORY = 256
+#: Two samples around an instant within this many degrees: the vehicle was not turning.
+STEADY_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,29 @@ class AttitudeFeed:
     def last_vehicle_time_s(self) -> float | None:
         """The autopilot's time of the latest sample that had one (None: none yet)."""
         return self._history[-1].vehicle_time_s if self._history else None
+
+    def steady_heading_at(self, vehicle_time_s: float | None, *, tol_deg: float = STEADY_DEG,
+                          max_gap_s: float = 2.0) -> float | None:
+        """The heading (deg) at the autopilot's time ``vehicle_time_s`` if the vehicle
+        was not turning then: a sample at or before it and one at or after it, each within
+        ``max_gap_s``, whose headings differ by at most ``tol_deg``. None otherwise (the
+        samples around a shot can be a second or more apart on a loaded link, and a turn
+        between them makes any heading at the shot a guess)."""
+        if vehicle_time_s is None or not self._history:
+            return None
+        times = [a.vehicle_time_s for a in self._history]
+        i = bisect.bisect_left(times, vehicle_time_s)
+        after = self._history[i] if i < len(times) else None
+        if after is not None and after.vehicle_time_s == vehicle_time_s:
+            return after.heading_deg
+        before = self._history[i - 1] if i > 0 else None
+        if before is None or after is None:
+            return None
+        if after.vehicle_time_s - vehicle_time_s > max_gap_s or vehicle_time_s - before.vehicle_time_s > max_gap_s:
+            return None
+        if abs(float(wrap180(after.heading_deg - before.heading_deg))) > tol_deg:
+            return None
+        return self.heading_at(vehicle_time_s, max_gap_s=max_gap_s)
 
     def heading_at(self, vehicle_time_s: float | None, *, max_gap_s: float = 2.0) -> float | None:
         """The heading (deg) at the autopilot's time ``vehicle_time_s``: interpolated

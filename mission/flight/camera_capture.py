@@ -10,11 +10,14 @@ ArduPilot fill it, :mod:`sim.camera`). From ``q`` the photo gets the camera's he
 The gimbal angles relative to the vehicle (``gimbal_pitch_deg``, ``gimbal_yaw_deg``,
 what the plan's mission items command) are derived: the pitch is the camera's (the
 gimbal holds it in the earth frame); the yaw is the camera's heading less the
-vehicle's heading at the shot (:meth:`mission.flight.attitude_feed.AttitudeFeed.heading_at`,
-on the autopilot's clock). Without ``q``, or looking within 5 deg of straight down
-(where the optical axis has no bearing), or without the vehicle's heading, they are the
-gimbal's last reported status (GIMBAL_DEVICE_ATTITUDE_STATUS / MOUNT_STATUS), which
-is sent too slowly to follow the gimbal at a high time warp.
+vehicle's heading at the shot, when the attitude samples around the shot (on the
+autopilot's clock) show the vehicle was not turning
+(:meth:`mission.flight.attitude_feed.AttitudeFeed.steady_heading_at`). Without ``q``,
+looking within 5 deg of straight down (where the optical axis has no bearing), or
+with the vehicle turning or its heading unknown at the shot, they are the gimbal's last
+reported status (GIMBAL_DEVICE_ATTITUDE_STATUS / MOUNT_STATUS: body-frame angles, but
+sent too slowly to follow a gimbal that moves at a high time warp). The camera's own
+attitude (``camera_*``) never depends on these choices.
 
 A capture arrives before the attitude sample that follows the shot (the autopilot
 sends both, in that order, at the end of its cycle), so :class:`PendingCaptures` holds
@@ -83,7 +86,7 @@ def photo_from_capture(f: dict[str, Any], *, feed: AttitudeFeed, gimbal_pitch_de
         heading, pitch, roll = (float(a) for a in camera_attitude_deg(cam_q))
         gp = pitch
         if abs(pitch) < STEEP_PITCH_DEG:
-            nose = feed.heading_at(vehicle_time_s)
+            nose = feed.steady_heading_at(vehicle_time_s)
             if nose is not None:
                 gy = float(wrap180(heading - nose))
     return Photo(

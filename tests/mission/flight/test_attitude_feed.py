@@ -56,6 +56,11 @@ def test_heading_at_the_autopilots_time_interpolates_across_north():
     assert feed.heading_at(11.5) == pytest.approx(30.0)  # the latest, within 2 s
     assert feed.heading_at(20.0) is None  # too far from any sample
     assert feed.heading_at(None) == pytest.approx(30.0)
+    # steady: only where the samples around the instant agree within 1 deg
+    assert feed.steady_heading_at(10.2) is None and feed.steady_heading_at(10.4) == pytest.approx(10.0)
+    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 30.5), timestamp_us=11_200_000, received_s=11.2))
+    assert feed.steady_heading_at(11.0) == pytest.approx(30.25)
+    assert feed.steady_heading_at(11.5) is None  # nothing after it yet
 
 
 def test_photo_from_capture_takes_the_cameras_earth_frame_attitude():
@@ -88,10 +93,15 @@ def test_a_capture_waits_for_the_attitude_after_the_shot():
     shot = {"time_boot_ms": 10_200, "q": list(_q(0.0, -10.0, 110.0)), "image_index": 0}
     pending.add(shot, 1.01)
     assert pending.due(feed, 1.02) == [] and len(pending) == 1
-    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 110.0), timestamp_us=10_400_000, received_s=1.03))
+    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 100.5), timestamp_us=10_400_000, received_s=1.03))
     (f,) = pending.due(feed, 1.03)
     ph = photo_from_capture(f, feed=feed, gimbal_pitch_deg=0.0, gimbal_yaw_deg=0.0, default_index=0)
-    assert ph.gimbal_yaw_deg == pytest.approx(5.0)  # the nose at 105 deg at the shot
+    assert ph.gimbal_yaw_deg == pytest.approx(9.75)  # the nose at 100.25 deg at the shot
+    # the vehicle turning across the shot: its heading there is a guess, the status stands
+    feed.offer(Attitude.from_quaternion(*_q(0.0, 0.0, 130.0), timestamp_us=10_800_000, received_s=1.04))
+    ph = photo_from_capture({**shot, "time_boot_ms": 10_600}, feed=feed, gimbal_pitch_deg=0.0, gimbal_yaw_deg=3.0,
+                            default_index=0)
+    assert ph.gimbal_yaw_deg == 3.0 and ph.camera_heading_deg == pytest.approx(110.0)
     # no later sample: released after wait_s, with the sample before; flush releases all
     pending.add({**shot, "time_boot_ms": 20_000}, 2.0)
     pending.add({**shot, "time_boot_ms": 20_100}, 2.1)

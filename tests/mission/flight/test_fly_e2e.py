@@ -145,8 +145,9 @@ def check_logged_attitude(flog, truth: list, sim_photos: list) -> str:
     """The log's attitude against the simulator's truth, drone by drone (drone i is
     simulated vehicle i): every ``/uavN/attitude`` sample at its autopilot time, every
     ``/uavN/pose`` after the first sample (the latest sample's autopilot time: the pose
-    carries it), the pose at every photo against the simulator's photo record, and each
-    photo record's camera attitude against the simulator's. Returns a summary line."""
+    carries it), the last pose before every shot against the simulator's photo record
+    (the drones hold still before a shot), and each photo record's camera attitude
+    against the simulator's. Returns a summary line."""
     worst = {"attitude": 0.0, "pose": 0.0, "pose_at_photo": 0.0, "photo": 0.0}
     sources: dict[str, int] = {}
     for i, d in enumerate(flog.drone_ids()):
@@ -171,12 +172,13 @@ def check_logged_attitude(flog, truth: list, sim_photos: list) -> str:
         perr = np.abs(wrap180(pose_h - true_h[k]))
         assert perr.max() <= POSE_HEADING_TOL_DEG, (d, float(perr.max()))
         worst["pose"] = max(worst["pose"], float(perr.max()))
-        # the photos: the pose when each was logged, and the camera attitude recorded
+        # the photos: the last pose before each shot (of the latest attitude sample at or
+        # before the shot's autopilot time), and the camera attitude recorded
         photos = flog.drone(d, "photo")
         assert len(photos) == len(sim_photos[i])
-        pose_t = np.array([m.log_time_ns for m in poses])
+        pose_vt = np.array([timed[j].data["vehicle_time_s"] for j in k])
         for m, ph in zip(photos, sim_photos[i]):
-            j = int(np.searchsorted(pose_t, m.log_time_ns, side="right")) - 1
+            j = int(np.searchsorted(pose_vt, ph.time_s + 0.002, side="right")) - 1
             e = abs(float(wrap180(pose_h[j] - ph.heading_deg)))
             assert e <= POSE_HEADING_TOL_DEG, (d, m.data["index"], e)
             worst["pose_at_photo"] = max(worst["pose_at_photo"], e)
