@@ -13,7 +13,10 @@ Choice of source: the best source that has spoken within ``stale_s`` (wall secon
 wins: ``quaternion`` (full attitude, the autopilot's own), then ``euler`` (the same
 attitude as roll, pitch, yaw), then ``heading`` (the yaw only, roll and pitch taken as
 level; a vehicle that streams neither attitude message). A sample of a worse source is
-ignored while a better one is fresh, so the log never interleaves two sources.
+ignored while a better one is fresh, so the log never interleaves two sources. The
+vehicle listens to a worse source only while no better one is fresh
+(:meth:`AttitudeFeed.best_fresh`): each MAVSDK subscription costs a Python callback
+per message, and the quaternion alone is the whole attitude.
 
 Each accepted sample keeps the autopilot's own timestamp (``vehicle_time_s``: its
 ``time_boot_ms``, simulated time in the simulator; None for heading, which MAVSDK gives
@@ -130,6 +133,14 @@ class AttitudeFeed:
             if seen is not None and now_s - seen <= self.stale_s:
                 return False
         return True
+
+    def best_fresh(self, now_s: float) -> str | None:
+        """The best source that spoke within ``stale_s`` of ``now_s`` (None: none)."""
+        for source in SOURCES:
+            seen = self._last_seen.get(source)
+            if seen is not None and now_s - seen <= self.stale_s:
+                return source
+        return None
 
     def offer(self, sample: Attitude | None) -> bool:
         """Take ``sample`` unless a better source spoke within ``stale_s``; True if taken."""

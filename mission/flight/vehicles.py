@@ -49,7 +49,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.exceptions import MavsdkError
 
 from mission.errors import FlightError, UploadError
-from mission.flight.attitude_feed import Attitude, AttitudeFeed
+from mission.flight.attitude_feed import SOURCES, Attitude, AttitudeFeed
 from mission.flight.camera_capture import PendingCaptures, Photo, photo_from_capture
 from mission.formats.plan_items import PlanItem
 from mission.telemetry.attitude import euler_deg_from_quat, wrap180
@@ -224,6 +224,8 @@ class Vehicle:
         self._telemetry: TelemetryAsync | None = None
         self._direct: MavlinkDirectAsync | None = None
         self._tasks: list[asyncio.Task] = []
+        self._fallbacks: dict[str, tuple[str, Callable[[], Any], Callable[[Any], None]]] = {}
+        self._fallback_tasks: dict[str, asyncio.Task] = {}
         self.sysid: int | None = None
 
     def __repr__(self) -> str:
@@ -311,6 +313,7 @@ class Vehicle:
             st.alt_amsl_m, st.rel_alt_m = p.absolute_altitude_m, p.relative_altitude_m
             self._emit("position", p)
             self._release_photos()
+            self._tend_attitude_streams()
 
         def on_home(h: Any) -> None:
             st.home_lat_deg, st.home_lon_deg, st.home_alt_amsl_m = h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
@@ -387,8 +390,6 @@ class Vehicle:
             ("gps", tel.subscribe_gps_info, on_gps),
             ("health", tel.subscribe_health, on_health),
             ("attitude", tel.subscribe_attitude_quaternion, on_quaternion),
-            ("attitude_euler", tel.subscribe_attitude_euler, on_euler),
-            ("heading", tel.subscribe_heading, on_heading),
             ("status", tel.subscribe_status_text, on_status),
             ("progress", mis.subscribe_mission_progress, on_progress),
             ("connected", sys_.is_connected_state, on_connected),
@@ -398,6 +399,25 @@ class Vehicle:
         ]
         for name, sub, handler in streams:
             self._tasks.append(asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}"))
+        # the worse attitude sources: listened to while no better one speaks
+        self._fallbacks = {"euler": ("attitude_euler", tel.subscribe_attitude_euler, on_euler),
+                           "heading": ("heading", tel.subscribe_heading, on_heading)}
+        self._tend_attitude_streams()
+
+    def _tend_attitude_streams(self) -> None:
+        """Subscribe to ATTITUDE (Euler) and to the heading only while no better attitude
+        source is fresh (:meth:`AttitudeFeed.best_fresh`); unsubscribe when one is."""
+        best = self.attitude.best_fresh(time.monotonic())
+        for source, (name, sub, handler) in self._fallbacks.items():
+            needed = best is None or SOURCES.index(source) <= SOURCES.index(best)
+            task = self._fallback_tasks.get(source)
+            running = task is not None and not task.done()
+            if needed and not running:
+                task = asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}")
+                self._fallback_tasks[source] = task
+                self._tasks = [t for t in self._tasks if not t.done()] + [task]
+            elif running and not needed:
+                task.cancel()
 
     async def _pump(self, name: str, subscribe: Callable[[], Any], handler: Callable[[Any], None]) -> None:
         try:
@@ -425,6 +445,8 @@ class Vehicle:
         st.attitude_source, st.attitude_time_s = sample.source, sample.vehicle_time_s
         self._emit("attitude", sample)
         self._release_photos()
+        if sample.source != SOURCES[-1]:
+            self._tend_attitude_streams()
 
     def _on_image(self, msg: Any) -> None:
         f = self._fields(msg)
