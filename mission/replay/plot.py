@@ -85,7 +85,7 @@ def _coverage_panel(ax, coverage: dict[str, np.ndarray], *, azim_deg: float, ele
     pts, imaged = np.asarray(coverage["samples_enu"]), np.asarray(coverage["imaged"], bool)
     shares = {"imaged": imaged.mean(), "missed": 1.0 - imaged.mean()}
     span = float(np.ptp(pts, axis=0).max()) if len(pts) else 1.0
-    mid = pts.mean(axis=0) if len(pts) else np.zeros(3)
+    mid = (pts.min(axis=0) + pts.max(axis=0)) / 2 if len(pts) else np.zeros(3)  # equal scales, all in view
     a, e = np.radians(azim_deg), np.radians(elev_deg)
     towards_viewer = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
     facing = np.asarray(coverage["normals_enu"]) @ towards_viewer > 0.0
