@@ -17,6 +17,10 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
   error at a photo: the k-th photo is matched to the k-th planned photo waypoint of
   ``missions.json`` (yaw is not compared for photos looking within 5 deg of straight
   down, where it is undefined);
+* where each camera looked: the k-th photo's camera bearing (its earth-frame attitude,
+  CAMERA_IMAGE_CAPTURED.q) against the k-th photo waypoint's planned bearing (heading +
+  gimbal yaw): the largest error, and the photos more than ``OFF_AIM_DEG`` (10 deg) off
+  (photos looking within 5 deg of straight down have no bearing and are not compared);
 * the largest deviation from the planned path: the distance of every position sample
   flown in MISSION mode from the planned polyline (launch point at take-off altitude,
   then the waypoints, per sortie);
@@ -25,19 +29,23 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
   drone in the air (a loaded host can stall the logging process for seconds);
 
 and for the fleet: the smallest separation between two drones both in the air, only
-where telemetry is dense enough to know it (:mod:`mission.replay.separation`), and the
-smallest clearance to the structure flown (:mod:`mission.replay.clearance`).
+where telemetry is dense enough to know it (:mod:`mission.replay.separation`), the
+smallest clearance to the structure flown (:mod:`mission.replay.clearance`), and the
+flown coverage: what the photos imaged, from their positions and camera attitudes in
+the log, next to the plan's estimate (:mod:`mission.replay.coverage`).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mission.replay.clearance import clearances, model_source, structure_enu
+from mission.replay.clearance import clearances, geo_origin, model_source, structure_enu
+from mission.replay.coverage import flown_coverage
 from mission.replay.geometry import nearest_segment, point_polyline_distance
 from mission.replay.planned import PlannedDrone, planned_from_files, planned_from_out
 from mission.replay.report import DroneReport, FlightReport
@@ -46,8 +54,12 @@ from mission.replay.tracks import DroneTrack, drone_track
 from mission.telemetry.reader import FlightLog, LoggedMessage, read_flight_log
 from mission.telemetry.topics import EVENTS_TOPIC
 
+log = logging.getLogger(__name__)
+
 #: A photo looking down at least this steeply has no defined gimbal yaw.
 STRAIGHT_DOWN_PITCH_DEG = 85.0
+#: A photo whose camera bearing is more than this off the plan's is off-aim.
+OFF_AIM_DEG = 10.0
 
 
 def _flight_time_ns(tr: DroneTrack) -> int:
@@ -132,6 +144,22 @@ def _gimbal_error(photos: list[LoggedMessage], p: PlannedDrone | None) -> float 
     return float(max(errs)) if errs else None
 
 
+def _bearing_errors(photos: list[LoggedMessage], p: PlannedDrone | None) -> tuple[float | None, int]:
+    """(largest camera bearing error in deg, photos more than OFF_AIM_DEG off) of the
+    k-th photo against the k-th planned photo waypoint; photos looking straight down,
+    and photos without the camera's attitude, are not compared."""
+    plan = [(b, g[0]) for s in p.sorties for b, g in zip(s.photo_bearing_deg, s.photo_gimbal)] if p else []
+    errs = []
+    for ph, (bearing, pitch) in zip(photos, plan):
+        h = ph.data.get("camera_heading_deg")
+        if h is None or not math.isfinite(bearing) or (math.isfinite(pitch) and abs(pitch) >= STRAIGHT_DOWN_PITCH_DEG):
+            continue
+        errs.append(abs((h - bearing + 180.0) % 360.0 - 180.0))
+    if not errs:
+        return None, 0
+    return float(max(errs)), int(sum(e > OFF_AIM_DEG for e in errs))
+
+
 def _battery_used(msgs: list[LoggedMessage]) -> float | None:
     """Sum of the drops of the remaining percentage (a rise is a battery swap)."""
     bat = [m.data.get("remaining_percent") for m in msgs]
@@ -148,6 +176,7 @@ def drone_report(flog: FlightLog, tr: DroneTrack, drone_id: int, p: PlannedDrone
     dist = float(np.linalg.norm(np.diff(enu, axis=0), axis=1)[seg_air].sum()) if len(t) > 1 else 0.0
     reached, missed, by_progress = _waypoints_reached(tr, p, reach_tol_m) if p else (0, [], 0)
     photos = flog.drone(drone_id, "photo")
+    bearing_err, off_aim = _bearing_errors(photos, p)
     return DroneReport(
         drone_id=drone_id, flight_time_s=_flight_time_ns(tr) / 1e9, distance_flown_m=dist,
         waypoints_reached=reached, waypoints_planned=sum(len(s.enu) for s in p.sorties) if p else 0,
@@ -155,6 +184,7 @@ def drone_report(flog: FlightLog, tr: DroneTrack, drone_id: int, p: PlannedDrone
         max_gimbal_error_deg=_gimbal_error(photos, p), max_deviation_m=_max_deviation(tr, p) if p else None,
         battery_used_percent=_battery_used(flog.drone(drone_id, "battery")), min_clearance_m=None,
         missed_waypoints=missed, waypoints_by_progress=by_progress, max_telemetry_gap_s=max_gap,
+        max_bearing_error_deg=bearing_err, off_aim_photos=off_aim,
     )
 
 
@@ -166,12 +196,15 @@ def analyse_flight(
     grid_dt_s: float = 0.5,
     air_height_m: float = 0.5,
     max_gap_s: float = SEPARATION_MAX_GAP_S,
+    coverage: bool = True,
 ) -> tuple[FlightReport, dict[str, Any]]:
     """Measure a flight log against its plan. Returns the report and what it was
     measured on, for plotting: ``tracks[drone_id]`` (``t``, ``enu`` (m, 3) ENU,
     ``in_air``, ``lat``, ``lon``, ``alt``), ``planned`` (list of
-    :class:`mission.replay.planned.PlannedDrone`) and ``structure_enu`` ((n, 3) or None).
+    :class:`mission.replay.planned.PlannedDrone`), ``structure_enu`` ((n, 3) or None) and
+    ``coverage_plot`` (``samples_enu`` (n, 3), ``imaged`` (n,) bool; empty without a model).
 
+    ``coverage``: measure the flown coverage (needs the model; False leaves it None).
     ``max_gap_s``: the separation is computed only where both drones have position
     samples at most this far apart around the grid time (:mod:`mission.replay.separation`)."""
     flog = source if isinstance(source, FlightLog) else read_flight_log(source)
@@ -196,8 +229,19 @@ def analyse_flight(
         for r in reports:
             r.min_clearance_m = clear.get(r.drone_id)
         min_clear = min(clear.values()) if clear else None
+    cov, cov_plot = None, {}
+    if coverage:
+        if model is None:
+            cov = {"available": False, "reason": "no model.ply (neither attached to the log nor in --plan OUT)"}
+        else:
+            try:
+                cov, cov_plot = flown_coverage(flog, model, geo_origin(origin), plan_dir=plan_dir)
+            except Exception as e:  # noqa: BLE001 - a bad model must not hide the other figures
+                log.warning("flown coverage not computed: %s", e)
+                cov = {"available": False, "reason": f"{type(e).__name__}: {e}"}
     events = [m.data.get("message", "") for m in flog.messages.get(EVENTS_TOPIC, [])]
     report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events,
-                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s))
+                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s),
+                          coverage=cov)
     structure = structure_enu(model, origin) if model is not None else None
-    return report, {"tracks": tracks, "planned": planned, "structure_enu": structure}
+    return report, {"tracks": tracks, "planned": planned, "structure_enu": structure, "coverage_plot": cov_plot}
