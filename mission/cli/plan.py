@@ -14,8 +14,25 @@ the J as flown (each run's order, BAF's too, routed around the structure; F of e
 the final polylines), each with its improvement over BAF; the search's internal objective is only in
 report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower than the
 clearance (relaxed or unroutable) are counted in the summary and listed, with their least
-distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
-line ``plan-mission: error: <message>``.
+distance, in report.json ``routing.tight_legs``.
+
+Before planning, the work the scenario asks for is estimated from the model and the
+settings (:mod:`planner.budget`) and a plan over budget is refused with the field to
+change; planning itself has a wall-time budget (``--max-time``, default
+:data:`DEFAULT_MAX_TIME_S`), and on a terminal each stage is shown as it starts. OUT is
+written whole beside itself and swapped in at once (:mod:`mission.formats.outputs`),
+sealed with a manifest in missions.json (:mod:`mission.formats.manifest`); without
+``-o`` it is ``out/<name>``, and the name cannot leave ``out/``.
+
+Exit status (one line on stderr for every non-zero status, never a traceback):
+
+===  ===========================================================================
+0    planned, OUT written
+1    an internal error (a bug, not the input: ``-v`` shows the traceback)
+2    a user mistake: a bad scenario, model, option or output folder, a plan over
+     the work budget or the wall-time budget; OUT is left as it was
+130  interrupted (Ctrl-C, or 143 for SIGTERM); OUT is left as it was
+===  ===========================================================================
 """
 
 from __future__ import annotations
@@ -23,7 +40,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -32,9 +52,11 @@ import numpy as np
 
 from mission.errors import MissionError
 from mission.formats.export import export_missions
+from mission.formats.manifest import seal_plan_set
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
+from planner.budget import check_budget, model_size
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
 from planner.pipeline import PlanResult, PlanSettings, plan
@@ -42,6 +64,19 @@ from planner.solve import SOLVERS
 
 log = logging.getLogger("plan-mission")
 PROG = "plan-mission"
+#: The default wall-time budget of planning (seconds; the twin tower with --compare
+#: plans in a few minutes on two cores).
+DEFAULT_MAX_TIME_S = 1800.0
+#: The root of the default output folders (``out/<scenario name>``).
+OUT_ROOT = Path("out")
+
+
+class PlanTimeout(PlannerError):
+    """Planning ran past its wall-time budget."""
+
+
+class Terminated(BaseException):
+    """SIGTERM: unwind (the staging folder is removed) and exit 143."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="runs of the stochastic solvers (paper: 10)")
     p.add_argument("--solver", choices=SOLVERS, help="solver whose path is used")
     p.add_argument("--compare", action="store_true", help="run aco, aco-paper and baf")
+    p.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, metavar="S",
+                   help=f"wall-time budget of planning in seconds (default {DEFAULT_MAX_TIME_S:g})")
     p.add_argument("-v", "--verbose", action="store_true", help="log each stage")
     return p
 
@@ -95,6 +132,61 @@ class _Bar:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+
+class _Stages:
+    """Tells the user which stage is running: a line per stage on stderr when it is a
+    terminal (else only in the ``-v`` log), and the stage the time budget ran out in."""
+
+    def __init__(self, *, tty: bool | None = None) -> None:
+        self.tty = sys.stderr.isatty() if tty is None else tty
+        self.t0 = time.perf_counter()
+        self.current = "start"
+
+    def __call__(self, name: str) -> None:
+        self.current = name
+        log.info("stage: %s", name)
+        if self.tty:
+            print(f"{PROG}: [{time.perf_counter() - self.t0:6.1f} s] {name}", file=sys.stderr, flush=True)
+
+
+class _TimeBudget:
+    """Raises :class:`PlanTimeout` in the main thread after ``seconds`` of wall time
+    (SIGALRM); a no-op outside the main thread or for an infinite budget."""
+
+    def __init__(self, seconds: float, stages: _Stages) -> None:
+        self.seconds = seconds
+        self.stages = stages
+        self.armed = False
+
+    def _fire(self, signum, frame) -> None:
+        raise PlanTimeout(f"planning took longer than its {self.seconds:g} s budget (in stage: "
+                          f"{self.stages.current}); raise --max-time, or ask for less work "
+                          "(solver.runs, camera.distance_m, coverage.samples)")
+
+    def __enter__(self) -> "_TimeBudget":
+        if math.isfinite(self.seconds) and threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGALRM, self._fire)
+            signal.setitimer(signal.ITIMER_REAL, self.seconds)
+            self.armed = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._old)
+            self.armed = False
+
+
+def output_dir(args_out: str | None, scenario: Scenario) -> Path:
+    """OUT: ``-o`` as given, or ``out/<name>``, which must stay inside ``out/``."""
+    if args_out:
+        return Path(args_out)
+    out = OUT_ROOT / scenario.name
+    root = OUT_ROOT.resolve()
+    if out.resolve().parent != root:  # the scenario loader already refuses such names
+        raise MissionError(f"{scenario.source}: name: {scenario.name!r} would write outside {OUT_ROOT}/")
+    return out
 
 
 def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: list[int],
@@ -215,6 +307,10 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
+    stages = _Stages()
+    if not (args.max_time > 0):
+        raise MissionError(f"--max-time must be > 0 seconds, got {args.max_time}")
+    stages("reading the scenario")
     scenario = load_scenario(args.scenario)
     try:
         solver = scenario.solver
@@ -229,29 +325,44 @@ def run(args: argparse.Namespace) -> int:
     except ParamError as e:
         raise MissionError(f"--{e.field}: {e.reason}") from e
     scenario = dataclasses.replace(scenario, solver=solver)
+    out = output_dir(args.out, scenario)
     names = list(SOLVERS) if args.compare else [solver.name] + ([] if solver.name == "baf" else ["baf"])
     seeds = [solver.seed + i for i in range(solver.runs)]
 
-    t = time.perf_counter()
-    mesh = load_model(scenario.model)
-    timings = {"load_model": time.perf_counter() - t}
-    log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
-    # the launch point is the mission's, chosen before planning: the planner's order may
-    # start and end there (solver.endpoints: home); the exporter flies the same one
-    home = resolve_home(mesh, scenario.mission)
-    log.info("home (%s): %s m", home.source, np.round(home.position_m, 2).tolist())
-    bar = _Bar()
-    try:
-        result = plan(
-            mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
-                               coverage=scenario.coverage, solver=solver, routing=scenario.routing),
-            home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
-        )
-    finally:
-        bar.close()
+    with _TimeBudget(args.max_time, stages):
+        stages("loading the model")
+        t = time.perf_counter()
+        mesh = load_model(scenario.model)
+        timings = {"load_model": time.perf_counter() - t}
+        log.info("model %s: %d faces, extents %s m", scenario.model.label, len(mesh.faces), np.round(mesh.extents, 2))
+        stages("estimating the work")
+        size = model_size(mesh.vertices, mesh.faces, roof_max_tilt_deg=scenario.viewpoints.roof_max_tilt_deg,
+                          proxy_max_faces=scenario.coverage.proxy_max_faces)
+        try:
+            est = check_budget(size, camera=scenario.camera, formation=scenario.formation,
+                               viewpoints=scenario.viewpoints, coverage=scenario.coverage, routing=scenario.routing,
+                               units=scenario.model.units)
+        except PlannerError as e:
+            raise MissionError(f"{scenario.source}: {e}") from e
+        log.info("work estimate: %s", est.to_dict())
+        # the launch point is the mission's, chosen before planning: the planner's order may
+        # start and end there (solver.endpoints: home); the exporter flies the same one
+        home = resolve_home(mesh, scenario.mission)
+        log.info("home (%s): %s m", home.source, np.round(home.position_m, 2).tolist())
+        bar = _Bar()
+        try:
+            result = plan(
+                mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation,
+                                   viewpoints=scenario.viewpoints, coverage=scenario.coverage, solver=solver,
+                                   routing=scenario.routing),
+                home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
+                progress=bar, on_stage=stages,
+            )
+        finally:
+            bar.close()
     timings.update(result.timings_s)
-    out = Path(args.out) if args.out else Path("out") / scenario.name
-    with staged_output(out) as stage:
+    stages("writing the outputs")
+    with staged_output(out, seal=seal_plan_set) as stage:
         t = time.perf_counter()
         write_leader_csv(stage / "leader_path.csv", result.leader_points_m, result.leader_look)
         mesh.export(stage / "model.ply", file_type="ply")
@@ -279,25 +390,57 @@ def run(args: argparse.Namespace) -> int:
         timings["total"] = time.perf_counter() - t_all
         report = build_report(scenario, result, solver.name, seeds, timings)
         report["missions"] = missions
+        report["work_estimate"] = est.to_dict()
         write_json(stage / "report.json", report)
     print(summary_table(result, chosen=solver.name))
     print(f"wrote {out}/ in {timings['total']:.1f} s")
     return 0
 
 
+def _error(message: str) -> str:
+    return f"{PROG}: error: " + " ".join(str(message).split())
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _terminate)
     try:
         return run(args)
     except (MissionError, PlannerError) as e:
-        msg = " ".join(str(e).split())
-        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        print(_error(e), file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(_error("ran out of memory: the model or the settings ask for more than this machine has "
+                     "(a finer model.voxel_m, fewer coverage.samples, a smaller model)"), file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(_error("the input is nested too deeply"), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+        print(f"{PROG}: interrupted; the output folder is as it was", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"{PROG}: terminated; the output folder is as it was", file=sys.stderr)
+        return 143
+    except Exception as e:  # a bug: one line, the traceback with -v
+        log.debug("internal error", exc_info=True)
+        if args.verbose:
+            log.exception("internal error")
+        print(f"{PROG}: internal error (a bug, not your input): {type(e).__name__}: "
+              + " ".join(str(e).split())[:300] + ("" if args.verbose else "; -v shows the traceback"),
+              file=sys.stderr)
+        return 1
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,16 @@ Sections (all optional except ``model``; every field has a default):
 ``mission``    :class:`mission.config.params.MissionParams`
 ``routing``    :class:`planner.routing.RoutingParams`
 =============  ==========================================
+
+Reading the file is bounded before anything is built (:func:`parse_scenario_yaml`): at
+most :data:`MAX_SCENARIO_BYTES`, nesting at most :data:`MAX_DEPTH` levels, and at most
+:data:`MAX_NODES` nodes once every alias is expanded (PyYAML's ``SafeLoader`` shares an
+aliased node, but the sections are copied node by node, so a "billion laughs" document of
+a few hundred bytes would expand to billions); recursive aliases are refused. A scenario
+is a few dozen lines: these bounds are 100 to 1000 times what a real one needs. The
+``name`` becomes the default output folder ``out/<name>``: it must be a plain folder
+name (no path separator, not starting with a dot, at most :data:`MAX_NAME_CHARS`
+characters), so a scenario cannot make ``plan-mission`` write outside ``out/``.
 """
 
 from __future__ import annotations
@@ -60,6 +70,15 @@ SECTIONS: dict[str, type] = {
     "routing": RoutingParams,
 }
 TOP_LEVEL = {"name", "description", *SECTIONS}
+
+#: Largest scenario file read (bytes).
+MAX_SCENARIO_BYTES = 1_000_000
+#: Deepest nesting of lists and mappings (the deepest real field, ``geofence_m``, needs 3).
+MAX_DEPTH = 32
+#: Most nodes (scalars, lists, mappings) once every alias is expanded.
+MAX_NODES = 100_000
+#: Longest scenario name (it names the default output folder).
+MAX_NAME_CHARS = 100
 
 #: The built-in scenario used when ``plan-mission`` gets no file: a small procedural
 #: building that plans in a few seconds. Kept in code so an installed package has it.
@@ -135,6 +154,18 @@ def _failing_field(cls: type, values: Mapping[str, Any]) -> str | None:
     return None
 
 
+def name_problem(name: Any) -> str:
+    """Why ``name`` cannot name the output folder ``out/<name>`` ('' when it can)."""
+    if not isinstance(name, str) or not name:
+        return f"must be a non-empty string, got {name!r}"
+    if len(name) > MAX_NAME_CHARS:
+        return f"must be at most {MAX_NAME_CHARS} characters, got {len(name)}"
+    if "/" in name or "\\" in name or name.startswith(".") or any(ord(c) < 32 for c in name):
+        return (f"must be a plain folder name (no '/' or '\\', not starting with '.', no control "
+                f"characters): it names the output folder out/<name>; got {name!r}")
+    return ""
+
+
 def scenario_from_dict(data: Any, *, source: str, base_dir: Path | None = None) -> Scenario:
     """Validate a parsed scenario mapping. Relative model paths resolve against ``base_dir``."""
     if not isinstance(data, Mapping):
@@ -154,12 +185,81 @@ def scenario_from_dict(data: Any, *, source: str, base_dir: Path | None = None) 
                 section_data = {**section_data, "path": str((base_dir / p).resolve())}
         sections[name] = build_section(cls, section_data, name, source)
     scenario_name = data.get("name", Path(source).stem)
-    if not isinstance(scenario_name, str) or not scenario_name:
-        raise ScenarioError(f"{source}: name: must be a non-empty string, got {scenario_name!r}")
+    problem = name_problem(scenario_name)
+    if problem:
+        raise ScenarioError(f"{source}: name: {problem}")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ScenarioError(f"{source}: description: must be a string, got {description!r}")
     return Scenario(name=scenario_name, source=source, description=description, raw=raw, **sections)
+
+
+def _expanded_nodes(root: yaml.Node, source: str) -> int:
+    """The nodes of ``root`` counted as if every alias were copied out (a shared node
+    counts once per reference), without copying; :class:`ScenarioError` on a recursive
+    alias, on more than :data:`MAX_NODES` nodes, or on nesting deeper than
+    :data:`MAX_DEPTH` once aliases are followed."""
+    sizes: dict[int, int] = {}
+    on_path: set[int] = set()
+
+    def children(node: yaml.Node) -> list[yaml.Node]:
+        if isinstance(node, yaml.SequenceNode):
+            return list(node.value)
+        if isinstance(node, yaml.MappingNode):
+            return [x for pair in node.value for x in pair]
+        return []
+
+    def size(node: yaml.Node, depth: int) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in on_path:
+            raise ScenarioError(f"{source}: line {node.start_mark.line + 1}: a recursive alias "
+                                "(an anchor used inside itself) is not allowed")
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"{source}: line {node.start_mark.line + 1}: nested deeper than "
+                                f"{MAX_DEPTH} levels once aliases are followed")
+        on_path.add(key)
+        n = 1
+        for child in children(node):
+            n += size(child, depth + 1)
+            if n > MAX_NODES:
+                raise ScenarioError(f"{source}: expands to more than {MAX_NODES:,} values once its "
+                                    "aliases (*name) are expanded; a scenario needs a few dozen")
+        on_path.discard(key)
+        sizes[key] = n
+        return n
+
+    return size(root, 0)
+
+
+def parse_scenario_yaml(text: str, source: str) -> Any:
+    """Parse a scenario document with PyYAML's safe loader, within the bounds of the
+    module docstring; :class:`ScenarioError` naming ``source`` otherwise.
+
+    The nesting is checked on the parser's event stream (iterative, nothing built), then
+    the node graph is composed (recursive, but now shallow) and its expanded size
+    counted, and only then are Python objects constructed.
+    """
+    try:
+        depth = 0
+        for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(ev, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ScenarioError(f"{source}: line {ev.start_mark.line + 1}: nested deeper than "
+                                        f"{MAX_DEPTH} levels (a scenario needs 3)")
+            elif isinstance(ev, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                depth -= 1
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        if root is None:
+            return None
+        _expanded_nodes(root, source)
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from e
+    except RecursionError as e:  # not reached within the bounds above; never a traceback
+        raise ScenarioError(f"{source}: nested too deeply") from e
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
@@ -170,9 +270,12 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     if not p.is_file():
         raise ScenarioError(f"{p}: scenario file not found")
     try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        size = p.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(f"{p}: the scenario file is {size:,} bytes; at most {MAX_SCENARIO_BYTES:,} "
+                                "(a scenario is a few dozen lines)")
+        text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{p}: cannot read the scenario: {e}") from e
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{p}: not valid YAML: {e}") from e
+    data = parse_scenario_yaml(text, str(p))
     return scenario_from_dict(data, source=str(p), base_dir=p.parent)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -32,6 +32,7 @@ def plan(
     seeds: Sequence[int] | None = None,
     compare_modes: bool = True,
     progress: Progress | None = None,
+    on_stage: Callable[[str], None] | None = None,
 ) -> PlanResult:
     """Plan the virtual leader's inspection path on a cleaned mesh.
 
@@ -41,6 +42,7 @@ def plan(
         ``endpoints: home`` and the floor of the routing field.
     rng : for the surface samples (viewpoint clearance and coverage): two draws.
     solvers, seeds, progress : see :func:`planner.pipeline.stages.order_viewpoints`.
+    on_stage : called with each stage's name as it starts (progress for the user).
     compare_modes : also generate the other viewpoint mode's viewpoints and coverage, for
         ``coverage["by_mode"]``.
 
@@ -51,15 +53,27 @@ def plan(
     """
     check_vector("home_m", home_m, 3)
     home = np.asarray(home_m, dtype=np.float64)
+
+    def stage(name: str) -> None:
+        if on_stage is not None:
+            on_stage(name)
+
     t = time.perf_counter()
+    stage("formation")
     formation = build_formation(settings.camera, settings.formation)
     timings = {"formation": time.perf_counter() - t}
+    stage("ray caster")
     model = prepare_model(mesh, proxy_max_faces=settings.coverage.proxy_max_faces)
+    stage("viewpoints")
     vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng)
+    stage(f"leg costs ({len(vps.viewpoints)} viewpoints)")
     costs = leg_costs(model, formation, vps, settings.routing, w1=settings.solver.w1, w2=settings.solver.w2,
                       home_m=home)
+    stage("solver")
     order = order_viewpoints(vps, costs, settings.solver, solvers=solvers, seeds=seeds, progress=progress)
+    stage("routing")
     path = route_path(vps, costs, order)
+    stage("coverage")
     coverage = estimate_plan_coverage(model, formation, vps, settings.coverage, rng=rng, compare_modes=compare_modes)
     for stage in (model, vps, costs, order, path, coverage):
         timings.update(stage.timings_s)

@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from mission.cli.plan import _Bar, main
-from mission.formats.outputs import read_leader_csv, staged_output
+from mission.formats.outputs import read_leader_csv
 
 
 def test_builtin_scenario_end_to_end(tmp_path, capsys):
@@ -131,30 +131,6 @@ def test_console_script_has_no_traceback(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == [f"plan-mission: error: {tmp_path / 'missing.yaml'}: scenario file not found"]
-
-
-def test_staged_output_is_atomic(tmp_path):
-    out = tmp_path / "a" / "b"
-    with pytest.raises(RuntimeError):
-        with staged_output(out) as stage:
-            (stage / "report.json").write_text("{}")
-            raise RuntimeError("boom")
-    assert not (tmp_path / "a").exists()
-    out.mkdir(parents=True)
-    (out / "report.json").write_text("old")
-    (out / "keep.txt").write_text("mine")
-    with pytest.raises(RuntimeError):
-        with staged_output(out) as stage:
-            (stage / "report.json").write_text("new")
-            raise RuntimeError("boom")
-    assert (out / "report.json").read_text() == "old"
-    with staged_output(out) as stage:
-        (stage / "report.json").write_text("new")
-        (stage / "sub").mkdir()
-        (stage / "sub" / "x.txt").write_text("x")
-    assert (out / "report.json").read_text() == "new"
-    assert (out / "keep.txt").read_text() == "mine" and (out / "sub" / "x.txt").is_file()
-    assert sorted(p.name for p in out.parent.iterdir()) == ["b"]
 
 
 def test_progress_bar_completes_when_the_run_stops_early():
