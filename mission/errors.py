@@ -48,3 +48,19 @@ class FlightError(MissionError):
 
 class LogError(MissionError):
     """A flight log (MCAP) cannot be written or read."""
+
+
+class Interrupted(FlightError):
+    """The user stopped the flight (Ctrl-C, SIGTERM) before any drone took off.
+
+    ``signal_name`` is ``"SIGINT"`` or ``"SIGTERM"`` (the CLI exits 130 or 143).
+    """
+
+    def __init__(self, message: str, *, signal_name: str = "SIGINT"):
+        self.signal_name = signal_name
+        super().__init__(message)
+
+
+class PlanRejected(MissionError):
+    """A plan set that must not fly: edited, mixed, or with items outside its own limits
+    (``fly-mission`` refuses it before connecting to any vehicle; exit 2)."""

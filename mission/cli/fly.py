@@ -1,8 +1,23 @@
 """``fly-mission OUT``: fly the missions ``plan-mission`` exported into OUT.
 
-Exit status: 0 flown; 1 the flight stopped (aborted, upload or take-off failure);
-2 a user mistake (missing folder or file, bad option, a simulator that cannot start);
-3 pre-flight checks failed (nothing took off).
+Before connecting to any vehicle, the plan set is checked (:mod:`mission.flight.plan_guard`):
+it must match the manifest ``plan-mission`` sealed it with (``--accept-edited`` flies the
+``.plan`` files as they are instead, without fleet sync, and says so), and every item to
+upload must be within the plan's own limits (altitude, geofence, clearance to the
+structure, speeds, non-empty). Ctrl-C or SIGTERM before take-off stops the sequence at
+once; nothing that has not armed arms (:mod:`mission.flight.fleet_flight`).
+
+Exit status (one line on stderr for every non-zero status):
+
+===  ===========================================================================
+0    flown, every sortie completed
+1    the flight was aborted after take-off began, or an upload or take-off failed
+2    a user mistake, nothing sent to any vehicle: a bad option, URL or log path, a
+     missing, edited, mixed or invalid plan set, a simulator that cannot start
+3    no vehicle answered, or the pre-flight checks failed: nothing armed
+130  interrupted by Ctrl-C (143: SIGTERM) before take-off: nothing armed (a drone
+     armed on the ground was disarmed)
+===  ===========================================================================
 """
 
 from __future__ import annotations
@@ -10,6 +25,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import math
+import re
 import signal
 import sys
 import threading
@@ -17,9 +34,10 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from mission.errors import CheckError, MissionError
+from mission.errors import CheckError, Interrupted, LogError, MissionError, PlanFileError, PlanRejected
 from mission.flight.fleet_flight import FleetFlight
-from mission.flight.fleet_mission import FleetMission, load_fleet_mission
+from mission.flight.fleet_mission import FleetMission
+from mission.flight.plan_guard import guarded_mission
 from mission.flight.landing import BatterySwap
 from mission.flight.live_view import LiveView
 from mission.flight.params import FlightParams
@@ -44,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log", type=Path, default=None, metavar="FLIGHT.mcap",
                     help="flight log (default OUT/flight-<time>.mcap)")
     ap.add_argument("--force", action="store_true", help="take off although pre-flight checks failed")
+    ap.add_argument("--accept-edited", action="store_true",
+                    help="fly the .plan files in OUT as they are, although they differ from the plan set "
+                         "plan-mission sealed (no fleet sync; the items are still checked)")
     ap.add_argument("--min-battery", type=float, default=FlightParams.min_battery_percent, metavar="PERCENT")
     ap.add_argument("--on-stop", choices=("hold", "return", "land"), default="return",
                     help="without an operator at a terminal: what the fleet does when a drone stops")
@@ -74,20 +95,66 @@ async def _ask_terminal(question: str, choices: Sequence[str]) -> str:
 
 async def _fly(flight: FleetFlight) -> None:
     loop = asyncio.get_running_loop()
-    try:
-        loop.add_signal_handler(signal.SIGINT, flight.interrupt)
-    except (NotImplementedError, RuntimeError):
-        pass
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, flight.interrupt, sig.name)
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass
     await flight.run()
 
 
+#: MAVSDK's connection URL schemes.
+URL_SCHEMES = ("udp", "udpin", "udpout", "tcp", "tcpin", "tcpout", "serial", "serial_flowcontrol")
+
+
+def url_problem(url: str) -> str:
+    """Why ``url`` is not a MAVSDK connection URL ('' when it is one)."""
+    u = url.strip()
+    if re.fullmatch(r"\d+", u):
+        port = int(u)
+        return "" if 0 < port < 65536 else f"--connect {url}: port must be in [1, 65535]"
+    m = re.fullmatch(r"([a-z_]+)://(.*)", u)
+    if not m or m.group(1) not in URL_SCHEMES:
+        return (f"--connect {url}: not a MAVSDK URL (udpin://0.0.0.0:14540, udpout://HOST:PORT, "
+                "tcpout://HOST:PORT, serial:///dev/ttyUSB0:57600, or a port number)")
+    scheme, rest = m.groups()
+    if scheme.startswith("serial"):
+        return "" if re.fullmatch(r"/[^:]+(:\d+)?", rest) else f"--connect {url}: expected serial:///dev/NAME:BAUD"
+    hm = re.fullmatch(r"([A-Za-z0-9_.\-]*):(\d+)", rest)
+    if not hm or not 0 < int(hm.group(2)) < 65536:
+        return f"--connect {url}: expected {scheme}://HOST:PORT with a port in [1, 65535]"
+    return ""
+
+
+def log_problem(path: Path) -> str:
+    """Why the flight log cannot be written at ``path`` ('' when it can)."""
+    if path.is_dir():
+        return f"--log {path}: is a folder (give a file name, FLIGHT.mcap)"
+    parent = path.parent
+    if not parent.is_dir():
+        return f"--log {path}: no such folder {parent}"
+    try:
+        existed = path.exists()
+        with open(path, "ab"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as e:
+        return f"--log {path}: cannot be written: {e.strerror or e}"
+    return ""
+
+
 def _fail(message: str, status: int = 2) -> int:
-    print(f"fly-mission: {message}", file=sys.stderr)
+    print("fly-mission: " + " ".join(str(message).split()), file=sys.stderr)
     return status
 
 
 def _usage_problem(args: argparse.Namespace, mission: FleetMission) -> str:
     """The one line about options that do not fit the plan ('' when they do)."""
+    for url in args.connect:
+        problem = url_problem(url)
+        if problem:
+            return problem
     n = len(mission.drones)
     if args.connect and len(args.connect) != n:
         return f"--connect: {n} drones planned in {args.out}, {len(args.connect)} URLs given"
@@ -106,30 +173,50 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     logging.getLogger("mavsdk").setLevel(logging.DEBUG if args.verbose > 1 else logging.WARNING)
-    if args.speedup <= 0:
+    try:
+        return _main(args)
+    except KeyboardInterrupt:  # before the flight's own handlers (or after them)
+        print("fly-mission: interrupted; nothing was sent to any vehicle", file=sys.stderr)
+        return 130
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not (args.speedup > 0 and math.isfinite(args.speedup)):
         return _fail(f"--speedup must be > 0, got {args.speedup}")
     try:
-        mission = load_fleet_mission(args.out)
+        mission, notes = guarded_mission(args.out, accept_edited=args.accept_edited)
         params = FlightParams(min_battery_percent=args.min_battery, force=args.force,
                               time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop)
-    except MissionError as e:
+    except (PlanRejected, PlanFileError, MissionError) as e:
         return _fail(str(e))
     problem = _usage_problem(args, mission)
     if problem:
         return _fail(problem)
     log_path = args.log or (args.out / f"flight-{time.strftime('%Y%m%d-%H%M%S')}.mcap")
+    problem = log_problem(log_path)
+    if problem:
+        return _fail(problem)
     live = None if args.no_live else LiveView(interval_s=params.live_interval_s)
     ask = _ask_terminal if sys.stdin.isatty() else None
 
     def run(urls: Sequence[str], battery_swap: BatterySwap | None = None) -> int:
+        for note in notes:
+            print(f"fly-mission: {note}", file=sys.stderr)
         flight = FleetFlight(mission, urls, params=params, log_path=log_path, battery_swap=battery_swap,
                              ask=ask, live=live, expect_sysids=args.sim)
         try:
             asyncio.run(_fly(flight))
+        except Interrupted as e:
+            return _fail(f"{e}", 143 if e.signal_name == "SIGTERM" else 130)
         except CheckError as e:
             return _fail(str(e), 3)
+        except LogError as e:
+            return _fail(str(e), 2 if flight.phase in ("start", "connect") else 1)
         except MissionError as e:
             return _fail(str(e), 1)
+        except Exception as e:  # a bug: one line; the vehicles' own failsafes take over
+            logging.getLogger("fly-mission").debug("internal error", exc_info=True)
+            return _fail(f"internal error (a bug): {type(e).__name__}: {e}; the flight stopped", 1)
         finally:
             print(f"flight log: {log_path}")
         print(f"flight {flight.outcome}: {len(mission.drones)} drones, "

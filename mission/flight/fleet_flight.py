@@ -19,11 +19,29 @@ The flow of :meth:`FleetFlight.run`:
 
 Time base of the log: a :class:`mission.flight.clock.FlightClock` running
 ``time_scale`` times the wall clock (the simulator's speedup, 1 for real drones).
+
+Phases and stops (:meth:`FleetFlight.interrupt`, called for Ctrl-C and SIGTERM). Each
+phase is announced as an event ``phase: <name>`` (:data:`PHASES`). In a ground phase
+(``connect``, ``preflight``, ``upload``, ``battery swap``) a stop ends the sequence at
+once: every vehicle is inhibited (:meth:`mission.flight.vehicles.Vehicle.inhibit`: no arm,
+take-off, mission start or upload is sent any more, whoever asks), the phase's waiting
+is cancelled (uploads in progress are cancelled in MAVSDK), and
+:class:`mission.errors.Interrupted` is raised: nothing armed. In ``arming`` and
+``take-off`` the vehicles are inhibited as well; the commands already sent complete; then
+every vehicle armed on the ground is disarmed, and the airborne ones follow the in-flight
+rules of :class:`mission.flight.operator.Operator`: they hold and the operator decides
+(hold, return or land; resume is not offered, the take-off was cut); a second Ctrl-C, or
+SIGTERM, returns them home. Once the missions started (``mission``) Ctrl-C is the
+operator's (:class:`mission.flight.watch.SortieWatch`) and SIGTERM returns all home.
+A fleet whose missions are not synchronised (``FleetMission.synchronised`` False, the
+``.plan`` files flown as they are) flies without the hold-for-the-laggard rule.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -31,11 +49,11 @@ from typing import Any, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from mission.errors import CheckError, FlightError, UploadError
+from mission.errors import CheckError, FlightError, Interrupted, UploadError
 from mission.flight.clock import FlightClock
 from mission.flight.drone_run import DroneRun, command_all
 from mission.flight.fleet_mission import FleetMission, Sortie
-from mission.flight.landing import BatterySwap, swap_batteries
+from mission.flight.landing import BatterySwap, swap_batteries, wait_landed
 from mission.flight.live_view import LiveView, live_lines
 from mission.flight.operator import Ask, Operator
 from mission.flight.params import FlightParams
@@ -57,6 +75,14 @@ MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 MIN_TAKEOFF_ALT_M = 2.5
 #: Take-off altitude of a sortie with neither a NAV_TAKEOFF item nor waypoints.
 DEFAULT_TAKEOFF_ALT_M = 10.0
+#: The phases of a flight, in order (announced as ``phase: <name>`` events).
+PHASES = ("connect", "preflight", "upload", "arming", "take-off", "mission", "battery swap", "abort")
+#: Phases in which no drone is armed: a stop ends the sequence at once.
+GROUND_PHASES = ("start", "connect", "preflight", "upload", "battery swap")
+#: Phases in which Ctrl-C is the operator's (in-flight rules).
+FLIGHT_PHASES = ("mission", "abort")
+#: Wall seconds for the vehicles to disarm after a stop during arming or take-off.
+DISARM_TIMEOUT_S = 15.0
 
 
 def takeoff_alt_m(sortie: Sortie) -> float:
@@ -123,6 +149,11 @@ class FleetFlight:
         self.operator = Operator(ask, on_stop=params.on_stop, decision_timeout_s=params.decision_timeout_s,
                                  warn=self._warn)
         self.outcome = "not flown"
+        self.phase = "start"
+        #: why the sequence was stopped before take-off ('' while it was not)
+        self.stop_reason = ""
+        self.stop_signal = ""
+        self._stop = asyncio.Event()
 
     # -- telling the user and the log ------------------------------------------------
     def event(self, level: str, message: str) -> None:
@@ -152,9 +183,54 @@ class FleetFlight:
 
         run.vehicle.add_listener(on_telemetry)
 
-    def interrupt(self) -> None:
-        """Ctrl-C: the first pauses the fleet and asks; the second returns all home."""
-        self.operator.interrupt()
+    def interrupt(self, signal_name: str = "SIGINT") -> None:
+        """Ctrl-C (SIGINT) or SIGTERM; see the module docstring for what each phase does."""
+        what = "Ctrl-C" if signal_name == "SIGINT" else signal_name
+        if self.phase in FLIGHT_PHASES:
+            if signal_name == "SIGINT":
+                self.operator.interrupt()
+            else:
+                self.event("WARNING", f"{what} in flight: returning all home")
+                self.operator.terminate()
+            return
+        if self.stop_reason:
+            self.event("WARNING", f"{what}: already stopping ({self.stop_reason})")
+            return
+        self.stop_reason = f"{what} during {self.phase}"
+        self.stop_signal = signal_name
+        for r in self.runs:
+            r.vehicle.inhibit(self.stop_reason)
+        self.event("WARNING", f"{what} during {self.phase}: stopping the sequence, nothing more arms")
+        self._stop.set()
+
+    def _set_phase(self, name: str) -> None:
+        self.phase = name
+        self.event("INFO", f"phase: {name}")
+
+    def _interrupted(self, detail: str) -> Interrupted:
+        self.outcome = f"interrupted: {self.stop_reason}"
+        return Interrupted(f"{self.stop_reason}: {detail}", signal_name=self.stop_signal or "SIGINT")
+
+    async def _ground(self, coro: Any, *, on_stop: Any = None) -> Any:
+        """Run one step of a ground phase; a stop cancels it (``on_stop()`` first, e.g.
+        cancelling uploads) and raises :class:`Interrupted`."""
+        if self._stop.is_set():
+            coro.close()
+            raise self._interrupted("nothing armed")
+        task = asyncio.ensure_future(coro)
+        stop = asyncio.ensure_future(self._stop.wait())
+        try:
+            done, _ = await asyncio.wait({task, stop}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            stop.cancel()
+        if task in done:
+            return task.result()
+        if on_stop is not None:
+            await on_stop()
+        task.cancel()
+        with contextlib.suppress(BaseException):
+            await task
+        raise self._interrupted("nothing armed")
 
     # -- phases ----------------------------------------------------------------------
     async def connect_all(self, *, timeout_s: float = 30.0) -> None:
@@ -186,19 +262,85 @@ class FleetFlight:
             log.info("%s: %s (taking off to the vehicle's default altitude)", run.name, e)
         await v.takeoff()
 
+    async def _safe_on_ground(self, runs: Sequence[DroneRun]) -> list[DroneRun]:
+        """After a stop during arming or take-off: disarm every vehicle armed on the
+        ground (the commands already sent complete first); returns the airborne ones."""
+        await asyncio.sleep(0.5)  # the state after the last commands reaches telemetry
+        deadline = time.monotonic() + DISARM_TIMEOUT_S
+        while True:
+            airborne = [r for r in runs if r.vehicle.state.in_air]
+            armed = [r for r in runs if r.vehicle.state.armed and not r.vehicle.state.in_air
+                     and r.vehicle.state.connected]
+            if not armed or time.monotonic() > deadline:
+                break
+            for r in armed:
+                try:
+                    await r.vehicle.disarm()
+                    self.event("INFO", f"{r.name}: disarmed on the ground")
+                except FlightError as e:
+                    log.info("%s", e)
+            await asyncio.sleep(0.3)
+        for r in armed:
+            self.event("ERROR", f"{r.name}: still armed on the ground after the stop")
+        return airborne
+
+    async def _abort_take_off(self, runs: Sequence[DroneRun], launch: asyncio.Future) -> None:
+        """A stop during arming or take-off (see the module docstring)."""
+        with contextlib.suppress(BaseException):
+            await launch  # every step not yet sent is refused at once (inhibited)
+        airborne = await self._safe_on_ground(runs)
+        if not airborne:
+            raise self._interrupted("no drone took off; any armed drone was disarmed")
+        self.phase = "abort"
+        names = ", ".join(r.name for r in airborne)
+        self.event("WARNING", f"{names} airborne after the stop: holding")
+        await command_all("hold", airborne, self._warn)
+        if self.stop_signal == "SIGTERM":
+            decision = "return"
+        else:
+            decision = await self.operator.decide(f"{names} airborne, the take-off was stopped. hold, return or land?")
+        if decision == "hold":
+            self.event("WARNING", f"{names} holding; Ctrl-C returns them home")
+            while not self.operator.take_interrupt():
+                self._refresh()
+                await asyncio.sleep(0.05)
+            decision = "return"
+        if decision not in ("return", "land"):
+            decision = "return"
+        self.event("WARNING", f"{'returning' if decision == 'return' else 'landing'} {names} ({self.stop_reason})")
+        await command_all(decision, airborne, self._warn)
+        for r in runs:
+            r.status = "aborted"
+        await wait_landed(airborne, timeout_s=self.params.land_timeout_s, event=self.event, refresh=self._refresh)
+        self.outcome = f"aborted: {self.stop_reason}"
+        raise FlightError(f"aborted: {self.stop_reason} ({names} had taken off and came down)")
+
     async def _take_off(self, runs: Sequence[DroneRun], k: int) -> None:
         """Arm and take off all together, wait for all at take-off altitude, start all."""
+        if self._stop.is_set():
+            raise self._interrupted("nothing armed")
         alts = {r.name: takeoff_alt_m(r.sortie) for r in runs}
-        res = await asyncio.gather(*(self._launch(r, alts[r.name]) for r in runs), return_exceptions=True)
+        self._set_phase("arming")
+        launch = asyncio.ensure_future(asyncio.gather(*(self._launch(r, alts[r.name]) for r in runs),
+                                                      return_exceptions=True))
+        stop = asyncio.ensure_future(self._stop.wait())
+        await asyncio.wait({launch, stop}, return_when=asyncio.FIRST_COMPLETED)
+        stop.cancel()
+        if self._stop.is_set():
+            await self._abort_take_off(runs, launch)
+        res = launch.result()
         bad = [(r, e) for r, e in zip(runs, res) if isinstance(e, BaseException)]
         if bad:
             msg = "; ".join(f"{r.name}: {e}" for r, e in bad)
             self.event("ERROR", f"take-off failed: {msg}; landing all")
             await command_all("land", runs, self._warn)
             raise FlightError(f"take-off failed: {msg}")
+        self._set_phase("take-off")
         self.event("INFO", f"sortie {k}: taking off")
         deadline = time.monotonic() + self.params.takeoff_timeout_s
         while not all(_reached_takeoff_alt(r, alts[r.name]) for r in runs):
+            if self._stop.is_set():
+                await self._abort_take_off(runs, asyncio.sleep(0))
             if time.monotonic() > deadline:
                 late = [r.name for r in runs if not _reached_takeoff_alt(r, alts[r.name])]
                 self.event("ERROR", f"take-off too slow: {', '.join(late)}; landing all")
@@ -207,6 +349,8 @@ class FleetFlight:
             self._refresh()
             await asyncio.sleep(0.05)
         res = await asyncio.gather(*(r.vehicle.start_mission() for r in runs), return_exceptions=True)
+        if self._stop.is_set():
+            await self._abort_take_off(runs, asyncio.sleep(0))
         bad = [(r, e) for r, e in zip(runs, res) if isinstance(e, BaseException)]
         if bad:
             msg = "; ".join(f"{r.name}: {e}" for r, e in bad)
@@ -214,14 +358,20 @@ class FleetFlight:
             await command_all("return", runs, self._warn)
             raise FlightError(f"mission start failed: {msg}")
 
+    async def _cancel_uploads(self) -> None:
+        await asyncio.gather(*(r.vehicle.cancel_upload() for r in self.runs))
+
     async def fly_sortie(self, k: int) -> None:
         """Upload, verify, launch, fly and land sortie ``k`` of every drone that has one."""
         runs = [r for r in self.runs if len(r.mission.sorties) >= k]
         for r in self.runs:
             r.set_sortie(r.mission.sorties[k - 1] if r in runs else None)
             r.status = "idle" if r in runs else "done"
+        self._set_phase("upload")
         self.event("INFO", f"sortie {k}: uploading to {', '.join(r.name for r in runs)}")
-        res = await asyncio.gather(*(self.upload_verified(r, r.sortie) for r in runs), return_exceptions=True)
+        res = await self._ground(
+            asyncio.gather(*(self.upload_verified(r, r.sortie) for r in runs), return_exceptions=True),
+            on_stop=self._cancel_uploads)
         bad = [(r, e) for r, e in zip(runs, res) if isinstance(e, BaseException)]
         if bad:
             for r, e in bad:
@@ -230,29 +380,40 @@ class FleetFlight:
         await self._take_off(runs, k)
         for r in runs:
             r.status = "flying"
+        self._set_phase("mission")
         self.event("INFO", f"sortie {k}: mission started on {len(runs)} drones")
-        watch = SortieWatch(runs, k, self.params, self.operator, event=self.event, refresh=self._refresh)
+        params = self.params if self.mission.synchronised else dataclasses.replace(self.params, lag_waypoints=10**9)
+        watch = SortieWatch(runs, k, params, self.operator, event=self.event, refresh=self._refresh)
         try:
             await watch.run()
         except FlightError:
             self.outcome = watch.outcome
             raise
+        self.phase = "landed"
 
     async def run(self) -> None:
-        """The whole flight (see the module docstring). Raises CheckError, UploadError
-        or FlightError on a stop; the log is closed in every case."""
+        """The whole flight (see the module docstring). Raises CheckError, UploadError,
+        FlightError or Interrupted on a stop; the log is closed in every case."""
         configure_executor(len(self.runs))
         try:
+            if self.stop_reason:
+                raise self._interrupted("nothing sent to any vehicle")
             if self.log_path is not None:
                 self.recorder = FlightRecorder(self.log_path, self.mission, self.clock)
+            if not self.mission.synchronised:
+                self.event("WARNING", "flying the .plan files as they are, without fleet sync")
+            self._set_phase("connect")
             self.event("INFO", f"connecting to {len(self.runs)} vehicles")
-            await self.connect_all()
-            await self.preflight()
+            await self._ground(self.connect_all())
+            self._set_phase("preflight")
+            await self._ground(self.preflight())
             n = max(len(d.sorties) for d in self.mission.drones)
             for k in range(1, n + 1):
                 if k > 1:
-                    await swap_batteries(self.runs, k - 1, self.battery_swap, event=self.event)
-                    await self.preflight()  # the fresh batteries, nothing left armed
+                    self._set_phase("battery swap")
+                    await self._ground(swap_batteries(self.runs, k - 1, self.battery_swap, event=self.event))
+                    self._set_phase("preflight")
+                    await self._ground(self.preflight())  # the fresh batteries, nothing left armed
                 await self.fly_sortie(k)
             self.outcome = "completed"
             self.event("INFO", f"all {n} sortie(s) flown")

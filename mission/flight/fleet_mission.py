@@ -6,6 +6,12 @@ autopilot with :func:`mission.formats.plan_file.items_for_upload` (ArduPilot: ho
 seq 0), exactly what QGroundControl would upload. Without ``missions.json`` every
 ``uavN.plan`` in OUT is flown as drone N's only sortie.
 
+Every file is read once, from a snapshot of OUT (``contents``: name -> bytes, taken by
+:mod:`mission.flight.plan_guard` when it verified the manifest), so what is flown is
+exactly what was verified even if OUT is replaced meanwhile. ``plans_only`` (fly-mission
+``--accept-edited``) reads every ``uavN.plan`` / ``uavN_sK.plan`` as drone N's sortie K
+and their waypoints from their items, not missions.json's (``synchronised`` False).
+
 The vehicle envelope (:class:`mission.config.vehicle_profile.VehicleProfile`) comes from
 missions.json's ``"vehicle"`` object (``dataclasses.asdict`` of the profile the plan was
 made with); outputs written before it existed get the profile's defaults for the
@@ -17,15 +23,16 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FieldError, PlanFileError
-from mission.formats.plan_file import items_for_upload, read_plan
+from mission.formats.plan_file import items_for_upload, loads_plan
 from mission.formats.plan_items import FRAME_GLOBAL, Plan, PlanItem
 
 log = logging.getLogger(__name__)
@@ -78,6 +85,9 @@ class FleetMission:
     attachments : the files a flight log carries (missions.json, the .plan files,
         scenario.yaml and report.json when present).
     vehicle : the envelope the plan was made for (the simulator flies it).
+    synchronised : the waypoints come from missions.json and the fleet keeps the drones
+        in step by them; False: the ``.plan`` files are flown as they are (each drone's
+        waypoints read from its items), without holding for a drone that falls behind.
     """
 
     out_dir: Path
@@ -86,6 +96,7 @@ class FleetMission:
     drones: tuple[DroneMission, ...]
     attachments: tuple[Path, ...]
     vehicle: VehicleProfile = field(default_factory=VehicleProfile)
+    synchronised: bool = True
 
 
 def _waypoints_from_items(items: Sequence[PlanItem]) -> tuple[Waypoint, ...]:
@@ -129,11 +140,36 @@ def vehicle_from_missions(doc: dict[str, Any], path: Path, autopilot: str) -> Ve
     return profile
 
 
-def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
+#: ``uavN.plan`` (sortie 1) or ``uavN_sK.plan`` (sortie K) of drone N.
+PLAN_NAME = re.compile(r"uav(\d+)(?:_s(\d+))?\.plan")
+
+#: ``read(path) -> text``: how the loader reads a file of OUT.
+Reader = Callable[[Path], str]
+
+
+def snapshot_reader(out_dir: Path, contents: Mapping[str, bytes] | None) -> Reader:
+    """A reader of OUT's files from ``contents`` (name -> bytes) where it has them, from
+    the disk otherwise. Raises :class:`PlanFileError` naming the file."""
+    def read(path: Path) -> str:
+        name = path.relative_to(out_dir).as_posix() if path.is_relative_to(out_dir) else path.name
+        try:
+            data = contents[name] if contents is not None and contents.get(name) is not None else path.read_bytes()
+            return data.decode("utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise PlanFileError(f"{path}: cannot read it: {e}") from e
+
+    return read
+
+
+def _read_plan(path: Path, read: Reader):
+    return loads_plan(read(path), source=str(path))
+
+
+def _load_missions_json(out_dir: Path, mj: Path, read: Reader) -> FleetMission:
     attachments: list[Path] = [mj]
     drones: list[DroneMission] = []
     try:
-        doc = json.loads(mj.read_text())
+        doc = json.loads(read(mj))
         o = doc.get("origin", {})
         origin = (float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_amsl_m"]),
                   float(o.get("heading_deg", 0.0)))
@@ -147,7 +183,7 @@ def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
             sorties = []
             for s in d["sorties"]:
                 p = out_dir / s["plan_file"]
-                plan = read_plan(p)
+                plan = _read_plan(p, read)
                 items = tuple(items_for_upload(plan, autopilot))
                 wps = tuple(_waypoint(w, seq_offset) for w in s.get("waypoints", [])) \
                     or _waypoints_from_items(items)
@@ -157,42 +193,74 @@ def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
             drones.append(DroneMission(int(d["id"]), launch, tuple(sorties)))
     except PlanFileError:
         raise
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise PlanFileError(f"{mj}: not a readable missions.json: {e}") from e
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise PlanFileError(f"{mj}: not a readable missions.json: {type(e).__name__}: {e}") from e
     if not drones:
         raise PlanFileError(f"{mj}: no drones")
     return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle)
 
 
-def _load_plan_files(out_dir: Path) -> FleetMission:
-    plans = [p for p in sorted(out_dir.glob("uav[0-9]*.plan")) if p.stem[3:].isdigit()]
-    if not plans:
+def plan_files(out_dir: Path) -> dict[int, dict[int, Path]]:
+    """OUT's ``uavN.plan`` / ``uavN_sK.plan`` files: drone id -> sortie -> path."""
+    found: dict[int, dict[int, Path]] = {}
+    for p in sorted(out_dir.glob("uav*.plan")):
+        m = PLAN_NAME.fullmatch(p.name)
+        if m:
+            found.setdefault(int(m.group(1)), {})[int(m.group(2) or 1)] = p
+    return found
+
+
+def _load_plan_files(out_dir: Path, read: Reader, *, vehicle: VehicleProfile | None = None) -> FleetMission:
+    files = plan_files(out_dir)
+    if not files:
         raise PlanFileError(f"{out_dir}: no missions.json and no uavN.plan files")
     autopilot = "ardupilot"
     origin = None
     drones: list[DroneMission] = []
-    for p in plans:
-        plan = read_plan(p)
-        if plan.home is None:
-            raise PlanFileError(f"{p}: mission.plannedHomePosition is missing")
-        autopilot = "ardupilot" if plan.firmware_type == 3 else "px4"
-        origin = origin or (plan.home[0], plan.home[1], plan.home[2], 0.0)
-        items = tuple(items_for_upload(plan, autopilot))
-        drones.append(DroneMission(int(p.stem[3:]), tuple(plan.home),
-                                   (Sortie(1, p, plan, _waypoints_from_items(items), items),)))
-    log.info("%s: no missions.json; using the default %s vehicle profile", out_dir, autopilot)
-    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(plans),
-                        VehicleProfile(autopilot=autopilot))
+    attachments: list[Path] = []
+    for drone_id, by_sortie in sorted(files.items()):
+        sorties = []
+        home = None
+        for k, p in sorted(by_sortie.items()):
+            plan = _read_plan(p, read)
+            if plan.home is None:
+                raise PlanFileError(f"{p}: mission.plannedHomePosition is missing")
+            autopilot = "ardupilot" if plan.firmware_type == 3 else "px4"
+            origin = origin or (plan.home[0], plan.home[1], plan.home[2], 0.0)
+            home = home or tuple(plan.home)
+            items = tuple(items_for_upload(plan, autopilot))
+            sorties.append(Sortie(k, p, plan, _waypoints_from_items(items), items))
+            attachments.append(p)
+        drones.append(DroneMission(drone_id, home, tuple(sorties)))
+    if vehicle is None or vehicle.autopilot != autopilot:
+        log.info("%s: flying the .plan files alone; using the default %s vehicle profile", out_dir, autopilot)
+        vehicle = VehicleProfile(autopilot=autopilot)
+    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle, synchronised=False)
 
 
-def load_fleet_mission(out_dir: Path) -> FleetMission:
-    """Read OUT/missions.json and the ``.plan`` files it names (or, without missions.json,
-    every ``uavN.plan`` in OUT). Raises :class:`PlanFileError` naming the file."""
+def load_fleet_mission(out_dir: Path, *, contents: Mapping[str, bytes] | None = None,
+                       plans_only: bool = False) -> FleetMission:
+    """Read OUT/missions.json and the ``.plan`` files it names (or, without missions.json
+    or with ``plans_only``, every ``uavN.plan`` / ``uavN_sK.plan`` in OUT), from
+    ``contents`` where given (see the module docstring). Raises :class:`PlanFileError`
+    naming the file."""
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
         raise PlanFileError(f"{out_dir}: no such folder (the OUT folder of plan-mission)")
+    read = snapshot_reader(out_dir, contents)
     mj = out_dir / "missions.json"
-    fm = _load_missions_json(out_dir, mj) if mj.is_file() else _load_plan_files(out_dir)
+    if plans_only or not mj.is_file():
+        vehicle = None
+        if mj.is_file():
+            try:  # the envelope the plan was made for, if missions.json still tells it
+                doc = json.loads(read(mj))
+                vehicle = vehicle_from_missions(doc, mj, str(doc.get("autopilot", "ardupilot")))
+            except (PlanFileError, ValueError, AttributeError) as e:
+                log.info("%s: no vehicle profile from it (%s)", mj, e)
+        fm = _load_plan_files(out_dir, read, vehicle=vehicle)
+    else:
+        fm = _load_missions_json(out_dir, mj, read)
     extras = tuple(out_dir / x for x in ("scenario.yaml", "report.json") if (out_dir / x).is_file())
     drones = tuple(sorted(fm.drones, key=lambda d: d.drone_id))
-    return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle)
+    return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle,
+                        synchronised=fm.synchronised)

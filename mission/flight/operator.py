@@ -6,6 +6,11 @@ a question waits, or a second one in flight, means "return all home". Without an
 operator at a terminal (``ask`` None) ``on_stop`` decides at once, except 'hold', which
 waits ``decision_timeout_s`` for a Ctrl-C and then returns all home; an unanswered or
 unknown answer is ``on_stop`` too ('hold' again meaning return).
+
+SIGTERM in flight (:meth:`Operator.terminate`) asks nobody: the process is being ended,
+so it counts as a second Ctrl-C at once and all return home. Before take-off Ctrl-C and
+SIGTERM never reach the operator: :class:`mission.flight.fleet_flight.FleetFlight` stops
+the sequence itself (nothing that has not armed arms).
 """
 
 from __future__ import annotations
@@ -41,6 +46,11 @@ class Operator:
     def interrupt(self) -> None:
         """Ctrl-C: the first pauses the fleet and asks; the second returns all home."""
         self.interrupts += 1
+        self._event.set()
+
+    def terminate(self) -> None:
+        """SIGTERM in flight: return all home without asking (a second Ctrl-C at once)."""
+        self.interrupts = max(self.interrupts + 1, 2)
         self._event.set()
 
     def take_interrupt(self) -> bool:

@@ -21,6 +21,13 @@ Designed around the mavsdk 4.1 pitfalls seen in trial runs:
 * Every mavsdk exception is wrapped in :class:`mission.errors.UploadError` (mission
   transfer) or :class:`mission.errors.FlightError` (everything else), ``from`` the
   original.
+
+A stop before take-off (Ctrl-C, SIGTERM) calls :meth:`Vehicle.inhibit`: from then on the
+vehicle refuses, without asking MAVSDK, every command that could make it fly
+(:data:`INHIBITED_COMMANDS`: arm, take-off, mission start, resume, uploads), whatever
+module asks (an upload retry loop, a take-off already under way). A command already sent
+is not cancelled (MAVSDK runs it in a thread and two identical commands to one vehicle
+cross their acks): it completes, and the caller then sees the vehicle's state.
 """
 
 from __future__ import annotations
@@ -51,6 +58,8 @@ mavsdk_log = logging.getLogger("mavsdk")
 
 #: Flight modes (MAVSDK names) in which ``arm()`` must not be called (see module doc).
 NO_ARM_MODES = ("MISSION", "RETURN_TO_LAUNCH")
+#: Commands an inhibited vehicle refuses (:meth:`Vehicle.inhibit`).
+INHIBITED_COMMANDS = frozenset({"arm", "takeoff", "mission start", "mission upload", "set current mission item"})
 
 _MAVSDK_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
 _routed = False
@@ -184,6 +193,12 @@ def _quat_to_euler_deg(w: float, x: float, y: float, z: float) -> tuple[float, f
     return roll, pitch, yaw
 
 
+def _settle(task: asyncio.Future) -> None:
+    """Retrieve the outcome of a command task nobody awaits any more (no asyncio warning)."""
+    if not task.cancelled():
+        task.exception()
+
+
 def _wrap180(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
@@ -228,6 +243,8 @@ class Vehicle:
         self._direct: MavlinkDirectAsync | None = None
         self._tasks: list[asyncio.Task] = []
         self.sysid: int | None = None
+        self.inhibited = ""
+        self._inflight: set[asyncio.Future] = set()
 
     def __repr__(self) -> str:
         return f"Vehicle(uav{self.drone_id}, {self.url})"
@@ -276,8 +293,12 @@ class Vehicle:
         self._start_tasks()
         log.info("%s: connected on %s (system id %s)", self.name, self.url, self.sysid)
 
-    async def close(self) -> None:
-        """Cancel the telemetry tasks and destroy the MAVSDK instance."""
+    async def close(self, *, inflight_timeout_s: float = 10.0) -> None:
+        """Wait (up to ``inflight_timeout_s``) for commands still running in MAVSDK's
+        threads, cancel the telemetry tasks and destroy the MAVSDK instance."""
+        pending = [t for t in self._inflight if not t.done()]
+        if pending:
+            await asyncio.wait(pending, timeout=inflight_timeout_s)
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
@@ -469,18 +490,52 @@ class Vehicle:
             await asyncio.sleep(0.02)
 
     # -- commands ------------------------------------------------------------------
+    def inhibit(self, reason: str) -> None:
+        """Refuse every command of :data:`INHIBITED_COMMANDS` from now on (a stop before
+        take-off); disarm, hold, land and return stay allowed."""
+        self.inhibited = reason or "stopped"
+
+    async def cancel_upload(self) -> None:
+        """Ask MAVSDK to give up a mission upload in progress (no-op when none is)."""
+        if self._mission is None:
+            return
+        try:
+            await asyncio.wait_for(self._mission.cancel_mission_upload(), 5.0)
+        except (asyncio.TimeoutError, MavsdkError, RuntimeError, ValueError, OSError) as e:
+            log.info("%s: cancelling the upload: %s", self.name, e)
+
     async def _call(self, what: str, fn: Callable[[], Awaitable[Any]], error: type = FlightError, *, timeout_s: float | None = None) -> Any:
         if self._action is None:
             raise error(f"{self.name}: not connected")
-        async with self._lock:
+        if self.inhibited and what in INHIBITED_COMMANDS:
+            raise error(f"{self.name}: {what} refused: {self.inhibited}")
+        await self._lock.acquire()
+        release = True
+        try:
+            if self.inhibited and what in INHIBITED_COMMANDS:  # stopped while waiting for the lock
+                raise error(f"{self.name}: {what} refused: {self.inhibited}")
+            task = asyncio.ensure_future(fn())
+            self._inflight.add(task)
+            task.add_done_callback(_settle)
+            task.add_done_callback(self._inflight.discard)
             try:
-                return await asyncio.wait_for(fn(), timeout_s or self.command_timeout_s)
+                return await asyncio.wait_for(asyncio.shield(task), timeout_s or self.command_timeout_s)
+            except asyncio.CancelledError:
+                # the caller stopped waiting (a stop before take-off): the command goes on in
+                # MAVSDK's thread, and the vehicle takes no other until it is answered
+                if not task.done():
+                    release = False
+                    task.add_done_callback(lambda _t: self._lock.release())
+                raise
             except asyncio.TimeoutError as e:
                 raise error(f"{self.name}: {what} got no answer within {timeout_s or self.command_timeout_s:g} s") from e
             except MavsdkError as e:
                 raise error(f"{self.name}: {what} failed: {e}") from e
             except (RuntimeError, ValueError, OSError) as e:
                 raise error(f"{self.name}: {what} failed: {e}") from e
+        finally:
+            if release:
+                self._lock.release()
 
     async def upload_mission(self, items: Sequence[PlanItem], *, timeout_s: float = 60.0) -> None:
         """Upload the raw mission items (MissionRaw)."""

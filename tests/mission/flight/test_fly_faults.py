@@ -27,6 +27,7 @@ from mission.flight.frames import horizontal_distance_m
 from mission.flight.mission_diff import compare_missions
 from mission.flight.params import FlightParamError, FlightParams
 from mission.flight.vehicles import from_mavsdk_item, normalize_url, to_mavsdk_item
+from mission.formats.manifest import seal_plan_set
 from mission.formats.plan_items import PlanItem
 from mission.telemetry.reader import read_flight_log, validate_flight_log
 
@@ -142,6 +143,7 @@ def test_load_fleet_mission_errors_name_the_file(tmp_path, what):
 )
 def test_fly_cli_user_mistakes_exit_2(tmp_path, capsys, argv, expect):
     write_synthetic_flight(tmp_path / "out")
+    seal_plan_set(tmp_path / "out")  # a plan set as plan-mission seals it
     names = {"out": tmp_path / "out", "missing": tmp_path / "missing"}
     args = [a.format(**names) for a in argv]
     assert fly_main(args) == 2
@@ -155,6 +157,7 @@ def test_fly_cli_bad_vehicle_profile_names_the_file_and_field(tmp_path, capsys):
     doc = json.loads((out / "missions.json").read_text())
     doc["vehicle"] = {**asdict(VehicleProfile()), "max_speed_m_s": 50.0}
     (out / "missions.json").write_text(json.dumps(doc))
+    seal_plan_set(out)
     assert fly_main([str(out), "--sim"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"fly-mission: {out / 'missions.json'}: vehicle.max_speed_m_s must be in (0, 40], got 50.0", err
