@@ -1,6 +1,12 @@
 """``replay-flight FLIGHT.mcap``: what each drone flew, against the plan.
 
-Exit status: 0 done; 2 a user mistake (missing or unreadable log, bad --plan folder).
+``--plan OUT`` must be the plan the flight flew: its missions.json must be the one
+attached to the log (compared without the manifest, which a re-plan with the same result
+changes), else the replay refuses: a different plan's waypoints give nonsense figures.
+
+Exit status: 0 done; 1 an internal error (a bug); 2 a user mistake (missing or
+unreadable log, a --plan folder that is missing, unreadable or not the flight's plan, a
+bad option).
 """
 
 from __future__ import annotations
@@ -8,11 +14,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
 
 from mission.errors import MissionError, PlanFileError
+from mission.formats.manifest import MANIFEST_KEY
 from mission.replay.analysis import analyse_flight
 from mission.replay.plot import plot_flight
 from mission.replay.report import format_report
@@ -45,7 +53,41 @@ def error_line(e: MissionError, log: Path, plan: Path | None = None) -> str:
     return f"replay-flight: {where}: {msg}"
 
 
+def plan_mismatch(flog, plan_dir: Path) -> str:
+    """Why ``plan_dir`` is not the plan of the flight in ``flog`` ('' when it is, or when
+    the log carries no missions.json to compare with)."""
+    attached = flog.attachments.get("missions.json")
+    if attached is None or not (plan_dir / "missions.json").is_file():
+        return ""  # nothing to compare (the replay reads what there is and names its problems)
+    try:
+        flown = json.loads(attached.decode("utf-8"))
+        given = json.loads((plan_dir / "missions.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise PlanFileError(f"{plan_dir / 'missions.json'}: not a plan replay can read: {e}") from e
+    if not isinstance(flown, dict) or not isinstance(given, dict):
+        return "" if flown == given else "its missions.json differs from the one attached to the log"
+    strip = lambda d: {k: v for k, v in d.items() if k != MANIFEST_KEY}  # noqa: E731
+    if strip(flown) == strip(given):
+        return ""
+    def wps(d):
+        try:
+            return sum(len(s["waypoints"]) for dr in d["drones"] for s in dr["sorties"])
+        except (KeyError, TypeError):
+            return "?"
+    return (f"it is not the plan this flight flew (scenario {given.get('scenario')!r}, {wps(given)} waypoints; "
+            f"the log's plan: {flown.get('scenario')!r}, {wps(flown)} waypoints); replay without --plan to use "
+            "the plan attached to the log")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("replay-flight: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
@@ -55,11 +97,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.plan is not None and not args.plan.is_dir():
         print(f"replay-flight: --plan: {args.plan}: no such folder", file=sys.stderr)
         return 2
-    if args.reach_tol <= 0:
-        print(f"replay-flight: --reach-tol must be > 0, got {args.reach_tol}", file=sys.stderr)
+    if not (math.isfinite(args.reach_tol) and args.reach_tol > 0):
+        print(f"replay-flight: --reach-tol must be a finite number > 0, got {args.reach_tol}", file=sys.stderr)
         return 2
     try:
-        report, extra = analyse_flight(args.log, plan_dir=args.plan, reach_tol_m=args.reach_tol)
+        from mission.telemetry.reader import read_flight_log
+
+        flog = read_flight_log(args.log)
+        if args.plan is not None:
+            why = plan_mismatch(flog, args.plan)
+            if why:
+                print(f"replay-flight: --plan {args.plan}: {why}", file=sys.stderr)
+                return 2
+        report, extra = analyse_flight(flog, plan_dir=args.plan, reach_tol_m=args.reach_tol)
         if args.plot is not None:
             plot_flight(extra["tracks"], extra["planned"], args.plot, structure_enu=extra.get("structure_enu"))
     except MissionError as e:
@@ -68,6 +118,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as e:
         print(f"replay-flight: {e}", file=sys.stderr)
         return 2
+    except Exception as e:  # a bug: one line
+        logging.getLogger("replay-flight").debug("internal error", exc_info=True)
+        print(f"replay-flight: internal error (a bug): {type(e).__name__}: {' '.join(str(e).split())}",
+              file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
