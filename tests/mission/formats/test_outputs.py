@@ -16,6 +16,8 @@ import pytest
 from mission.formats.manifest import manifest_problems, seal_plan_set, set_files
 from mission.formats.outputs import OutputError, clean_litter, staged_output
 
+from _fs import make_unwritable, make_writable
+
 
 def _dead_pid() -> int:
     p = subprocess.Popen([sys.executable, "-c", "pass"])
@@ -136,32 +138,10 @@ def test_a_run_killed_at_any_point_leaves_one_whole_set(tmp_path, kill_after):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
-def _make_unwritable(path: Path) -> bool:
-    """Make ``path`` unwritable for this process (chmod, or chattr +i as root); False if
-    neither works here."""
-    os.chmod(path, 0o555)
-    probe = path / ".probe"
-    try:
-        probe.write_text("x")
-        probe.unlink()
-    except OSError:
-        return True
-    os.chmod(path, 0o755)
-    if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(path)], capture_output=True).returncode == 0:
-        return True
-    return False
-
-
-def _make_writable(path: Path) -> None:
-    if shutil.which("chattr"):
-        subprocess.run(["chattr", "-i", str(path)], capture_output=True)
-    os.chmod(path, 0o755)
-
-
 def test_an_unwritable_output_folder_is_an_output_error(tmp_path):
     parent = tmp_path / "ro"
     parent.mkdir()
-    if not _make_unwritable(parent):
+    if not make_unwritable(parent):
         pytest.skip("cannot make a folder unwritable here")
     try:
         with pytest.raises(OutputError, match=r"ro/out: cannot create the output folder"):
@@ -169,7 +149,7 @@ def test_an_unwritable_output_folder_is_an_output_error(tmp_path):
                 (stage / "x").write_text("x")
         assert list(parent.iterdir()) == []
     finally:
-        _make_writable(parent)
+        make_writable(parent)
 
 
 def test_a_file_that_cannot_be_removed_does_not_mix_the_sets(tmp_path):
@@ -183,7 +163,7 @@ def test_a_file_that_cannot_be_removed_does_not_mix_the_sets(tmp_path):
     target = out / "uav2.plan"
     pinned = os.geteuid() == 0 and shutil.which("chattr") and \
         subprocess.run(["chattr", "+i", str(target)], capture_output=True).returncode == 0
-    if not pinned and not _make_unwritable(out):
+    if not pinned and not make_unwritable(out):
         pytest.skip("cannot make a file unremovable here")
     try:
         try:
@@ -199,4 +179,4 @@ def test_a_file_that_cannot_be_removed_does_not_mix_the_sets(tmp_path):
         assert all(p.read_text().startswith(tag) for p in out.glob("uav*.plan"))
     finally:
         for p in [*tmp_path.rglob("*"), tmp_path]:
-            _make_writable(p)
+            make_writable(p)
