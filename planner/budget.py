@@ -40,9 +40,10 @@ estimate                 what it drives                             how it is es
 
 The defaults of :class:`WorkBudget` keep one plan within about 2 GB and well below the
 4 GB the tests allow; the shipped scenarios use a small part of each (the twin tower,
-the largest: about 500 viewpoints, 20 slices, 30 ray steps). The estimates are upper
-bounds of the right order, not predictions: they are checked against the real counts of
-the shipped scenarios in the tests.
+the largest: about 500 viewpoints, 20 slices, 65 ray steps). The estimates are of the
+right order, not predictions: the slices are exact, the viewpoints within a factor of 2
+of the real counts of the shipped scenarios (0.64 on the small tower, 0.75 on the twin
+tower, 1.45 on the Turtle Tower), checked in the tests.
 """
 
 from __future__ import annotations
@@ -228,9 +229,11 @@ def estimate_work(size: ModelSize, *, camera: Any, formation: Any, viewpoints: A
         if not math.isfinite(slices) or delta_w <= 0 or not math.isfinite(delta_w):
             vps = math.inf
         else:
-            vps = slices * max(1.0, math.ceil(mean_cut / delta_w))
+            per_slice = mean_cut / delta_w
+            vps = slices * (max(1.0, math.ceil(per_slice)) if math.isfinite(per_slice) else math.inf)
+            tile = delta_w * delta_h
             if viewpoints.mode == "full" and size.up_area_m2 > 0:
-                vps += max(1.0, size.up_area_m2 / (delta_w * delta_h))
+                vps += max(1.0, size.up_area_m2 / tile) if tile > 0 else math.inf
         r = coverage.max_range_factor * d
         share = min(1.0, 4.0 * r * r / max(size.area_m2, 1e-12)) if math.isfinite(r) else 1.0
         pairs = COVERAGE_CAMERA_BATCH * coverage.samples * share
