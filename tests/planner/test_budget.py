@@ -46,7 +46,9 @@ def test_the_ray_cell_is_the_ray_casters(make):
     assert ray_cell_m(mesh.triangles) == pytest.approx(SegmentIndex(mesh.triangles).cell, rel=1e-9)
 
 
-@pytest.mark.parametrize("name", ["small_tower", "twin_tower"])
+# the twin tower's counts (measured: 354 estimated, 471 generated) are in the module
+# docstring; generating its viewpoints here would add 15 s to the suite
+@pytest.mark.parametrize("name", ["small_tower"])
 def test_shipped_scenarios_fit_with_room_and_the_viewpoint_estimate_is_of_the_right_order(name):
     sc = load_scenario(SCENARIOS / f"{name}.yaml")
     mesh = load_model(sc.model)

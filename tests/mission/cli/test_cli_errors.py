@@ -181,3 +181,24 @@ def test_console_scripts_end_without_traceback(tmp_path):
                        text=True, timeout=60, env=env)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [
         f"fly-mission: {tmp_path / 'nope'}: no such folder (the OUT folder of plan-mission)"]
+
+
+def test_planning_past_its_wall_time_budget_exits_2_naming_the_stage(planner, tmp_path):
+    r = planner.run(["--solver", "aco", "--runs", "3", "--max-time", "1.5", "-o", tmp_path / "out"], cwd=tmp_path)
+    assert r.rc == 2 and len(r.err_lines) == 1, r.stderr[-2000:]
+    assert r.err_lines[0].startswith("plan-mission: error: planning took longer than its 1.5 s budget (in stage: ")
+    assert "raise --max-time" in r.err_lines[0]
+    assert not (tmp_path / "out").exists() and r.wall_s < 30
+
+
+def test_each_stage_is_shown_on_a_terminal(capsys):
+    from mission.cli.plan import _Stages
+
+    stages = _Stages(tty=True)
+    stages("viewpoints")
+    stages("solver")
+    err = capsys.readouterr().err.splitlines()
+    assert [line.split("] ", 1)[1] for line in err] == ["viewpoints", "solver"]
+    assert all(line.startswith("plan-mission: [") for line in err)
+    _Stages(tty=False)("quiet")  # not a terminal: only the -v log
+    assert capsys.readouterr().err == ""

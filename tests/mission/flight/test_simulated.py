@@ -23,6 +23,7 @@ from _synthetic_flight import SHIFT, _missions_doc, _plan_doc
 
 import mission.flight.simulated as simulated
 from mission.cli.fly import main as fly_main
+from mission.formats.manifest import seal_plan_set
 from mission.config.vehicle_profile import VehicleProfile
 from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParamError
@@ -110,6 +111,7 @@ def _write_out(out: Path, profile: VehicleProfile | None) -> Path:
     if profile is not None:
         doc["vehicle"] = asdict(profile)
     (out / "missions.json").write_text(json.dumps(doc))
+    seal_plan_set(out)  # a plan set as plan-mission seals it (fly-mission checks it)
     return out
 
 
@@ -174,13 +176,34 @@ def _fly(out: Path, tmp_path: Path, monkeypatch, base_port: int) -> _RecordingFl
     return fleet
 
 
+def _fly_api(out: Path, monkeypatch, base_port: int) -> _RecordingFleet:
+    """Fly OUT through the Python API (FleetFlight: no plan checks of fly-mission)."""
+    import asyncio
+
+    from mission.flight.fleet_flight import FleetFlight
+    from mission.flight.params import FlightParams
+
+    _RecordingFleet.made.clear()
+    monkeypatch.setattr(simulated, "SimFleet", _RecordingFleet)
+    mission = load_fleet_mission(out)
+    with simulated.SimulatedFleet(mission, speedup=SPEEDUP, base_port=base_port, seed=0) as fleet:
+        flight = FleetFlight(mission, fleet.urls, params=FlightParams(time_scale=SPEEDUP), expect_sysids=True)
+        asyncio.run(flight.run())
+    assert flight.outcome == "completed"
+    (rec,) = _RecordingFleet.made
+    return rec
+
+
 @pytest.mark.timeout(120)
 def test_fly_mission_sim_flies_the_plans_envelope(tmp_path, monkeypatch, capsys, udp_base_port):
     out = _write_out(tmp_path / "out", SLOW)
     mission = load_fleet_mission(out)
     assert mission.vehicle == SLOW
-    fleet = _fly(out, tmp_path, monkeypatch, udp_base_port(2))
-    assert "flight completed" in capsys.readouterr().out
+    # fly-mission refuses legs that ask for more than the plan's envelope (8 > 3 m/s) ...
+    assert fly_main([str(out), "--sim", "--no-live"]) == 2
+    assert "speed 8 m/s outside (0, 3] (vehicle.max_speed_m_s of the plan)" in capsys.readouterr().err
+    # ... and the simulator, given them anyway, flies the envelope
+    fleet = _fly_api(out, monkeypatch, udp_base_port(2))
     for v in fleet.vehicles:  # every simulated vehicle got the plan's envelope
         assert (v.config.max_speed_m_s, v.config.cruise_speed_m_s) == (SLOW.max_speed_m_s, SLOW.cruise_speed_m_s)
     for d, samples in zip(mission.drones, fleet.samples):
