@@ -298,7 +298,8 @@ def _clearance_problems(name: str, positions: list, launch: tuple[float, float, 
     leg = np.repeat(np.arange(len(a)), n)
     t = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n)
     samples = a[leg] + (b - a)[leg] * t[:, None]
-    dist, _ = s.tree.query(samples)
+    # only whether a sample is nearer than the limit matters: farther ones stop early (inf)
+    dist, _ = s.tree.query(samples, distance_upper_bound=limits.clearance_m + s.spacing_m + 1.0)
     worst = np.full(len(a), np.inf)
     np.minimum.at(worst, leg, dist - 0.5 * s.spacing_m)
     for j in np.flatnonzero(worst < limits.clearance_m):
