@@ -47,9 +47,11 @@ def _shed_in_mm(d: Path) -> str:
 
 
 def _bomb() -> str:
-    lines = ["name: bomb", "model: {procedural: small_tower}", "mission:", "  geofence_m: &a0 [[1, 2], [3, 4], [5, 6]]"]
-    lines += [f"  x{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 12)]
-    return "\n".join(lines) + "\n"
+    """560 bytes that expand to 9^10 values inside a real field (the old loader copied
+    them out: MemoryError after 66 s at the 4 GB cap)."""
+    parts = ["&a0 [1, 2, 3, 4, 5, 6, 7, 8, 9]"] + [f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]"
+                                                  for i in range(1, 10)]
+    return "name: bomb\nmodel: {procedural: small_tower}\nmission:\n  geofence_m: [" + ", ".join(parts) + "]\n"
 
 
 def _cloud3(d: Path) -> str:
