@@ -43,8 +43,18 @@ from mission.config.origin import GeoOrigin
 from mission.config.params import MissionParams
 from mission.errors import PlanFileError, PlanRejected
 from mission.flight.fleet_mission import FleetMission, Sortie, load_fleet_mission
-from mission.formats.manifest import MANIFEST_KEY, MISSIONS_JSON, is_flyable, manifest_problems, set_files
-from mission.formats.plan_items import FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT
+from mission.formats.manifest import (
+    MANIFEST_KEY,
+    MISSIONS_JSON,
+    is_flyable,
+    manifest_problems,
+    set_files,
+)
+from mission.formats.plan_items import (
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+)
 from mission.paths.geodetic import geodetic_to_model
 
 log = logging.getLogger(__name__)

@@ -6,21 +6,27 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
 from mission.config.scenario import load_scenario
-from planner.budget import BudgetError, WorkBudget, check_budget, estimate_work, model_size, ray_cell_m
+from planner.budget import (
+    BudgetError,
+    WorkBudget,
+    check_budget,
+    estimate_work,
+    model_size,
+    ray_cell_m,
+)
 from planner.coverage import CoverageParams
 from planner.formation import Camera, FormationSpec, make_formation
 from planner.model_io import load_model
 from planner.raycast import SegmentIndex
 from planner.routing import RoutingParams
 from planner.viewpoints import ViewpointParams, generate_viewpoints
-
-from pathlib import Path
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 

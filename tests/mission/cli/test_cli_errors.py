@@ -186,9 +186,9 @@ def test_console_scripts_end_without_traceback(tmp_path):
 
 
 def test_planning_past_its_wall_time_budget_exits_2_naming_the_stage(planner, tmp_path):
-    r = planner.run(["--solver", "aco", "--runs", "3", "--max-time", "1.5", "-o", tmp_path / "out"], cwd=tmp_path)
+    r = planner.run(["--solver", "aco", "--runs", "3", "--max-time", "0.5", "-o", tmp_path / "out"], cwd=tmp_path)
     assert r.rc == 2 and len(r.err_lines) == 1, r.stderr[-2000:]
-    assert r.err_lines[0].startswith("plan-mission: error: planning took longer than its 1.5 s budget (in stage: ")
+    assert r.err_lines[0].startswith("plan-mission: error: planning took longer than its 0.5 s budget (in stage: ")
     assert "raise --max-time" in r.err_lines[0]
     assert not (tmp_path / "out").exists() and r.wall_s < 30
 

@@ -131,6 +131,6 @@ def test_a_stop_during_arming_or_take_off_brings_every_drone_down(planned, tmp_p
     else:  # some had taken off: held, then (no operator at a terminal: on_stop return) brought home
         assert r["rc"] == 1 and "aborted: Ctrl-C during" in line, (r["rc"], line)
         assert any(m > 0.5 for m in r["max_up_m"])
-        assert any(f"airborne after the stop: holding" in x for x in r["lines"])
+        assert any("airborne after the stop: holding" in x for x in r["lines"])
     if phase == "take-off":
         assert r["rc"] == 1 and all(r["ever_armed"]) and max(r["max_up_m"]) > 0.5 * takeoff_alt_m / 2

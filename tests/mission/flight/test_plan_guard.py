@@ -43,9 +43,10 @@ def _wps(items):
 
 def _into_structure(out: Path):
     """Move uav1's 5th waypoint onto the model's centre (same altitude)."""
+    import trimesh
+
     from mission.config.origin import GeoOrigin
     from mission.paths.geodetic import model_to_geodetic
-    import trimesh
 
     mj = json.loads((out / "missions.json").read_text())
     o = mj["origin"]

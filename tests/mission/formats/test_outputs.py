@@ -12,11 +12,10 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from _fs import make_unwritable, make_writable
 
 from mission.formats.manifest import manifest_problems, seal_plan_set, set_files
 from mission.formats.outputs import OutputError, clean_litter, staged_output
-
-from _fs import make_unwritable, make_writable
 
 
 def _dead_pid() -> int:
