@@ -30,6 +30,7 @@ from _mission_box import box_plan, box_scenario
 from mission.cli.fly import main as fly_main
 from mission.cli.plan import write_mission_views
 from mission.formats.export import export_missions
+from mission.formats.manifest import seal_plan_set
 from mission.formats.outputs import staged_output
 from mission.replay.geometry import point_polyline_distance
 from mission.telemetry.reader import read_flight_log, validate_flight_log
@@ -53,7 +54,7 @@ def box_out(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("live") / "out"
     plan = box_plan(n_ring=4, levels=(8.0,), roof=False)
     scenario = box_scenario(origin={"heading_deg": HEADING_DEG})
-    with staged_output(out) as stage:
+    with staged_output(out, seal=seal_plan_set) as stage:  # a plan set as plan-mission seals it
         export_missions(plan, scenario, stage)
         plan.mesh.export(stage / "model.ply", file_type="ply")
         write_mission_views(stage, plan.mesh, scenario)
