@@ -5,12 +5,18 @@ measures it:
 
 1. Sample the surface uniformly by area (``samples`` points, the given
    ``numpy.random.Generator``), each with its face normal.
-2. Place every follower at every viewpoint in the layout the mission flies (leader +
-   offset in :func:`planner.formation.formation_frames`: turned to the heading of the
-   look vector and tilted with it, so over a roof the formation lies flat at d); its
-   camera looks along the leader's look vector, with the vertical field of view alpha
-   (along the frame's up axis) and the horizontal beta (along its left axis), the
-   angles of eq. 1.
+2. The cameras (:func:`camera_coverage`): each a position and a frame (optical axis,
+   image left, image up), with the vertical field of view alpha (along the frame's up
+   axis) and the horizontal beta (along its left axis), the angles of eq. 1. The plan's
+   are each drone's own camera at each viewpoint where it takes a photo, as flown
+   (:class:`planner.aim.CameraAim`: per-drone aim, each along its own axis from its own
+   position; or the paper's parallel cameras). :func:`estimate_coverage` places the
+   paper's parallel cameras itself: every follower at every viewpoint in the layout
+   the mission flies (leader + offset in :func:`planner.formation.formation_frames`:
+   turned to the heading of the look vector and tilted with it, so over a roof the
+   formation lies flat at d), looking along the leader's look vector. The same
+   function measures a flown camera (a photo's position and attitude from a flight
+   log), so a flown coverage and the plan's estimate are counted alike.
 3. A sample is covered when for some camera it is in front of it, inside both angles,
    at most ``max_range_factor * d`` away, facing the camera (incidence below
    ``max_incidence_deg``) and the segment camera -> sample hits no triangle (ray cast
@@ -34,7 +40,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from planner.formation import Formation, formation_frames
+from planner.formation import Camera, Formation, formation_frames
 from planner.raycast import SegmentIndex
 from planner.validation import check_number
 
@@ -88,11 +94,42 @@ def estimate_coverage(
     tolerance_m: float = 0.05,
     clearance_frac: float | None = None,
 ) -> dict[str, Any]:
-    """Fraction of the surface area seen by at least one follower camera, with occlusion.
+    """Coverage of the paper's parallel cameras: every follower along the leader's look.
 
     mesh : trimesh.Trimesh in the planning frame. leader_m, look : (n, 3) float.
     formation : the offsets of the cameras and, through its camera, the field of view
-        (alpha, beta) and the working distance d.
+        (alpha, beta) and the working distance d. The other arguments and the result are
+        :func:`camera_coverage`'s.
+    """
+    leader_m = np.asarray(leader_m, float).reshape(-1, 3)
+    look = np.asarray(look, float).reshape(-1, 3)
+    # the flown layout: the mission's frames (tilted with the camera, roofs at the
+    # snapped previous heading), every follower's camera along the leader's look
+    frames = formation_frames(look, tilt=True).frames
+    cams = (leader_m[:, None, :] + np.einsum("nij,kj->nki", frames, formation.offsets_m)).reshape(-1, 3)
+    axes = np.repeat(frames, formation.n_uav, axis=0)
+    return camera_coverage(mesh, cams, axes, formation.require_camera(), params, rng=rng, index=index,
+                           tolerance_m=tolerance_m, clearance_frac=clearance_frac)
+
+
+def camera_coverage(
+    mesh: Any,
+    positions_m: np.ndarray,
+    frames: np.ndarray,
+    camera: Camera,
+    params: CoverageParams,
+    *,
+    rng: np.random.Generator,
+    index: SegmentIndex | None = None,
+    tolerance_m: float = 0.05,
+    clearance_frac: float | None = None,
+) -> dict[str, Any]:
+    """Fraction of the surface area seen by at least one camera, with occlusion.
+
+    mesh : trimesh.Trimesh in the planning frame.
+    positions_m : (k, 3) float, the cameras; frames : (k, 3, 3) float, their frames
+        (columns: optical axis, image left, image up; :func:`planner.formation.body_frames`).
+    camera : the field of view (alpha, beta) and the working distance d (the range).
     index : ray caster to use (e.g. over a simplified proxy); built from ``mesh`` if None.
     tolerance_m : hits closer than this to the sample do not occlude it (set it to the
         proxy's deviation when ``index`` is a proxy).
@@ -105,23 +142,16 @@ def estimate_coverage(
     Returns a JSON-able dict: ``overall``, ``vertical``, ``upward``, ``downward``
     fractions (None where the model has no such surface), ``samples``, ``cameras``.
     """
-    camera = formation.require_camera()
     pts, normals, _ = sample_surface(mesh, params.samples, rng)
     zmin = mesh.bounds[0, 2]
     ground = (normals[:, 2] < -0.9) & (pts[:, 2] < zmin + 0.5)
-    leader_m = np.asarray(leader_m, float).reshape(-1, 3)
-    look = np.asarray(look, float).reshape(-1, 3)
+    cams = np.asarray(positions_m, float).reshape(-1, 3)
+    axes = np.asarray(frames, float).reshape(-1, 3, 3)
     covered = np.zeros(len(pts), dtype=bool)
-    n_cam = 0
-    if len(leader_m):
+    n_cam = len(cams)
+    if n_cam:
         if index is None:
             index = SegmentIndex(mesh.triangles)
-        # the flown layout: the mission's frames (tilted with the camera, roofs at the
-        # snapped previous heading), every follower's camera along the leader's look
-        frames = formation_frames(look, tilt=True).frames
-        cams = (leader_m[:, None, :] + np.einsum("nij,kj->nki", frames, formation.offsets_m)).reshape(-1, 3)
-        axes = np.repeat(frames, formation.n_uav, axis=0)
-        n_cam = len(cams)
         f, left, up = axes[:, :, 0], axes[:, :, 1], axes[:, :, 2]
         tan_a = math.tan(math.radians(camera.alpha_deg) / 2)
         tan_b = math.tan(math.radians(camera.beta_deg) / 2)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.validation import check_number
+from planner.validation import check_choice, check_number
 
 
 @dataclass(frozen=True)
@@ -57,23 +57,34 @@ class Camera:
         check_number("distance_m", self.distance_m, lo=0, lo_open=True)
 
 
+#: ``formation.spacing``: the paper's (eqs. 1-3) or chosen for the structure (:mod:`planner.spacing`).
+SPACINGS = ("paper", "auto")
+
+
 @dataclass(frozen=True)
 class FormationSpec:
     """rows x cols followers; overlaps are fractions of one footprint shared by neighbours.
 
     Defaults reproduce the paper's w_f = 48 m, h_f = 34 m (see the module docstring).
+
+    spacing : 'paper' (default: neighbours ``(1 - overlap) * w`` and ``(1 - overlap) * h``
+        apart, eqs. 2-3) | 'auto': a tighter spacing chosen for the structure
+        (:func:`planner.spacing.choose_spacing`); the overlaps above are then minimums
+        (a smaller spacing only adds overlap).
     """
 
     rows: int = 2
     cols: int = 2
     overlap_w: float = 0.0418
     overlap_h: float = 0.1520
+    spacing: str = "paper"
 
     def __post_init__(self) -> None:
         check_number("rows", self.rows, lo=1, hi=10, integer=True)
         check_number("cols", self.cols, lo=1, hi=10, integer=True)
         check_number("overlap_w", self.overlap_w, lo=0, hi=1, hi_open=True)
         check_number("overlap_h", self.overlap_h, lo=0, hi=1, hi_open=True)
+        check_choice("spacing", self.spacing, SPACINGS)
 
 
 @dataclass(frozen=True)
@@ -89,6 +100,8 @@ class Formation:
         it); the viewpoints and the coverage estimate take d and the field of view from
         it, so they cannot disagree with the footprints. None only for a formation built
         by hand from its figures, which then has no :attr:`distance_m`.
+    scale_w, scale_h : the neighbour spacing as a fraction of the paper's (eq. 2) across
+        and up the formation (1: the paper's; ``formation.spacing: auto`` may shrink it).
     """
 
     footprint_h_m: float
@@ -97,6 +110,8 @@ class Formation:
     w_f_m: float
     offsets_m: "np.ndarray"
     camera: Camera | None = None
+    scale_w: float = 1.0
+    scale_h: float = 1.0
 
     @property
     def n_uav(self) -> int:
@@ -133,15 +148,26 @@ def pair_offset(step_w_m: float, step_h_m: float, gamma_rad: float) -> np.ndarra
     return np.array([0.0, sy * step_w_m, sz * step_h_m])
 
 
-def make_formation(camera: Camera, spec: FormationSpec) -> Formation:
+def paper_steps(camera: Camera, spec: FormationSpec) -> tuple[float, float]:
+    """The paper's distances between neighbouring cameras ``(step_w_m, step_h_m)`` (eq. 2)."""
+    h, w = footprint(camera)
+    return w - spec.overlap_w * w, h - spec.overlap_h * h
+
+
+def make_formation(camera: Camera, spec: FormationSpec, *, scale_w: float = 1.0, scale_h: float = 1.0) -> Formation:
     """Compute the footprints, the formation footprint and each follower's offset.
 
     Offsets are built with eq. 3 by walking the grid from the top-left follower with
     the eq. 2 steps, then shifted so that the virtual leader sits at the grid centre.
+    ``scale_w``, ``scale_h`` (in (0, 1]) shrink the steps (``formation.spacing: auto``,
+    :mod:`planner.spacing`): neighbours then share more than ``overlap_w`` / ``overlap_h``.
     """
+    check_number("scale_w", scale_w, lo=0, hi=1, lo_open=True)
+    check_number("scale_h", scale_h, lo=0, hi=1, lo_open=True)
     h, w = footprint(camera)
-    step_w = w - spec.overlap_w * w  # distance between neighbouring centres, along y
-    step_h = h - spec.overlap_h * h  # along z
+    step_w, step_h = paper_steps(camera, spec)
+    step_w *= scale_w  # distance between neighbouring centres, along y
+    step_h *= scale_h  # along z
     offsets = np.zeros((spec.rows * spec.cols, 3))
     # Delta_0 (top-left) relative to an arbitrary origin, then eq. 3 along the grid.
     for r in range(spec.rows):
@@ -152,10 +178,11 @@ def make_formation(camera: Camera, spec: FormationSpec) -> Formation:
             elif r > 0:  # neighbour below the first of the previous row: gamma = pi
                 offsets[i] = offsets[i - spec.cols] + pair_offset(step_w, step_h, math.pi)
     offsets -= offsets.mean(axis=0)  # the virtual leader at the formation centre
-    w_f = spec.cols * w - (spec.cols - 1) * spec.overlap_w * w
-    h_f = spec.rows * h - (spec.rows - 1) * spec.overlap_h * h
+    w_f = w + (spec.cols - 1) * step_w  # = cols w - (cols - 1) w_ij at the paper's spacing
+    h_f = h + (spec.rows - 1) * step_h
     return Formation(
-        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets, camera=camera
+        footprint_h_m=h, footprint_w_m=w, h_f_m=h_f, w_f_m=w_f, offsets_m=offsets, camera=camera,
+        scale_w=float(scale_w), scale_h=float(scale_h),
     )
 
 

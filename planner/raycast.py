@@ -106,6 +106,10 @@ class SegmentIndex:
 
     def _intersect(self, a, b, seg, tri, t_lo, t_hi):
         """Moller-Trumbore on pairs: True where segment seg hits triangle tri at t in (t_lo, t_hi)."""
+        return self._intersect_t(a, b, seg, tri, t_lo, t_hi)[0]
+
+    def _intersect_t(self, a, b, seg, tri, t_lo, t_hi):
+        """:meth:`_intersect` and the segment parameter t of each pair's crossing."""
         d = (b - a)[seg]
         e1, e2 = self.e1[tri], self.e2[tri]
         p = np.cross(d, e2)
@@ -117,7 +121,7 @@ class SegmentIndex:
         q = np.cross(tv, e1)
         v = np.einsum("ij,ij->i", d, q) * inv
         t = np.einsum("ij,ij->i", e2, q) * inv
-        return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > t_lo[seg]) & (t < t_hi[seg])
+        return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > t_lo[seg]) & (t < t_hi[seg]), t
 
     def segment_hits(self, a: np.ndarray, b: np.ndarray, *, t_lo: np.ndarray | float = 1e-9,
                      t_hi: np.ndarray | float = 1.0 - 1e-9, chunk: int = 20000) -> np.ndarray:
@@ -138,6 +142,34 @@ class SegmentIndex:
                 h = self._intersect(a[sl], b[sl], seg, tri, t_lo[sl], t_hi[sl])
                 out[s + np.unique(seg[h])] = True
         return out
+
+    def first_hits(self, a: np.ndarray, b: np.ndarray, *, chunk: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+        """The first triangle each segment a[i] -> b[i] crosses, and where.
+
+        a, b : (m, 3) float. Returns ``t`` (m,) float, the segment parameter of the first
+        crossing in (0, 1] (``inf`` where none), and ``tri`` (m,) int, its triangle (-1).
+        """
+        a = np.asarray(a, float)
+        b = np.asarray(b, float)
+        m = len(a)
+        t_out = np.full(m, np.inf)
+        tri_out = np.full(m, -1, dtype=np.int64)
+        for s in range(0, m, chunk):
+            aa, bb = a[s:s + chunk], b[s:s + chunk]
+            seg, tri = self._pairs(aa, bb)
+            if not len(seg):
+                continue
+            h, t = self._intersect_t(aa, bb, seg, tri, np.full(len(aa), 1e-9), np.full(len(aa), 1.0 + 1e-9))
+            seg, tri, t = seg[h], tri[h], t[h]
+            if not len(seg):
+                continue
+            order = np.lexsort((tri, t, seg))  # per segment the nearest crossing first (ties: lowest id)
+            seg, tri, t = seg[order], tri[order], t[order]
+            first = np.ones(len(seg), dtype=bool)
+            first[1:] = seg[1:] != seg[:-1]
+            t_out[s + seg[first]] = t[first]
+            tri_out[s + seg[first]] = tri[first]
+        return t_out, tri_out
 
     def crossing_parity(self, a: np.ndarray, b: np.ndarray, *, chunk: int = 20000) -> np.ndarray:
         """Whether, for some part label, a -> b crosses that part an odd number of times.

@@ -69,3 +69,9 @@ def check_vector(field: str, value: Any, length: int) -> None:
         raise ParamError(field, f"must be a list of {length} numbers, got {value!r}")
     for i, item in enumerate(items):
         check_number(f"{field}[{i}]", item)
+
+
+def check_bool(field: str, value: Any) -> None:
+    """Check that ``value`` is a bool (YAML ``true`` / ``false``)."""
+    if not isinstance(value, bool):
+        raise ParamError(field, f"must be true or false, got {value!r}")

@@ -15,6 +15,12 @@ full mesh; so the time grows with the face count only through linear passes and 
 
 from __future__ import annotations
 
+from planner.pipeline.aim_stage import (
+    PlanAim,
+    PlanSpacing,
+    aim_stage,
+    choose_formation_spacing,
+)
 from planner.pipeline.result import PlanResult
 from planner.pipeline.run import plan
 from planner.pipeline.runs import (
@@ -43,7 +49,7 @@ from planner.pipeline.stages import (
 )
 
 __all__ = [
-    "LegCosts", "PlanCoverage", "PlanResult", "PlanSettings", "PlanViewpoints", "PreparedModel", "Progress",
+    "LegCosts", "PlanAim", "PlanCoverage", "PlanResult", "PlanSpacing", "aim_stage", "choose_formation_spacing", "PlanSettings", "PlanViewpoints", "PreparedModel", "Progress",
     "RoutedPath", "ViewpointOrder", "add_flown", "add_improvements_vs_baf", "best_run_index", "build_formation",
     "estimate_plan_coverage", "flown_j", "leg_costs", "make_viewpoints", "order_viewpoints", "plan",
     "prepare_model", "route_path", "summarize_runs",

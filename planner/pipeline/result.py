@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.aim import CameraAim
 from planner.formation import Camera, Formation
 from planner.solve import SolveResult
 from planner.viewpoints import Viewpoints
@@ -36,6 +37,12 @@ class PlanResult:
         straight vs routed for the same order, extra length, wall time), or None.
     router : the :class:`planner.routing.Router` (distance field + roadmap) for
         :func:`planner.routing.route_segment` of take-off / return legs, or None.
+    aim : every drone's camera at every viewpoint in visiting order (position, axis,
+        photo flag: :class:`planner.aim.CameraAim`; the mission flies its slots from it),
+        or None (a hand-made plan: the paper's parallel cameras, a photo everywhere).
+    aim_report : report.json ``aim`` (:meth:`planner.aim.CameraAim.report`), or None.
+    spacing : report.json ``spacing`` (:func:`planner.spacing.spacing_report`: whether the
+        formation is wider than the structure, what ``formation.spacing: auto`` does), or None.
     """
 
     mesh: Any
@@ -53,3 +60,6 @@ class PlanResult:
     leader_detours: tuple[np.ndarray, ...] = ()
     routing: dict[str, Any] | None = None
     router: Any = field(default=None, repr=False, compare=False)
+    aim: CameraAim | None = field(default=None, repr=False, compare=False)
+    aim_report: dict[str, Any] | None = None
+    spacing: dict[str, Any] | None = None

@@ -7,6 +7,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from planner.aim import AimLimits
+from planner.pipeline.aim_stage import aim_stage, choose_formation_spacing
 from planner.pipeline.result import PlanResult
 from planner.pipeline.settings import PlanSettings
 from planner.pipeline.stages import (
@@ -32,6 +34,7 @@ def plan(
     seeds: Sequence[int] | None = None,
     compare_modes: bool = True,
     progress: Progress | None = None,
+    aim_limits: AimLimits | None = None,
 ) -> PlanResult:
     """Plan the virtual leader's inspection path on a cleaned mesh.
 
@@ -42,7 +45,10 @@ def plan(
     rng : for the surface samples (viewpoint clearance and coverage): two draws.
     solvers, seeds, progress : see :func:`planner.pipeline.stages.order_viewpoints`.
     compare_modes : also generate the other viewpoint mode's viewpoints and coverage, for
-        ``coverage["by_mode"]``.
+        ``coverage["by_mode"]``, and the coverage of the other aim mode, ``by_aim``.
+    aim_limits : what the drones allow the aim and the spacing (the caller's: the
+        vehicle's gimbal pitch range, the mission's safety margin and minimum separation;
+        default :class:`planner.aim.AimLimits`, the 3DR Solo and 5 m).
 
     With ``routing: mode: detour`` (the default) the ant colonies minimise J on the
     routed cost matrix (legs as flown) and the blocked legs of the chosen order are then
@@ -55,13 +61,20 @@ def plan(
     formation = build_formation(settings.camera, settings.formation)
     timings = {"formation": time.perf_counter() - t}
     model = prepare_model(mesh, proxy_max_faces=settings.coverage.proxy_max_faces)
+    limits = AimLimits() if aim_limits is None else aim_limits
     vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng)
+    spacing = choose_formation_spacing(
+        model, formation, vps, settings.formation, aim=settings.aim, limits=limits,
+        remake=lambda f: make_viewpoints(model, f, settings.viewpoints, seed=vps.samples_seed))
+    formation, vps = spacing.formation, spacing.viewpoints
     costs = leg_costs(model, formation, vps, settings.routing, w1=settings.solver.w1, w2=settings.solver.w2,
                       home_m=home)
     order = order_viewpoints(vps, costs, settings.solver, solvers=solvers, seeds=seeds, progress=progress)
     path = route_path(vps, costs, order)
-    coverage = estimate_plan_coverage(model, formation, vps, settings.coverage, rng=rng, compare_modes=compare_modes)
-    for stage in (model, vps, costs, order, path, coverage):
+    aim = aim_stage(model, formation, vps, costs, order, settings.aim, limits=limits)
+    coverage = estimate_plan_coverage(model, formation, vps, settings.coverage, rng=rng, compare_modes=compare_modes,
+                                      aim=aim.aim, aim_params=settings.aim, aim_limits=limits, field=costs.field)
+    for stage in (model, vps, spacing, costs, order, path, aim, coverage):
         timings.update(stage.timings_s)
     points = vps.viewpoints
     return PlanResult(
@@ -80,4 +93,7 @@ def plan(
         leader_detours=path.detours,
         routing=path.summary,
         router=costs.router,
+        aim=aim.aim,
+        aim_report=aim.report,
+        spacing=spacing.report(aim.aim),
     )

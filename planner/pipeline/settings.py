@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from planner.aim import AimParams
 from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec
@@ -18,6 +19,7 @@ _SECTIONS = {
     "coverage": CoverageParams,
     "solver": SolverParams,
     "routing": RoutingParams,
+    "aim": AimParams,
 }
 
 
@@ -31,6 +33,7 @@ class PlanSettings:
     coverage : the coverage estimate (and the ray caster's proxy size).
     solver : the solver, the weights of F (paper eq. 8), path ends, seeds and runs.
     routing : how consecutive viewpoints are joined (detours or the paper's straight legs).
+    aim : how each camera is aimed (per drone, the default, or the paper's parallel cameras).
     """
 
     camera: Camera = field(default_factory=Camera)
@@ -39,6 +42,7 @@ class PlanSettings:
     coverage: CoverageParams = field(default_factory=CoverageParams)
     solver: SolverParams = field(default_factory=SolverParams)
     routing: RoutingParams = field(default_factory=RoutingParams)
+    aim: AimParams = field(default_factory=AimParams)
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():

@@ -35,10 +35,19 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from planner.aim import AimLimits, AimParams, CameraAim
 from planner.cost import pair_cost, path_cost
-from planner.coverage import CoverageParams, estimate_coverage
+from planner.coverage import CoverageParams, camera_coverage
 from planner.errors import PlannerError
-from planner.formation import Camera, Formation, FormationSpec, make_formation
+from planner.footprint import triangle_normals
+from planner.formation import (
+    Camera,
+    Formation,
+    FormationSpec,
+    formation_frames,
+    make_formation,
+)
+from planner.pipeline.aim_stage import photo_cameras, run_aim
 from planner.pipeline.route_report import route_summary
 from planner.pipeline.runs import add_flown, add_improvements_vs_baf, summarize_runs
 from planner.raycast import SegmentIndex, ray_index
@@ -60,8 +69,9 @@ from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
 #: progress(stage, done, total, best_cost): called during solver runs.
 Progress = Callable[[str, int, int, float], None]
 
-#: The coverage figures shown side by side for both viewpoint modes.
+#: The coverage figures shown side by side for both viewpoint modes, and both aim modes.
 _BY_MODE_KEYS = ("overall", "vertical", "upward", "downward", "viewpoints")
+_BY_AIM_KEYS = ("overall", "vertical", "upward", "downward", "cameras")
 
 
 # --------------------------------------------------------------------------- model, formation
@@ -71,19 +81,25 @@ class PreparedModel:
 
     index : over ``mesh`` or, above ``proxy_max_faces`` faces, over a proxy of it;
     tolerance_m : the caster's deviation (hits closer than this do not occlude).
+    face_normals : (F, 3) float, the outward normals of the caster's triangles.
     """
 
     mesh: Any
     index: SegmentIndex
     tolerance_m: float
     timings_s: dict[str, float]
+    face_normals: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.face_normals is None:
+            object.__setattr__(self, "face_normals", triangle_normals(self.index))
 
 
 def prepare_model(mesh: Any, *, proxy_max_faces: int) -> PreparedModel:
     """Stage 1: the ray caster of ``mesh`` (trimesh.Trimesh, cleaned, planning frame)."""
     t = time.perf_counter()
     index, tol_m = ray_index(mesh, proxy_max_faces)
-    return PreparedModel(mesh, index, tol_m, {"ray_index": time.perf_counter() - t})
+    return PreparedModel(mesh, index, tol_m, {"ray_index": time.perf_counter() - t}, triangle_normals(index))
 
 
 def build_formation(camera: Camera, spec: FormationSpec) -> Formation:
@@ -107,15 +123,20 @@ class PlanViewpoints:
 
 
 def make_viewpoints(
-    model: PreparedModel, formation: Formation, params: ViewpointParams, *, rng: np.random.Generator
+    model: PreparedModel, formation: Formation, params: ViewpointParams, *, rng: np.random.Generator | None = None,
+    seed: int | None = None,
 ) -> PlanViewpoints:
     """Stage 3: the viewpoints at the formation's d (paper eqs. 4-6).
 
-    Draws one seed from ``rng`` for the surface samples. Raises :class:`PlannerError` if
-    no viewpoint keeps its clearance.
+    Draws one seed from ``rng`` for the surface samples (or takes ``seed``: another
+    formation's viewpoints on the same samples). Raises :class:`PlannerError` if no
+    viewpoint keeps its clearance.
     """
     t = time.perf_counter()
-    seed = int(rng.integers(2**63))
+    if seed is None:
+        if rng is None:
+            raise PlannerError("make_viewpoints needs rng or seed")
+        seed = int(rng.integers(2**63))
     vps = generate_viewpoints(model.mesh, formation, params, rng=np.random.default_rng(seed), index=model.index)
     if len(vps) == 0:
         raise PlannerError(
@@ -362,6 +383,16 @@ class PlanCoverage:
     timings_s: dict[str, float]
 
 
+def _cameras(model: PreparedModel, formation: Formation, vps: Viewpoints, aim: CameraAim | None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The photo cameras of ``aim``, or the paper's parallel cameras of ``vps`` (aim None)."""
+    if aim is not None:
+        return photo_cameras(aim)
+    frames = formation_frames(vps.look, tilt=True).frames
+    cams = vps.positions_m[:, None, :] + np.einsum("nij,kj->nki", frames, formation.offsets_m)
+    return cams.reshape(-1, 3), np.repeat(frames, formation.n_uav, axis=0)
+
+
 def estimate_plan_coverage(
     model: PreparedModel,
     formation: Formation,
@@ -370,25 +401,36 @@ def estimate_plan_coverage(
     *,
     rng: np.random.Generator,
     compare_modes: bool = True,
+    aim: CameraAim | None = None,
+    aim_params: AimParams | None = None,
+    aim_limits: AimLimits | None = None,
+    field: Any = None,
 ) -> PlanCoverage:
-    """Stage 7: the coverage of the viewpoints (:func:`planner.coverage.estimate_coverage`).
+    """Stage 7: the coverage of the cameras that take photos (:func:`planner.coverage.camera_coverage`).
 
-    Draws one seed from ``rng`` for the coverage samples. ``compare_modes``: also
-    generate the other viewpoint mode's viewpoints (same surface samples as
-    ``viewpoints``) and their coverage (same coverage samples), for ``by_mode``.
+    aim : every camera's position, axis and photo flag (:class:`planner.aim.CameraAim`, the
+    aim stage's); None: the paper's parallel cameras of ``viewpoints``. Draws one seed from
+    ``rng`` for the coverage samples. ``compare_modes``: also generate the other viewpoint
+    mode's viewpoints (same surface samples as ``viewpoints``) and their coverage (same
+    coverage samples, the same aim mode: ``aim_params``, ``aim_limits`` and the clearance
+    ``field``), for ``by_mode``; and, with ``aim``, the coverage of the other aim mode on
+    the same viewpoints, for ``by_aim``.
     """
-    seed = int(rng.integers(2**63))  # both modes' coverage use the same samples
+    seed = int(rng.integers(2**63))  # every estimate below uses the same samples
     if not params.enabled:
         return PlanCoverage(None, {})
     vp_params, vps = viewpoints.params, viewpoints.viewpoints
+    camera = formation.require_camera()
     timings: dict[str, float] = {}
+
+    def cover(cams, frames, **kw):
+        return camera_coverage(model.mesh, cams, frames, camera, params, rng=np.random.default_rng(seed),
+                               index=model.index, tolerance_m=model.tolerance_m, **kw)
+
     t = time.perf_counter()
-    coverage = estimate_coverage(
-        model.mesh, vps.positions_m, vps.look, formation, params,
-        rng=np.random.default_rng(seed), index=model.index, tolerance_m=model.tolerance_m,
-        clearance_frac=vp_params.clearance_frac,
-    )
+    coverage = cover(*_cameras(model, formation, vps, aim), clearance_frac=vp_params.clearance_frac)
     coverage["mode"] = vp_params.mode
+    coverage["aim"] = "parallel" if aim is None else aim.mode
     coverage["viewpoints"] = len(vps)
     timings["coverage"] = time.perf_counter() - t
     if compare_modes:
@@ -396,10 +438,27 @@ def estimate_plan_coverage(
         other = "paper" if vp_params.mode == "full" else "full"
         ovp = generate_viewpoints(model.mesh, formation, dataclasses.replace(vp_params, mode=other),
                                   rng=np.random.default_rng(viewpoints.samples_seed), index=model.index)
-        ocov = estimate_coverage(model.mesh, ovp.positions_m, ovp.look, formation, params,
-                                 rng=np.random.default_rng(seed), index=model.index, tolerance_m=model.tolerance_m)
+        oaim = None
+        if aim is not None and aim_params is not None and len(ovp):
+            oaim = run_aim(model, formation, ovp, dataclasses.replace(aim_params, mode=aim.mode),
+                           limits=aim_limits or AimLimits(), samples_seed=viewpoints.samples_seed, field=field)
+        ocov = cover(*_cameras(model, formation, ovp, oaim))
         ocov["viewpoints"] = len(ovp)
         coverage["by_mode"] = {vp_params.mode: {k: coverage[k] for k in _BY_MODE_KEYS},
                                other: {k: ocov[k] for k in _BY_MODE_KEYS}}
         timings["coverage_other_mode"] = time.perf_counter() - t
+        if aim is not None and aim_params is not None:
+            t = time.perf_counter()
+            other_aim = "parallel" if aim.mode == "per_drone" else "per_drone"
+            if other_aim == "parallel":
+                acams = aim.parallel_cameras()
+            else:
+                pa = run_aim(model, formation, vps, dataclasses.replace(aim_params, mode="per_drone"),
+                             limits=aim_limits or AimLimits(), samples_seed=viewpoints.samples_seed, field=field)
+                acams = photo_cameras(pa)
+            acov = cover(*acams)
+            coverage["by_aim"] = {aim.mode: {k: coverage[k] for k in _BY_AIM_KEYS},
+                                  other_aim: {k: acov[k] for k in _BY_AIM_KEYS}}
+            timings["coverage_other_aim"] = time.perf_counter() - t
     return PlanCoverage(coverage, timings)
+

@@ -116,3 +116,19 @@ def test_field_of_view_and_range_come_from_the_formations_camera():
     assert estimate_coverage(block, p, look, far, PARAMS, rng=np.random.default_rng(0))["max_range_m"] == 1.5 * 40.0
     with pytest.raises(PlannerError, match="no camera"):
         estimate_coverage(block, p, look, dataclasses.replace(FORM, camera=None), PARAMS, rng=np.random.default_rng(0))
+
+
+def test_each_camera_is_counted_along_its_own_axis():
+    from planner.coverage import camera_coverage
+    from planner.formation import body_frames
+
+    block = trimesh.creation.box(extents=(40, 40, 30)).apply_translation([0, 0, 15])
+    cam = np.array([[20.0 + CAM.distance_m, 30.0, 15.0]])  # beside the east wall's end
+    along = body_frames(np.array([np.pi]), np.array([0.0]))  # the parallel camera: looking west
+    away = body_frames(np.array([0.0]), np.array([0.0]))  # looking east, away from the block
+    yaw_to = np.arctan2(-30.0, -(20.0 + CAM.distance_m))  # turned onto the block's centre
+    turned = body_frames(np.array([yaw_to]), np.array([0.0]))
+    cov = {name: camera_coverage(block, cam, fr, CAM, PARAMS, rng=np.random.default_rng(0))["vertical"]
+           for name, fr in (("along", along), ("away", away), ("turned", turned))}
+    assert cov["away"] == 0.0
+    assert cov["turned"] > cov["along"] > 0.0

@@ -188,8 +188,10 @@ def test_c_bridge_stl_underside_reported_not_seen(tmp_path, capsys):
     _check_geometry(truth, res["points"], res["look"])
     _check_mission(res)
     cov = res["report"]["coverage"]
-    # the gimbal cannot look up: the deck's underside is reported as (mostly) unseen
-    assert cov["downward"] is not None and cov["downward"] < 0.3
+    # the gimbal cannot look up: the deck's underside is reported as mostly unseen (the
+    # lower cameras, aimed at the piers, see some of it at a slant: ~35 %, ~10 % parallel)
+    assert cov["downward"] is not None and cov["downward"] < 0.5
+    assert cov["by_aim"]["parallel"]["downward"] < cov["downward"]
     assert cov["upward"] > 0.9  # the deck's top, from the roof viewpoints
     assert cov["vertical"] > 0.6  # the deck's sides and the piers' outer faces
     # the deck's long sides are seen from viewpoints along them, away from the piers

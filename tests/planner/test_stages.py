@@ -15,9 +15,12 @@ from planner.cost import pair_cost, path_cost
 from planner.coverage import CoverageParams
 from planner.errors import ParamError, PlannerError
 from planner.formation import Camera, FormationSpec, footprint
+from planner.aim import AimLimits, AimParams
 from planner.pipeline import (
     PlanSettings,
+    aim_stage,
     build_formation,
+    choose_formation_spacing,
     estimate_plan_coverage,
     leg_costs,
     make_viewpoints,
@@ -49,11 +52,17 @@ def stages(mesh):
     formation = build_formation(CAMERA, FormationSpec())
     vps = make_viewpoints(model, formation, ViewpointParams(), rng=rng)
     home = west_home(mesh, CAMERA.distance_m)
+    spacing = choose_formation_spacing(model, formation, vps, FormationSpec(), aim=AimParams(), limits=AimLimits(),
+                                       remake=lambda f: make_viewpoints(model, f, ViewpointParams(),
+                                                                        seed=vps.samples_seed))
     costs = leg_costs(model, formation, vps, RoutingParams(), w1=SOLVER.w1, w2=SOLVER.w2, home_m=home)
     order = order_viewpoints(vps, costs, SOLVER, solvers=["aco", "baf"])
     path = route_path(vps, costs, order)
-    cov = estimate_plan_coverage(model, formation, vps, CoverageParams(samples=3000), rng=rng)
-    return dict(model=model, formation=formation, vps=vps, home=home, costs=costs, order=order, path=path, cov=cov)
+    aim = aim_stage(model, formation, vps, costs, order, AimParams(), limits=AimLimits())
+    cov = estimate_plan_coverage(model, formation, vps, CoverageParams(samples=3000), rng=rng, aim=aim.aim,
+                                 aim_params=AimParams(), aim_limits=AimLimits(), field=costs.field)
+    return dict(model=model, formation=formation, vps=vps, home=home, costs=costs, order=order, path=path, cov=cov,
+                spacing=spacing, aim=aim)
 
 
 def _look_hits(mesh, vps):
@@ -193,8 +202,11 @@ def test_plan_is_the_stages_in_order(mesh, stages):
 
     assert no_wall(r.routing) == no_wall(stages["path"].summary)
     assert no_wall(r.solver_runs) == no_wall(stages["order"].summaries)
-    assert set(r.timings_s) == {"formation", "ray_index", "viewpoints", "routed_cost_matrix", "solve_aco", "solve_baf",
-                                "flown_J", "routing", "coverage", "coverage_other_mode"}
+    assert set(r.timings_s) == {"formation", "ray_index", "viewpoints", "spacing", "routed_cost_matrix", "solve_aco",
+                                "solve_baf", "flown_J", "routing", "aim", "coverage", "coverage_other_mode",
+                                "coverage_other_aim"}
+    np.testing.assert_array_equal(r.aim.positions_m, stages["aim"].aim.positions_m)
+    assert r.aim_report == stages["aim"].report and r.spacing == stages["spacing"].report(stages["aim"].aim)
 
 
 def test_plan_needs_the_launch_point_from_its_caller(mesh):
@@ -211,3 +223,29 @@ def test_plan_settings_check_each_section(section):
     with pytest.raises(ParamError) as e:
         PlanSettings(**{section: {"distance_m": 20.0}})
     assert e.value.field == section and "must be a planner." in e.value.reason
+
+
+def test_spacing_stage_keeps_the_paper_formation_unless_asked(stages):
+    sp = stages["spacing"]
+    assert sp.formation is stages["formation"] and sp.viewpoints is stages["vps"]  # spacing: paper
+    rep = sp.report()
+    assert rep["spacing"] == "paper" and rep["paper"]["w_f_m"] == pytest.approx(stages["formation"].w_f_m, abs=1e-3)
+    assert 0.0 <= rep["auto"]["axes_on_structure"] <= 1.0
+
+
+def test_aim_stage_aims_every_camera_along_the_visiting_order(stages):
+    a, vps, o = stages["aim"].aim, stages["vps"].viewpoints, stages["order"].order
+    np.testing.assert_allclose(a.look, vps.look[o])
+    assert a.positions_m.shape == (len(o), stages["formation"].n_uav, 3) and a.mode == "per_drone"
+    # the moved cameras keep the routing field's clearance (less its error bound) from the structure
+    f = stages["costs"].field
+    from planner.routing import field_distance
+    moved = a.moved_m.reshape(-1) > 0.1
+    assert (field_distance(f, a.positions_m.reshape(-1, 3)[moved]) - f.tol_m >= AimLimits().clearance_m - 1e-9).all()
+
+
+def test_coverage_counts_each_drone_own_camera(stages):
+    cov, a = stages["cov"].coverage, stages["aim"].aim
+    assert cov["aim"] == "per_drone" and cov["cameras"] == int(a.photo.sum())
+    assert set(cov["by_aim"]) == {"per_drone", "parallel"}
+    assert cov["by_aim"]["parallel"]["cameras"] == a.photo.size
