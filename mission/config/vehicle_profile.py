@@ -39,6 +39,9 @@ class VehicleProfile:
     gimbal_pitch_min_deg, gimbal_pitch_max_deg : the gimbal's pitch range (Solo gimbal:
         -90 straight down .. 0 horizontal); a look vector outside is clamped and reported.
     gimbal_yaw : False for the Solo gimbal (pitch only: the vehicle yaws to aim).
+    gimbal_yaw_min_deg, gimbal_yaw_max_deg : with ``gimbal_yaw``, its range relative to
+        the nose (clockwise positive); the vehicle heading takes what is beyond it
+        (:func:`mission.paths.gimbal.split_aim`).
     endurance_s : usable flight time of a full battery (Solo with gimbal + GoPro: about
         20 minutes).
     reserve_fraction : fraction of ``endurance_s`` kept in reserve; each sortie must fit
@@ -59,6 +62,8 @@ class VehicleProfile:
     gimbal_pitch_min_deg: float = -90.0
     gimbal_pitch_max_deg: float = 0.0
     gimbal_yaw: bool = False
+    gimbal_yaw_min_deg: float = -180.0
+    gimbal_yaw_max_deg: float = 180.0
     endurance_s: float = 1200.0
     reserve_fraction: float = 0.25
 
@@ -82,6 +87,8 @@ class VehicleProfile:
         check_number("gimbal_pitch_min_deg", self.gimbal_pitch_min_deg, lo=-180, hi=90)
         check_number("gimbal_pitch_max_deg", self.gimbal_pitch_max_deg, lo=self.gimbal_pitch_min_deg, hi=90)
         check_bool("gimbal_yaw", self.gimbal_yaw)
+        check_number("gimbal_yaw_min_deg", self.gimbal_yaw_min_deg, lo=-180, hi=0)
+        check_number("gimbal_yaw_max_deg", self.gimbal_yaw_max_deg, lo=0, hi=180)
         check_number("endurance_s", self.endurance_s, lo=0, lo_open=True)
         check_number("reserve_fraction", self.reserve_fraction, lo=0, hi=1, hi_open=True)
 

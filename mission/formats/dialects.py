@@ -8,7 +8,7 @@ ArduPilot (``firmwareType`` 3; the 3DR Solo)::
     per following waypoint:
       DO_CHANGE_SPEED (178)                 p1 = 1 (ground speed), p2 = this leg's speed
       CONDITION_YAW (115)                   p1 = compass heading, p2 = yaw rate, p4 = 0 absolute
-      DO_MOUNT_CONTROL (205)                p1 = gimbal pitch, p3 = yaw 0 (forward), p7 = mode 2
+      DO_MOUNT_CONTROL (205)                p1 = gimbal pitch, p3 = gimbal yaw (0: no yaw axis), p7 = mode 2
       NAV_WAYPOINT (16)                     p1 = hold (whole seconds), frame 3
       DO_DIGICAM_CONTROL (203) p5 = 1       or IMAGE_START_CAPTURE (2000) p3 = 1: the photo
     NAV_LAND (21)                           on the own launch point
@@ -25,8 +25,9 @@ ArduPilot (``firmwareType`` 3; the 3DR Solo)::
 PX4 (``firmwareType`` 12)::
 
     NAV_TAKEOFF, then per waypoint DO_CHANGE_SPEED, DO_GIMBAL_MANAGER_PITCHYAW (1000;
-    p1 pitch, p2 yaw 0 relative to the vehicle, p5 flags 0), NAV_WAYPOINT with the heading
-    in p4, IMAGE_START_CAPTURE (or DO_DIGICAM_CONTROL), and NAV_LAND.
+    p1 pitch, p2 gimbal yaw relative to the vehicle (0 without a yaw axis), p5 flags 0),
+    NAV_WAYPOINT with the heading in p4, IMAGE_START_CAPTURE (or DO_DIGICAM_CONTROL), and
+    NAV_LAND.
 
 Frames: positions in frame 3 (global, altitude relative to the drone's own home: its
 launch point), commands in frame 2 (mission). Home is not an item (see
@@ -68,6 +69,10 @@ def _angle_diff_deg(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
+def _aim_changed(pitch: float, gyaw: float, last_pitch: float, last_gyaw: float) -> bool:
+    return abs(pitch - last_pitch) > ANGLE_TOL_DEG or _angle_diff_deg(gyaw, last_gyaw) > ANGLE_TOL_DEG
+
+
 def sortie_items(
     sortie,
     drone: int,
@@ -99,7 +104,7 @@ def sortie_items(
     m = len(pts)
     lat, lon, alt = model_to_geodetic(pts, origin)
     rel = pts[:, 2] - pts[0, 2]
-    bearing = model_yaw_to_bearing_deg(sortie.yaw_rad, origin)
+    bearing = model_yaw_to_bearing_deg(sortie.yaw_rad[drone], origin)
     px4 = profile.autopilot == "px4"
     photo_cmd = profile.photo
     items: list[PlanItem] = []
@@ -130,6 +135,7 @@ def sortie_items(
     photos = 0
     last_yaw: float | None = None
     last_pitch: float | None = None
+    last_gyaw = 0.0
     for w in range(1, m):
         kind = sortie.kinds[w]
         if kind == "takeoff":
@@ -138,21 +144,23 @@ def sortie_items(
         speed = float(sortie.timing.speed_m_s[drone, w - 1])
         add(DO_CHANGE_SPEED, FRAME_MISSION, (SPEED_TYPE_GROUND, round(speed, 3), -1.0, 0.0))
         yaw_deg = float(bearing[w])
-        pitch = float(sortie.gimbal_pitch_deg[w])
+        pitch = float(sortie.gimbal_pitch_deg[drone, w])
+        gyaw = float(sortie.gimbal_yaw_deg[drone, w])
         if kind == "land":
             nav_seq[w] = add(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), e7(lat[w]), e7(lon[w]), 0.0)
             continue
         if px4:
-            if last_pitch is None or abs(pitch - last_pitch) > ANGLE_TOL_DEG:
-                add(DO_GIMBAL_MANAGER_PITCHYAW, FRAME_MISSION, (round(pitch, 3), 0.0, NAN, NAN), 0, 0, 0.0)
-                last_pitch = pitch
+            if last_pitch is None or _aim_changed(pitch, gyaw, last_pitch, last_gyaw):
+                add(DO_GIMBAL_MANAGER_PITCHYAW, FRAME_MISSION, (round(pitch, 3), round(gyaw, 3), NAN, NAN), 0, 0, 0.0)
+                last_pitch, last_gyaw = pitch, gyaw
         else:
             if last_yaw is None or _angle_diff_deg(yaw_deg, last_yaw) > ANGLE_TOL_DEG:
                 add(CONDITION_YAW, FRAME_MISSION, (round(yaw_deg, 3), profile.yaw_rate_deg_s, 0.0, 0.0))
                 last_yaw = yaw_deg
-            if last_pitch is None or abs(pitch - last_pitch) > ANGLE_TOL_DEG:
-                add(DO_MOUNT_CONTROL, FRAME_MISSION, (round(pitch, 3), 0.0, 0.0, 0.0), 0, 0, MAV_MOUNT_MODE_MAVLINK_TARGETING)
-                last_pitch = pitch
+            if last_pitch is None or _aim_changed(pitch, gyaw, last_pitch, last_gyaw):
+                add(DO_MOUNT_CONTROL, FRAME_MISSION, (round(pitch, 3), 0.0, round(gyaw, 3), 0.0), 0, 0,
+                    MAV_MOUNT_MODE_MAVLINK_TARGETING)
+                last_pitch, last_gyaw = pitch, gyaw
         hold = float(sortie.hold_s[drone, w])
         nav_seq[w] = add(
             NAV_WAYPOINT,
@@ -162,7 +170,7 @@ def sortie_items(
             e7(lon[w]),
             round(float(rel[w]), 3),
         )
-        if sortie.photo[w]:
+        if sortie.photo[drone, w]:
             photos += 1
             if photo_cmd == "digicam":
                 add(DO_DIGICAM_CONTROL, FRAME_MISSION, (0.0, 0.0, 0.0, 0.0), 1, 0, 0.0)

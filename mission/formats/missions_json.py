@@ -2,8 +2,13 @@
 
 The document (``version`` :data:`MISSIONS_JSON_VERSION`) lists, per drone, its launch
 point and per sortie its files and waypoints, each in the planning frame and geodetic,
-with heading, gimbal pitch/yaw, speed, hold, photo flag, viewpoint, slot, kind and the
-index of its NAV item in the .plan (``plan_seq``); then the vehicle envelope the plan
+with that drone's own heading (compass), gimbal pitch and yaw (relative to the nose,
+clockwise positive), speed, hold, photo flag, the camera's optical axis where it takes a
+photo (``camera_axis``, planning frame), viewpoint, slot, kind and the index of its NAV
+item in the .plan (``plan_seq``). With per-drone aim every drone has its own heading and
+gimbal angles at a viewpoint, and a drone whose footprint holds no structure there has
+``photo: false`` (it still flies and holds). ``aim`` says which aim the plan flies and
+how many cameras take no photo. Then the vehicle envelope the plan
 assumed (``vehicle``: every field of :class:`mission.config.vehicle_profile.VehicleProfile`),
 the formation offsets, the home and where it came from, and the safety checks' figures. ``fly-mission`` flies by
 it and ``replay-flight`` compares against it.
@@ -19,9 +24,12 @@ import numpy as np
 
 from mission.paths.build import MissionPaths
 from mission.paths.geodetic import model_to_geodetic
+from mission.paths.gimbal import camera_axis
 from mission.paths.sorties import SortiePath
 
-MISSIONS_JSON_VERSION = 1
+#: 2: per-drone aim (each drone's own heading, gimbal pitch and yaw, photo flag and
+#: ``camera_axis`` per waypoint; ``aim`` at the top).
+MISSIONS_JSON_VERSION = 2
 
 
 def _r(v: float, nd: int = 3) -> float:
@@ -40,6 +48,7 @@ def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq:
     the inspection sequence.
     """
     i = drone
+    axis = camera_axis(s.yaw_rad[i], s.gimbal_pitch_deg[i], s.gimbal_yaw_deg[i])
     wps = []
     for w in range(1, s.points_m.shape[1]):
         p = s.points_m[i, w]
@@ -54,11 +63,12 @@ def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq:
                 "alt_amsl_m": _r(geo["alt_amsl_m"][w]),
                 "rel_alt_m": _r(geo["rel_alt_m"][w]),
                 "heading_deg": _r(geo["bearing_deg"][w], 2),
-                "gimbal_pitch_deg": _r(s.gimbal_pitch_deg[w], 2),
-                "gimbal_yaw_deg": 0.0,
+                "gimbal_pitch_deg": _r(s.gimbal_pitch_deg[i, w], 2),
+                "gimbal_yaw_deg": _r(s.gimbal_yaw_deg[i, w], 2),
                 "speed_m_s": _r(s.timing.speed_m_s[i, w - 1]),
                 "hold_s": _r(s.hold_s[i, w], 1),
-                "photo": bool(s.photo[w]),
+                "photo": bool(s.photo[i, w]),
+                "camera_axis": [_r(v, 4) for v in axis[w]] if s.photo[i, w] else None,
                 "viewpoint": int(order[op]) if op >= 0 else None,
                 "order_pos": op if op >= 0 else None,
                 "slot": int(slot[s.seq_index[w], i]) if s.seq_index[w] >= 0 else None,
@@ -74,8 +84,8 @@ def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq:
         "flight_time_s": _r(s.flight_time_s[i], 1),
         "distance_m": _r(s.distance_m[i], 1),
         "items": n_items,
-        "photos": int(s.photo.sum()),
-        "viewpoints": [int(s.order_pos[s.photo].min()), int(s.order_pos[s.photo].max()) + 1],
+        "photos": int(s.photo[i].sum()),
+        "viewpoints": [int(s.order_pos[s.viewpoint].min()), int(s.order_pos[s.viewpoint].max()) + 1],
         "waypoints": wps,
     }
 
@@ -128,8 +138,26 @@ def missions_document(paths: MissionPaths, scenario, sorties_per_drone: list[lis
         "slot_note": "waypoint 'slot' indexes formation_offsets_m (leader body frame: x forward, y left, z up); "
         "drones may change slots between viewpoints so that their legs do not cross",
         "slot_changes": int((np.diff(paths.sequence.slot, axis=0) != 0).any(axis=1).sum()),
+        "aim": _aim_doc(paths),
         "drones": drones,
         "checks": paths.checks.report,
+    }
+
+
+def _aim_doc(paths: MissionPaths) -> dict[str, Any]:
+    """missions.json ``aim``: the aim flown and the viewpoints where a drone takes no photo."""
+    ins = paths.inspection
+    at_vp = ins.vp >= 0
+    none = np.argwhere(~ins.photo[:, at_vp])
+    vp_pos = ins.vp[at_vp]
+    return {
+        "mode": ins.aim,
+        "gimbal_yaw_note": "gimbal_yaw_deg is relative to the drone's nose, clockwise positive; "
+        "camera bearing = heading_deg + gimbal_yaw_deg",
+        "photos": int(ins.photo[:, at_vp].sum()),
+        "no_photo": int(len(none)),
+        "no_photo_at": [{"order_pos": int(vp_pos[k]), "slot": int(slot)} for slot, k in none],
+        "clamped_viewpoints": ins.clamped_viewpoints,
     }
 
 
@@ -157,6 +185,7 @@ def mission_summary(paths: MissionPaths, doc: dict[str, Any], file_names, plan) 
         "autopilot": doc["autopilot"],
         "waypoints_per_drone": [sum(len(sd["waypoints"]) for sd in d["sorties"]) for d in drones],
         "photos_per_drone": [sum(sd["photos"] for sd in d["sorties"]) for d in drones],
+        "aim": {k: doc["aim"][k] for k in ("mode", "photos", "no_photo")},
         "flight_time_s": [_r(sum(sd["flight_time_s"] for sd in d["sorties"]), 1) for d in drones],
         "distance_m": [_r(sum(sd["distance_m"] for sd in d["sorties"]), 1) for d in drones],
         "min_clearance_m": clearance["min_clearance_m"],

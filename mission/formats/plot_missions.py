@@ -67,7 +67,7 @@ def render_missions_png(mesh, sorties, *, title: str = "", dpi: int = 110) -> by
             ls = "-" if s.index == 1 else "--"
             label = f"UAV {i + 1}" if s.index == 1 else None
             ax3.plot(p[:, 0], p[:, 1], p[:, 2], ls, color=c, lw=1.0, label=label)
-            insp = np.asarray(s.photo)
+            insp = np.asarray(s.photo[i])
             ax3.scatter(p[insp, 0], p[insp, 1], p[insp, 2], s=4, color=c)
             ax2.plot(p[:, 0], p[:, 1], ls, color=c, lw=0.9, label=label)
             ax2.plot(p[0, 0], p[0, 1], "^", color=c, ms=6)

@@ -5,9 +5,11 @@
 1. :func:`inspection_stage`: the inspection sequence (the viewpoints in visiting order
    with the planner's detour points, ``PlanResult.leader_detours``, between them, flown
    without photo in the frame of the viewpoint they leave), the formation's slots along
-   it (:func:`mission.paths.formation_paths.follower_waypoints`, paper eqs. 2-3), the
-   vehicle heading (the formation frame's, the one the coverage estimate assumes) and
-   the gimbal pitch (:func:`mission.paths.gimbal.aim_along`);
+   it (:func:`mission.paths.formation_paths.follower_waypoints`, paper eqs. 2-3), and
+   each slot's camera: with the planner's per-drone aim (``PlanResult.aim``) its
+   position, direction and photo flag at each viewpoint, else the leader's look from the
+   formation slot; split into vehicle heading and gimbal angles by
+   :func:`mission.paths.gimbal.split_aim`;
 2. :func:`launch_stage`: the home and each drone's launch point
    (:mod:`mission.paths.launch`);
 3. :func:`slot_stage`: which drone takes which slot at each point
@@ -40,7 +42,7 @@ from mission.paths.check_report import MissionChecks, check_mission
 from mission.paths.checks import ObstacleTops, SurfaceIndex
 from mission.paths.drone_legs import DroneLegRoutes, route_drone_legs
 from mission.paths.formation_paths import apply_slots, assign_slots, follower_waypoints
-from mission.paths.gimbal import aim_along
+from mission.paths.gimbal import camera_axis, look_pitch_deg, split_aim
 from mission.paths.launch import Home, launch_points, plan_home
 from mission.paths.sorties import SortiePath, split_sorties
 from mission.paths.transit import TransitRouter
@@ -57,9 +59,20 @@ class Inspection:
     offsets_m : (n_uav, 3) float, the formation's offsets (leader body frame).
     leader_m : (s, 3) float, the virtual leader along the sequence (viewpoints and detours).
     vp : (s,) int, visiting-order position of each point, -1 for detour points.
-    slots_m : (n_uav, s, 3) float, slot i (offset i) at each point.
-    yaw_rad : (s,) float, formation heading; pitch_deg : (s,) float, gimbal pitch (clamped).
-    clamped_viewpoints : int, viewpoints whose wanted pitch is outside the gimbal's range.
+    slots_m : (n_uav, s, 3) float, slot i at each point: where its camera takes its photo
+        at a viewpoint (the planner's per-drone aim may have moved it along its axis),
+        the formation slot (leader + offset i) at a detour point.
+    yaw_rad : (n_uav, s) float, the heading of the drone in slot i; pitch_deg : (n_uav, s)
+        float, its gimbal pitch (clamped); gimbal_yaw_deg : (n_uav, s) float, its gimbal
+        yaw (clockwise from the nose; 0 without a gimbal yaw axis). A detour point keeps
+        the aim of the viewpoint it leaves.
+    photo : (n_uav, s) bool, slot i takes a photo there (viewpoints only; none where its
+        footprint holds no structure).
+    camera_axis : (n_uav, s, 3) float, the optical axis those angles give.
+    clamped_viewpoints : int, viewpoints where some camera's wanted pitch is outside the
+        gimbal's range.
+    aim : 'per_drone' (the planner's per-drone aim) or 'parallel' (every camera along the
+        leader's look: the paper's mode, a hand-made plan, or ``mission.formation_tilt: false``).
     """
 
     viewpoints_m: np.ndarray
@@ -71,6 +84,10 @@ class Inspection:
     yaw_rad: np.ndarray
     pitch_deg: np.ndarray
     clamped_viewpoints: int
+    gimbal_yaw_deg: np.ndarray | None = None
+    photo: np.ndarray | None = None
+    camera_axis: np.ndarray | None = None
+    aim: str = "parallel"
 
     @property
     def n_uav(self) -> int:
@@ -92,7 +109,8 @@ class DroneSequence:
     points_m : (n_uav, s, 3) float, each drone's waypoints (its slot's, plus the points
         of its legs routed alone).
     leader_m : (s, 3) float; vp : (s,) int (-1: detour or inserted point);
-    yaw_rad, pitch_deg : (s,) float, as in :class:`Inspection`.
+    yaw_rad, pitch_deg, gimbal_yaw_deg : (n_uav, s) float, each drone's heading and gimbal
+        angles; photo : (n_uav, s) bool (as in :class:`Inspection`, for the slot it is in).
     slot : (s, n_uav) int, the slot each drone occupies at each point.
     leg_routes : the per-drone routes (None: not tried).
     """
@@ -104,6 +122,8 @@ class DroneSequence:
     pitch_deg: np.ndarray
     slot: np.ndarray
     leg_routes: DroneLegRoutes | None = None
+    gimbal_yaw_deg: np.ndarray | None = None
+    photo: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -135,11 +155,35 @@ def _arr(plan, name: str, shape_tail: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+def _plan_aim(plan, n: int, n_uav: int, tilt: bool):
+    """The planner's per-drone aim of ``plan`` if it can be flown as given, else None."""
+    aim = getattr(plan, "aim", None)
+    if aim is None or aim.mode != "per_drone":
+        return None
+    want = (n, n_uav)
+    for name in ("yaw_rad", "pitch_deg", "photo"):
+        a = np.asarray(getattr(aim, name))
+        if a.shape != want:
+            raise MissionError(f"plan.aim.{name}: expected shape {want} (viewpoints, drones), got {a.shape}")
+    pos = np.asarray(aim.positions_m, dtype=np.float64)
+    if pos.shape != (n, n_uav, 3) or not np.all(np.isfinite(pos)):
+        raise MissionError(f"plan.aim.positions_m: expected finite values of shape {(n, n_uav, 3)}, got {pos.shape}")
+    if not tilt:
+        log.warning("aim: the planner's per-drone aim assumes mission.formation_tilt: true; "
+                    "flying the paper's parallel cameras instead")
+        return None
+    return aim
+
+
 def inspection_stage(plan, scenario) -> Inspection:
-    """Stage 1: the formation's slots, heading and gimbal pitch along the inspection sequence.
+    """Stage 1: the slots, each drone's heading and gimbal angles, and its photos, along the
+    inspection sequence.
 
     ``plan`` : planner.pipeline.PlanResult; ``scenario`` : its ``mission.formation_tilt``
-    and the vehicle's gimbal range are used.
+    and the vehicle's gimbal are used. With the planner's per-drone aim (``plan.aim``,
+    ``aim.mode: per_drone``) every camera is where and how the planner aimed it at each
+    viewpoint (its coverage estimate assumed exactly that); else every camera looks along
+    the leader's look from its formation slot, with a photo at every viewpoint.
 
     Raises
     ------
@@ -154,20 +198,10 @@ def inspection_stage(plan, scenario) -> Inspection:
     offsets = np.asarray(plan.formation.offsets_m, dtype=np.float64).reshape(-1, 3)
     if len(offsets) == 0 or not np.all(np.isfinite(offsets)):
         raise MissionError("plan.formation.offsets_m: needs one finite (x, y, z) offset per drone")
-    n = len(lead)
+    n, n_uav = len(lead), len(offsets)
     order = np.asarray(plan.order, dtype=np.int64).reshape(-1) if plan.order is not None else np.arange(n)
     if len(order) != n:
         order = np.arange(n)
-    aim = aim_along(look, pitch_min_deg=prof.gimbal_pitch_min_deg, pitch_max_deg=prof.gimbal_pitch_max_deg)
-    n_clamped = int(aim.clamped.sum())
-    if n_clamped:
-        log.warning(
-            "gimbal: %d viewpoint(s) need a pitch outside [%g, %g] deg (e.g. %.1f deg); clamped",
-            n_clamped,
-            prof.gimbal_pitch_min_deg,
-            prof.gimbal_pitch_max_deg,
-            float(aim.wanted_pitch_deg[aim.clamped][0]),
-        )
     seq_lead, seq_frame, seq_vp = inspection_sequence(lead, getattr(plan, "leader_detours", ()) or ())
     # a detour point keeps the frame of the viewpoint it leaves (the formation turns on
     # the last leg into the next one); the heading is the formation frame's
@@ -175,9 +209,36 @@ def inspection_stage(plan, scenario) -> Inspection:
     # the roof tiles' axis), so that camera footprints are those the coverage assumed
     formation = dataclasses.replace(plan.formation, offsets_m=offsets)
     fw = follower_waypoints(seq_lead, look[seq_frame], formation, tilt=mp.formation_tilt)
+    slots = fw.points_m.copy()
+    aim = _plan_aim(plan, n, n_uav, mp.formation_tilt)
+    at_vp = seq_vp >= 0
+    if aim is not None:
+        cam_yaw = np.asarray(aim.yaw_rad, dtype=np.float64).T[:, seq_frame]
+        cam_pitch = np.asarray(aim.pitch_deg, dtype=np.float64).T[:, seq_frame]
+        photo = np.asarray(aim.photo, dtype=bool).T[:, seq_frame] & at_vp[None, :]
+        slots[:, at_vp] = np.asarray(aim.positions_m, dtype=np.float64).transpose(1, 0, 2)[:, seq_vp[at_vp]]
+    else:
+        cam_yaw = np.broadcast_to(fw.yaw_rad, (n_uav, len(seq_vp))).copy()
+        cam_pitch = np.broadcast_to(look_pitch_deg(look)[seq_frame], (n_uav, len(seq_vp))).copy()
+        photo = np.broadcast_to(at_vp, (n_uav, len(seq_vp))).copy()
+    da = split_aim(cam_yaw, cam_pitch, fw.yaw_rad, pitch_min_deg=prof.gimbal_pitch_min_deg,
+                   pitch_max_deg=prof.gimbal_pitch_max_deg, gimbal_yaw=prof.gimbal_yaw,
+                   yaw_min_deg=prof.gimbal_yaw_min_deg, yaw_max_deg=prof.gimbal_yaw_max_deg)
+    n_clamped = int(da.clamped[:, at_vp].any(axis=0).sum())
+    if n_clamped:
+        log.warning(
+            "gimbal: %d viewpoint(s) need a pitch outside [%g, %g] deg (e.g. %.1f deg); clamped",
+            n_clamped,
+            prof.gimbal_pitch_min_deg,
+            prof.gimbal_pitch_max_deg,
+            float(da.wanted_pitch_deg[da.clamped][0]),
+        )
     return Inspection(
-        viewpoints_m=lead, order=order, offsets_m=offsets, leader_m=seq_lead, vp=seq_vp, slots_m=fw.points_m,
-        yaw_rad=fw.yaw_rad, pitch_deg=aim.gimbal_pitch_deg[seq_frame], clamped_viewpoints=n_clamped,
+        viewpoints_m=lead, order=order, offsets_m=offsets, leader_m=seq_lead, vp=seq_vp, slots_m=slots,
+        yaw_rad=da.yaw_rad, pitch_deg=da.gimbal_pitch_deg, clamped_viewpoints=n_clamped,
+        gimbal_yaw_deg=da.gimbal_yaw_deg, photo=photo,
+        camera_axis=camera_axis(da.yaw_rad, da.gimbal_pitch_deg, da.gimbal_yaw_deg),
+        aim="parallel" if aim is None else "per_drone",
     )
 
 
@@ -228,8 +289,20 @@ def slot_stage(inspection: Inspection, scenario) -> DroneSequence:
     else:
         slot = np.broadcast_to(np.arange(ins.n_uav), (len(ins.vp), ins.n_uav))
         points = ins.slots_m
-    return DroneSequence(points_m=points, leader_m=ins.leader_m, vp=ins.vp, yaw_rad=ins.yaw_rad,
-                         pitch_deg=ins.pitch_deg, slot=slot)
+    per_slot = {name: _per_slot(ins, name) for name in ("yaw_rad", "pitch_deg", "gimbal_yaw_deg", "photo")}
+    k = np.arange(len(ins.vp))[None, :]
+    drone = {name: a[np.asarray(slot).T, k] for name, a in per_slot.items()}
+    return DroneSequence(points_m=points, leader_m=ins.leader_m, vp=ins.vp, slot=slot, **drone)
+
+
+def _per_slot(ins: Inspection, name: str) -> np.ndarray:
+    """(n_uav, s) array of ``ins.<name>`` (a hand-built Inspection may give (s,) or None)."""
+    a = getattr(ins, name)
+    s = len(ins.vp)
+    if a is None:
+        a = np.zeros(s) if name != "photo" else ins.vp >= 0
+    a = np.asarray(a)
+    return np.broadcast_to(a, (ins.n_uav, s)).copy() if a.ndim == 1 else a
 
 
 def leg_routing_stage(seq: DroneSequence, plan, scenario) -> DroneSequence:
@@ -251,9 +324,11 @@ def leg_routing_stage(seq: DroneSequence, plan, scenario) -> DroneSequence:
         routes.report["legs_routed"], mp.safety_margin_m, routes.report["drone_legs_routed"],
         routes.report["points_inserted"],
     )
+    ins = routes.inserted
     return DroneSequence(
-        points_m=points, leader_m=points.mean(axis=0) + lead_shift, vp=np.where(routes.inserted, -1, seq.vp[src]),
-        yaw_rad=seq.yaw_rad[src], pitch_deg=seq.pitch_deg[src], slot=np.asarray(seq.slot)[src], leg_routes=routes,
+        points_m=points, leader_m=points.mean(axis=0) + lead_shift, vp=np.where(ins, -1, seq.vp[src]),
+        yaw_rad=seq.yaw_rad[:, src], pitch_deg=seq.pitch_deg[:, src], slot=np.asarray(seq.slot)[src],
+        leg_routes=routes, gimbal_yaw_deg=seq.gimbal_yaw_deg[:, src], photo=seq.photo[:, src] & ~ins[None, :],
     )
 
 
@@ -273,7 +348,7 @@ def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario) -> Sorties:
     obstacles = ObstacleTops(surface.points, mp.safety_margin_m) if mp.route_over and transit is None else None
     sorties, endurance = split_sorties(
         seq.points_m, seq.yaw_rad, seq.pitch_deg, launch.launch_m, mp, prof, obstacles=obstacles, seq_vp=seq.vp,
-        transit=transit, leader_m=seq.leader_m,
+        transit=transit, leader_m=seq.leader_m, gimbal_yaw_deg=seq.gimbal_yaw_deg, photo=seq.photo,
     )
     if len(sorties) > 1:
         log.warning("endurance: the mission needs %d sorties (budget %.0f s each)", len(sorties), endurance["budget_s"])

@@ -11,7 +11,8 @@ transit     up (or down) above the launch point to the drone's own transit layer
             then level to above/below its first slot (the next leg, vertical, ends on
             the first viewpoint); layers keep the drones apart
             (:func:`mission.paths.transit.transit_layers`)
-inspect     the formation's viewpoints of this sortie, each with a photo
+inspect     the formation's viewpoints of this sortie, each drone with a photo where its
+            footprint holds structure (and a hold at every viewpoint)
 return      up or down from the last viewpoint to the drone's return layer, then
             level back to above the own launch point
 land        NAV_LAND onto the own launch point
@@ -55,9 +56,14 @@ class SortiePath:
     kinds : (m,) str, 'launch', 'takeoff', 'transit', 'inspect', 'return', 'land'.
     order_pos : (m,) int, position in the visiting order of inspection waypoints, -1 else.
     seq_index : (m,) int, index in the inspection sequence (viewpoints and detours), -1 else.
-    yaw_rad : (m,) float, vehicle heading (planning frame, CCW from +x).
-    gimbal_pitch_deg : (m,) float, commanded gimbal pitch (0 = forward on transit).
-    photo : (m,) bool.
+    yaw_rad : (n_uav, m) float, each drone's vehicle heading (planning frame, CCW from +x).
+    gimbal_pitch_deg : (n_uav, m) float, its commanded gimbal pitch (0 = forward on transit).
+    photo : (n_uav, m) bool, it takes a photo there (a drone whose footprint holds no
+        structure at a viewpoint flies its slot and holds, without a photo).
+    gimbal_yaw_deg : (n_uav, m) float, its gimbal yaw relative to the nose, clockwise
+        positive (0 without a gimbal yaw axis), or None: 0 everywhere.
+    viewpoint : (m,) bool, the waypoint is a viewpoint (every drone holds there, photo or
+        not, so the formation stays in step), or None: where any drone takes a photo.
     timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
     hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
     wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
@@ -88,6 +94,23 @@ class SortiePath:
     routed_in: bool = False
     routed_out: bool = False
     unroutable: tuple[str, ...] = ()
+    gimbal_yaw_deg: np.ndarray | None = None
+    viewpoint: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        u, m = self.points_m.shape[:2]
+        for name in ("yaw_rad", "gimbal_pitch_deg", "photo", "gimbal_yaw_deg"):
+            a = getattr(self, name)
+            if a is None:
+                a = np.zeros((u, m))
+            a = np.asarray(a)
+            if a.shape == (m,):  # one value for every drone
+                a = np.broadcast_to(a, (u, m)).copy()
+            if a.shape != (u, m):
+                raise MissionError(f"SortiePath.{name}: expected shape {(u, m)} (drones, waypoints), got {a.shape}")
+            object.__setattr__(self, name, a)
+        if self.viewpoint is None:
+            object.__setattr__(self, "viewpoint", np.asarray(self.photo, bool).any(axis=0))
 
     @property
     def time_s(self) -> float:
@@ -116,6 +139,8 @@ def build_sortie(
     seq_vp: np.ndarray | None = None,
     transit: TransitRouter | None = None,
     leader_m: np.ndarray | None = None,
+    gimbal_yaw_deg: np.ndarray | None = None,
+    photo: np.ndarray | None = None,
 ) -> SortiePath:
     """Assemble one sortie over the viewpoints ``start:stop``.
 
@@ -123,10 +148,15 @@ def build_sortie(
     ----------
     inspect_m : (n_uav, n, 3) float
         Every drone's inspection waypoints in visiting order.
-    yaw_rad : (n,) float
-        Formation heading at each viewpoint.
-    pitch_deg : (n,) float
-        Gimbal pitch at each viewpoint (already clamped to the gimbal's range).
+    yaw_rad : (n_uav, n) float (or (n,): the same for all)
+        Each drone's vehicle heading at each point.
+    pitch_deg : (n_uav, n) float (or (n,))
+        Its gimbal pitch (already clamped to the gimbal's range).
+    gimbal_yaw_deg : (n_uav, n) float or None
+        Its gimbal yaw (clockwise from the nose); None: 0.
+    photo : (n_uav, n) bool or None
+        Whether it takes a photo at each point (only viewpoints can have one); None: at
+        every viewpoint.
     launch_m : (n_uav, 3) float
         Launch points.
     start, stop : int
@@ -191,20 +221,33 @@ def build_sortie(
     pts = np.stack(cols, axis=1)
     m = pts.shape[1]
 
-    yaw_v = np.asarray(yaw_rad, dtype=np.float64)[start:stop]
-    pitch_v = np.asarray(pitch_deg, dtype=np.float64)[start:stop]
-    yaw = np.empty(m)
-    pitch = np.zeros(m)
+    n_all = np.asarray(inspect_m).shape[1]
+
+    def per_drone(a, default) -> np.ndarray:
+        a = np.full(n_all, default) if a is None else np.asarray(a)
+        return np.broadcast_to(a, (n_uav, n_all))[:, start:stop] if a.ndim == 1 else a[:, start:stop]
+
+    yaw_v = per_drone(yaw_rad, 0.0).astype(np.float64)
+    pitch_v = per_drone(pitch_deg, 0.0).astype(np.float64)
+    gyaw_v = per_drone(gimbal_yaw_deg, 0.0).astype(np.float64)
+    photo_v = per_drone(photo, True).astype(bool)
+    yaw = np.empty((n_uav, m))
+    pitch = np.zeros((n_uav, m))
+    gyaw = np.zeros((n_uav, m))
     order_pos = np.full(m, -1, dtype=np.int64)
-    photo = np.zeros(m, dtype=bool)
-    yaw[:n_before] = yaw_v[0]
-    yaw[n_before : n_before + k] = yaw_v
-    yaw[n_before + k :] = yaw_v[-1]
-    pitch[n_before : n_before + k] = pitch_v
-    order_pos[n_before : n_before + k] = vp
+    photo = np.zeros((n_uav, m), dtype=bool)
+    ins_part = slice(n_before, n_before + k)
+    yaw[:, :n_before] = yaw_v[:, :1]
+    yaw[:, ins_part] = yaw_v
+    yaw[:, n_before + k :] = yaw_v[:, -1:]
+    pitch[:, ins_part] = pitch_v
+    gyaw[:, ins_part] = gyaw_v
+    order_pos[ins_part] = vp
     seq_index = np.full(m, -1, dtype=np.int64)
-    seq_index[n_before : n_before + k] = np.arange(start, stop)
-    photo[n_before : n_before + k] = vp >= 0
+    seq_index[ins_part] = np.arange(start, stop)
+    viewpoint = np.zeros(m, dtype=bool)
+    viewpoint[ins_part] = vp >= 0
+    photo[:, ins_part] = photo_v & (vp >= 0)[None, :]
 
     timing = sync_from_profile(pts, profile)
     # the landing leg follows NAV_LAND's own profile, not the waypoint controller's
@@ -231,7 +274,7 @@ def build_sortie(
     hold[:, 1:-1] = np.maximum(wait, 0.0)
     hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
     waits = hold.copy()
-    hold[:, photo] += math.ceil(profile.hold_s)
+    hold[:, viewpoint] += math.ceil(profile.hold_s)  # every drone: the formation stays in step
     flight = arrival.sum(axis=1) + hold.sum(axis=1)
     dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     return SortiePath(
@@ -245,6 +288,8 @@ def build_sortie(
         yaw_rad=yaw,
         gimbal_pitch_deg=pitch,
         photo=photo,
+        gimbal_yaw_deg=gyaw,
+        viewpoint=viewpoint,
         timing=timing,
         hold_s=hold,
         wait_s=waits,
@@ -282,6 +327,8 @@ def split_sorties(
     seq_vp: np.ndarray | None = None,
     transit: TransitRouter | None = None,
     leader_m: np.ndarray | None = None,
+    gimbal_yaw_deg: np.ndarray | None = None,
+    photo: np.ndarray | None = None,
 ) -> tuple[list[SortiePath], dict]:
     """Split the inspection into sorties that each fit the battery budget.
 
@@ -306,7 +353,7 @@ def split_sorties(
     is_vp = vp_all >= 0
     vp_idx = np.flatnonzero(is_vp)  # sorties start and end on viewpoints
     budget = profile.sortie_budget_s
-    kw = dict(seq_vp=vp_all, leader_m=leader_m)
+    kw = dict(seq_vp=vp_all, leader_m=leader_m, gimbal_yaw_deg=gimbal_yaw_deg, photo=photo)
     if transit is not None:
         # the trial sorties below start and end on every viewpoint: route the leader's
         # approach / return of each at once (one batch instead of one search per trial)

@@ -70,7 +70,7 @@ def test_files_and_summary(exported):
 
 def test_missions_json_shape(exported):
     out, _, doc = exported
-    assert doc["version"] == 1 and doc["scenario"] == "box" and doc["autopilot"] == "ardupilot"
+    assert doc["version"] == 2 and doc["scenario"] == "box" and doc["autopilot"] == "ardupilot"
     assert set(doc["origin"]) == {"lat_deg", "lon_deg", "alt_amsl_m", "heading_deg"}
     assert doc["home"]["source"] == "default beside the model"
     assert len(doc["drones"]) == 4
