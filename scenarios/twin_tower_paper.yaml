@@ -28,3 +28,6 @@ mission:
   max_alt_m: 720.0
 routing:
   mode: straight
+aim:
+  # the paper's parallel cameras: every follower along the leader's look, a photo everywhere
+  mode: parallel

@@ -30,11 +30,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mission.config.scenario import Scenario, load_scenario
 from mission.errors import MissionError
 from mission.formats.export import export_missions
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
-from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
+from planner.aim import AimLimits
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
 from planner.pipeline import PlanResult, PlanSettings, plan
@@ -121,6 +122,9 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
             "w_f_m": f.w_f_m,
             "offsets_m": f.offsets_m.tolist(),
             "n_uav": f.n_uav,
+            "spacing": scenario.formation.spacing,
+            "scale_w": f.scale_w,
+            "scale_h": f.scale_h,
         },
         "viewpoints": {
             "count": len(vp),
@@ -134,9 +138,52 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
         "solvers": result.solver_runs,
         "home_m": None if result.home_m is None else [float(x) for x in result.home_m],
         "coverage": result.coverage,
+        "aim": result.aim_report,
+        "spacing": result.spacing,
         "routing": result.routing,
         "timings_s": timings,
     }
+
+
+def aim_limits(scenario: Scenario) -> AimLimits:
+    """What the drones allow the planner's aim and spacing: the vehicle's gimbal pitch range,
+    the mission's safety margin (or the viewpoints' follower clearance, if larger) and
+    minimum separation."""
+    v, mp = scenario.vehicle, scenario.mission
+    return AimLimits(pitch_min_deg=v.gimbal_pitch_min_deg, pitch_max_deg=v.gimbal_pitch_max_deg,
+                     clearance_m=max(mp.safety_margin_m, scenario.viewpoints.follower_clearance_m),
+                     min_separation_m=mp.min_separation_m)
+
+
+def aim_lines(result: PlanResult) -> list[str]:
+    """The summary's lines on the cameras' aim and the formation's spacing."""
+    a, lines = result.aim_report, []
+    if a:
+        def pct(x):
+            return "n/a" if x is None else f"{100 * x:.0f}%"
+
+        def deg(x):
+            return "n/a" if x is None else f"{x:.1f} deg"
+
+        def pct1(x):
+            return "n/a" if x is None else f"{100 * x:.1f}%"
+
+        p = a["parallel"]
+        lines.append(
+            f"aim ({a['mode']}): {a['photos']} photos of {a['cameras']} cameras, {a['no_structure']} see no structure"
+            + (" (no photo)" if a["mode"] == "per_drone" else "")
+            + f"; axis on the structure {pct(a['photos_axis_on_structure'])}, incidence median "
+            f"{deg(a['photos_incidence_median_deg'])}, 90th percentile {deg(a['photos_incidence_p90_deg'])}"
+            + (f" (parallel cameras: {pct(p['axis_on_structure'])}, {deg(p['incidence_median_deg'])}, "
+               f"{deg(p['incidence_p90_deg'])})" if a["mode"] == "per_drone" else "")
+        )
+        by_aim = (result.coverage or {}).get("by_aim")
+        if by_aim:
+            lines.append("coverage overall by aim: " + ", ".join(f"{m} {pct1(c['overall'])}" for m, c in by_aim.items()))
+    sp = result.spacing
+    if sp and sp.get("message"):
+        lines.append(sp["message"])
+    return lines
 
 
 def _m(x: float | None) -> str:
@@ -209,6 +256,7 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
                 )
         else:
             lines.append("legs flown straight (routing.mode: straight, the paper's)")
+    lines.extend(aim_lines(result))
     lines.append("(* = path written to leader_path.csv)")
     return "\n".join(lines)
 
@@ -244,8 +292,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = plan(
             mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
-                               coverage=scenario.coverage, solver=solver, routing=scenario.routing),
+                               coverage=scenario.coverage, solver=solver, routing=scenario.routing, aim=scenario.aim),
             home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
+            aim_limits=aim_limits(scenario),
         )
     finally:
         bar.close()

@@ -21,6 +21,8 @@ Sections (all optional except ``model``; every field has a default):
 ``vehicle``    :class:`mission.config.vehicle_profile.VehicleProfile`
 ``mission``    :class:`mission.config.params.MissionParams`
 ``routing``    :class:`planner.routing.RoutingParams`
+``aim``        :class:`planner.aim.AimParams` (per-drone aim, the default, or the
+               paper's parallel cameras)
 =============  ==========================================
 """
 
@@ -39,6 +41,7 @@ from mission.config.origin import GeoOrigin
 from mission.config.params import MissionParams
 from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FieldError, ScenarioError
+from planner.aim import AimParams
 from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.formation import Camera, FormationSpec
@@ -58,6 +61,7 @@ SECTIONS: dict[str, type] = {
     "vehicle": VehicleProfile,
     "mission": MissionParams,
     "routing": RoutingParams,
+    "aim": AimParams,
 }
 TOP_LEVEL = {"name", "description", *SECTIONS}
 
@@ -87,6 +91,7 @@ class Scenario:
     vehicle: VehicleProfile = field(default_factory=VehicleProfile)
     mission: MissionParams = field(default_factory=MissionParams)
     routing: RoutingParams = field(default_factory=RoutingParams)
+    aim: AimParams = field(default_factory=AimParams)
     description: str = ""
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 

@@ -55,6 +55,15 @@ def test_builtin_scenario_end_to_end(tmp_path, capsys):
     assert all(r["stop_reason"] != "time_limit" for r in aco["per_run"])
     assert 0 < report["coverage"]["overall"] <= 1
     assert set(report["coverage"]["by_mode"]) == {"full", "paper"}
+    # every drone aimed at its own patch, the paper's parallel cameras next to it
+    aim = report["aim"]
+    assert aim["mode"] == "per_drone" and report["coverage"]["aim"] == "per_drone"
+    assert aim["photos"] + aim["no_structure"] == aim["cameras"] == 4 * n
+    assert aim["photos_axis_on_structure"] > aim["parallel"]["axis_on_structure"]
+    assert set(report["coverage"]["by_aim"]) == {"per_drone", "parallel"}
+    aim_line = next(l for l in printed.splitlines() if l.startswith("aim (per_drone):"))
+    assert f"{aim['photos']} photos of {aim['cameras']} cameras" in aim_line
+    assert report["spacing"]["spacing"] == "paper" and report["formation"]["scale_w"] == 1.0
     assert "missions" in report and "total" in report["timings_s"]
     pts, look = read_leader_csv(out / "leader_path.csv")
     assert (out / "leader_path.csv").read_text().splitlines()[0] == "x,y,z,lx,ly,lz"
@@ -94,6 +103,8 @@ BAD = {
     "vehicle field": lambda t: _scenario(t, extra="vehicle:\n  reserve_fraction: 1.5\n"),
     "mission field": lambda t: _scenario(t, extra="mission:\n  fail_on: altitude\n"),
     "launch points": lambda t: _scenario(t, extra="mission:\n  launch_points_m: [[0, 0, 0], [6, 0, 0]]\n"),
+    "aim mode": lambda t: _scenario(t, extra="aim:\n  mode: sideways\n"),
+    "spacing": lambda t: _scenario(t, extra="formation:\n  spacing: 10\n"),
 }
 NEEDLES = {
     "missing scenario": "scenario file not found", "missing model": "not found",
@@ -104,6 +115,8 @@ NEEDLES = {
     "vehicle field": "s.yaml: vehicle.reserve_fraction: must be in [0, 1), got 1.5",
     "mission field": "s.yaml: mission.fail_on: must be a list of check names",
     "launch points": "mission.launch_points_m: must give 4 points",
+    "aim mode": "s.yaml: aim.mode: must be one of 'per_drone', 'parallel', got 'sideways'",
+    "spacing": "s.yaml: formation.spacing: must be one of 'paper', 'auto', got 10",
 }
 
 
@@ -207,3 +220,24 @@ def test_scenario_home_is_planned_and_flown(tmp_path):
     launch = np.array([[d["launch"][k] for k in ("x", "y", "z")] for d in doc["drones"]])
     np.testing.assert_allclose(launch.mean(axis=0), [-30.0, -12.0, 0.0], atol=2e-3)
     assert json.loads((out / "report.json").read_text())["home_m"] == [-30.0, -12.0, 0.0]
+
+
+def test_a_structure_narrower_than_the_formation_is_reported_and_auto_spacing_tightens_it(tmp_path, capsys):
+    trimesh.creation.cylinder(radius=5.0, height=30.0, sections=32).apply_translation([0, 0, 15]).export(
+        tmp_path / "column.stl")
+    base = "name: column\nmodel:\n  path: column.stl\nsolver:\n  name: baf\ncoverage:\n  samples: 2000\n"
+    printed, reports = {}, {}
+    for spacing in ("paper", "auto"):
+        scen = tmp_path / f"{spacing}.yaml"
+        scen.write_text(base + f"formation:\n  spacing: {spacing}\n")
+        assert main([str(scen), "-o", str(tmp_path / spacing)]) == 0
+        printed[spacing] = capsys.readouterr().out
+        reports[spacing] = json.loads((tmp_path / spacing / "report.json").read_text())
+    paper, auto = reports["paper"], reports["auto"]
+    assert paper["spacing"]["wider_than_structure"] and auto["spacing"]["wider_than_structure"]
+    line = next(l for l in printed["paper"].splitlines() if l.startswith("the formation's footprint"))
+    assert line.startswith("the formation's footprint (48 m x 34 m) is wider than the structure (10 m across")
+    assert "formation.spacing: auto would space the drones" in line and line == paper["spacing"]["message"]
+    assert auto["formation"]["spacing"] == "auto" and auto["formation"]["scale_w"] < 1.0
+    assert auto["formation"]["w_f_m"] < paper["formation"]["w_f_m"]
+    assert auto["formation"]["w_f_m"] == pytest.approx(paper["spacing"]["auto"]["w_f_m"], abs=1e-3)

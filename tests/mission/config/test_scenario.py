@@ -38,6 +38,15 @@ def test_turtle_tower_yaml(shared_dir):
     np.testing.assert_allclose(mesh.extents, [150.0, 210.0, 231.0], atol=0.05)
 
 
+def test_the_paper_scenarios_keep_the_parallel_cameras_and_the_others_aim_per_drone():
+    for path in sorted(SCENARIOS.glob("*.yaml")):
+        s = load_scenario(path)
+        paper = path.stem.endswith("_paper")
+        assert s.aim.mode == ("parallel" if paper else "per_drone"), path.name
+        assert s.formation.spacing == "paper", path.name  # eqs. 1-3 unless a scenario asks for auto
+    assert load_scenario(None).aim.mode == "per_drone"
+
+
 @pytest.mark.parametrize(
     "section, field, value, needle",
     [
@@ -48,6 +57,8 @@ def test_turtle_tower_yaml(shared_dir):
         ("viewpoints", "mode", "fancy", "viewpoints.mode: must be one of"),
         ("coverage", "samples", 5, "coverage.samples: must be"),
         ("formation", "colour", "red", "formation.colour: unknown field"),
+        ("aim", "mode", "parallel_cameras", "aim.mode: must be one of 'per_drone', 'parallel'"),
+        ("aim", "range_factor", 0.5, "aim.range_factor: must be in [1, 10], got 0.5"),
     ],
 )
 def test_bad_fields_name_file_and_field(tmp_path, section, field, value, needle):
