@@ -76,7 +76,7 @@ from planner.validation import check_bool, check_choice, check_number
 AIM_MODES = ("per_drone", "parallel")
 
 #: Two cameras of a viewpoint are kept this much farther apart than the minimum separation.
-SEPARATION_MARGIN_M = 1.0
+SEPARATION_MARGIN_M = 2.0
 #: A camera moves along its axis only once the axis turned less than this in an iteration.
 MOVE_BELOW_TURN_DEG = 5.0
 #: Shorter moves tried when a full move breaks the clearance (fractions of the move).

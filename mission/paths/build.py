@@ -175,6 +175,26 @@ def _plan_aim(plan, n: int, n_uav: int, tilt: bool):
     return aim
 
 
+def _detours_above_floor(plan, lead: np.ndarray, slots: np.ndarray, at_vp: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """The planner's detour points lifted so that no drone flies below the viewpoints'
+    floor (``viewpoints.min_drone_height_m`` above the model's base, the floor every
+    viewpoint was lifted to): a detour routed for the leader near the ground would take
+    the formation's lower drones under it. lead : (s, 3); slots : (n_uav, s, 3)."""
+    floor = (getattr(getattr(plan, "viewpoints", None), "height_report", None) or {}).get("floor_z_m")
+    if floor is None or at_vp.all():
+        return lead, slots
+    lift = np.where(at_vp, 0.0, np.maximum(float(floor) - slots[:, :, 2].min(axis=0), 0.0))
+    if not lift.any():
+        return lead, slots
+    log.info("detours: %d detour point(s) lifted over the %.1f m floor (up to %.1f m)",
+             int((lift > 0).sum()), float(floor), float(lift.max()))
+    lead, slots = lead.copy(), slots.copy()
+    lead[:, 2] += lift
+    slots[:, :, 2] += lift[None, :]
+    return lead, slots
+
+
 def inspection_stage(plan, scenario) -> Inspection:
     """Stage 1: the slots, each drone's heading and gimbal angles, and its photos, along the
     inspection sequence.
@@ -212,6 +232,7 @@ def inspection_stage(plan, scenario) -> Inspection:
     slots = fw.points_m.copy()
     aim = _plan_aim(plan, n, n_uav, mp.formation_tilt)
     at_vp = seq_vp >= 0
+    seq_lead, slots = _detours_above_floor(plan, seq_lead, slots, at_vp)
     if aim is not None:
         cam_yaw = np.asarray(aim.yaw_rad, dtype=np.float64).T[:, seq_frame]
         cam_pitch = np.asarray(aim.pitch_deg, dtype=np.float64).T[:, seq_frame]

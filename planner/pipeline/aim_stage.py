@@ -38,7 +38,7 @@ class PlanSpacing:
     formation, viewpoints : the paper's, or those of the ``auto`` spacing.
     choice : the rule's choice (:class:`planner.spacing.SpacingChoice`).
     spacing : the scenario's ``formation.spacing``; paper_w_f_m, paper_h_f_m : the paper
-        spacing's formation footprint; structure_m : the model's extents (x, y, z).
+        spacing's formation footprint.
     """
 
     formation: Formation
@@ -47,14 +47,13 @@ class PlanSpacing:
     spacing: str
     paper_w_f_m: float
     paper_h_f_m: float
-    structure_m: tuple[float, float, float]
     timings_s: dict[str, float]
 
     def report(self, aim: CameraAim | None = None) -> dict[str, Any]:
         """report.json ``spacing`` (:func:`planner.spacing.spacing_report`), with the follower
         cameras that see no structure counted when ``aim`` is given."""
         return spacing_report(self.choice, spacing=self.spacing, paper_w_f_m=self.paper_w_f_m,
-                              paper_h_f_m=self.paper_h_f_m, structure_m=self.structure_m,
+                              paper_h_f_m=self.paper_h_f_m,
                               no_structure=None if aim is None else int((~aim.parallel["sees"]).sum()),
                               followers=None if aim is None else int(aim.photo.size))
 
@@ -79,8 +78,7 @@ def choose_formation_spacing(model: Any, formation: Formation, viewpoints: Any, 
         formation = make_formation(camera, spec, scale_w=choice.scale_w, scale_h=choice.scale_h)
         viewpoints = remake(formation)
         timings["viewpoints_auto_spacing"] = time.perf_counter() - t
-    extents = tuple(float(x) for x in model.mesh.extents)
-    return PlanSpacing(formation, viewpoints, choice, spec.spacing, paper_w, paper_h, extents, timings)  # type: ignore[arg-type]
+    return PlanSpacing(formation, viewpoints, choice, spec.spacing, paper_w, paper_h, timings)
 
 
 @dataclass(frozen=True)

@@ -33,27 +33,32 @@ def _choice(mesh):
 
 def test_a_structure_narrower_than_the_formation_gets_a_tighter_spacing_with_the_overlaps_kept():
     c, form = _choice(column(radius_m=5.0, height_m=30.0))
-    assert c.scale_w < 1.0 and c.score > c.paper_score + 0.5
+    # measured across the column: its 10 m diameter (the scan's rays 0.5 m apart)
+    assert c.width_m == pytest.approx(10.0, abs=1.0) and c.height_m >= 30.0 - 1.0
+    assert c.scale_w < 1.0 and c.scale_h == 1.0  # 30 m high: the paper's 15.6 m up fits
+    assert c.axes_on_structure > c.paper_axes_on_structure + 0.5
     step_w, step_h = paper_steps(CAMERA, SPEC)
     assert c.step_w_m == pytest.approx(c.scale_w * step_w) and c.step_h_m == pytest.approx(c.scale_h * step_h)
     # never closer than the minimum separation (+ margin), and the required overlaps are minimums
     assert min(c.step_w_m, c.step_h_m) >= MIN_SEP + SEPARATION_MARGIN_M - 1e-6
     h, w = footprint(CAMERA)
-    assert 1.0 - c.step_w_m / w >= SPEC.overlap_w and 1.0 - c.step_h_m / h >= SPEC.overlap_h
+    assert 1.0 - c.step_w_m / w >= SPEC.overlap_w - 1e-9 and 1.0 - c.step_h_m / h >= SPEC.overlap_h - 1e-9
     tight = make_formation(CAMERA, SPEC, scale_w=c.scale_w, scale_h=c.scale_h)
     assert tight.w_f_m == pytest.approx(c.w_f_m) and tight.w_f_m < form.w_f_m
-    rep = spacing_report(c, spacing="paper", paper_w_f_m=form.w_f_m, paper_h_f_m=form.h_f_m,
-                         structure_m=(10.0, 10.0, 30.0), no_structure=3, followers=20)
+    rep = spacing_report(c, spacing="paper", paper_w_f_m=form.w_f_m, paper_h_f_m=form.h_f_m, no_structure=3,
+                         followers=20)
     assert rep["wider_than_structure"]
-    assert rep["message"].startswith("the formation's footprint (48 m x 34 m) is wider than the structure (10 m across")
+    assert rep["message"].startswith("the formation's footprint (48 m x 34 m) is wider than the structure (10 m across)")
     assert "3 of 20 follower cameras see no structure; formation.spacing: auto would space the drones" in rep["message"]
 
 
-def test_a_large_structure_keeps_the_paper_spacing():
-    c, form = _choice(box((120.0, 120.0, 80.0)))
-    assert c.is_paper and c.score == c.paper_score
-    rep = spacing_report(c, spacing="paper", paper_w_f_m=form.w_f_m, paper_h_f_m=form.h_f_m,
-                         structure_m=(120.0, 120.0, 80.0), no_structure=0, followers=10)
+def test_a_low_structure_gets_a_lower_formation_and_a_large_one_keeps_the_paper_spacing():
+    low, _ = _choice(box((60.0, 60.0, 12.0)))  # 60 m wide, 12 m high: the paper's 15.6 m up does not fit
+    assert low.scale_w == 1.0 and low.scale_h < 1.0 and low.height_m == pytest.approx(12.0, abs=1.0)
+    big, form = _choice(box((120.0, 120.0, 80.0)))  # corners and ends do not make it narrow
+    assert big.is_paper and big.width_m >= form.w_f_m and big.height_m >= form.h_f_m
+    rep = spacing_report(big, spacing="paper", paper_w_f_m=form.w_f_m, paper_h_f_m=form.h_f_m, no_structure=0,
+                         followers=10)
     assert not rep["wider_than_structure"] and rep["message"] is None
 
 

@@ -150,3 +150,18 @@ def test_the_paper_mode_and_a_hand_made_plan_fly_the_parallel_cameras():
         np.testing.assert_allclose(np.ptp(p.inspection.yaw_rad, axis=0), 0.0, atol=1e-12)
     np.testing.assert_allclose(hand.sorties[0].points_m, paper.sorties[0].points_m)
     np.testing.assert_allclose(hand.sorties[0].yaw_rad, paper.sorties[0].yaw_rad)
+
+
+def test_a_detour_routed_near_the_ground_is_lifted_so_no_drone_flies_under_the_floor():
+    plan = box_plan(n_ring=4, levels=(10.0,), roof=False)
+    n = len(plan.leader_points_m)
+    low = [np.array([[35.0, 35.0, 2.0]])] + [np.zeros((0, 3))] * (n - 2)  # a leader point 2 m up
+    vps = dataclasses.replace(plan.viewpoints, height_report={"floor_z_m": 3.0})
+    lifted = build_paths(dataclasses.replace(plan, leader_detours=tuple(low), viewpoints=vps), box_scenario())
+    ins = lifted.inspection
+    det = ins.vp < 0
+    assert det.sum() == 1
+    assert ins.slots_m[:, det, 2].min() == pytest.approx(3.0)  # the lowest drone on the floor
+    np.testing.assert_allclose(ins.leader_m[det], [[35.0, 35.0, 2.0 + (3.0 - (2.0 - 4.0))]])
+    # the viewpoints themselves are the planner's (already above the floor) and stay
+    np.testing.assert_allclose(ins.slots_m[:, ~det], build_paths(plan, box_scenario()).inspection.slots_m)
