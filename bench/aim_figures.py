@@ -77,7 +77,8 @@ def revolve(profile_rz: np.ndarray, sections: int = 48) -> trimesh.Trimesh:
             a0, a1 = i * sections + j, i * sections + (j + 1) % sections
             faces += [[a0, a1, a1 + sections], [a0, a1 + sections, a0 + sections]]
     for j in range(sections):
-        faces += [[(m - 1) * sections + j, (m - 1) * sections + (j + 1) % sections, top], [bottom, (j + 1) % sections, j]]
+        faces += [[(m - 1) * sections + j, (m - 1) * sections + (j + 1) % sections, top],
+                  [bottom, (j + 1) % sections, j]]
     mesh = trimesh.Trimesh(verts, np.array(faces))
     mesh.fix_normals()
     return mesh

@@ -179,7 +179,8 @@ def aim_lines(result: PlanResult) -> list[str]:
         )
         by_aim = (result.coverage or {}).get("by_aim")
         if by_aim:
-            lines.append("coverage overall by aim: " + ", ".join(f"{m} {pct1(c['overall'])}" for m, c in by_aim.items()))
+            lines.append("coverage overall by aim: "
+                         + ", ".join(f"{m} {pct1(c['overall'])}" for m, c in by_aim.items()))
     sp = result.spacing
     if sp and sp.get("message"):
         lines.append(sp["message"])

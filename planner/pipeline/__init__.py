@@ -49,7 +49,8 @@ from planner.pipeline.stages import (
 )
 
 __all__ = [
-    "LegCosts", "PlanAim", "PlanCoverage", "PlanResult", "PlanSpacing", "aim_stage", "choose_formation_spacing", "PlanSettings", "PlanViewpoints", "PreparedModel", "Progress",
+    "LegCosts", "PlanAim", "PlanCoverage", "PlanResult", "PlanSettings", "PlanSpacing", "PlanViewpoints",
+    "PreparedModel", "Progress", "aim_stage", "choose_formation_spacing",
     "RoutedPath", "ViewpointOrder", "add_flown", "add_improvements_vs_baf", "best_run_index", "build_formation",
     "estimate_plan_coverage", "flown_j", "leg_costs", "make_viewpoints", "order_viewpoints", "plan",
     "prepare_model", "route_path", "summarize_runs",

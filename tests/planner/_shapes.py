@@ -40,7 +40,8 @@ def dome(radius_m: float = 15.0) -> trimesh.Trimesh:
     return revolve(np.column_stack([radius_m * np.cos(t), radius_m * np.sin(t)]))
 
 
-def house(width_m: float = 20.0, length_m: float = 30.0, eave_m: float = 8.0, pitch_deg: float = 20.0) -> trimesh.Trimesh:
+def house(width_m: float = 20.0, length_m: float = 30.0, eave_m: float = 8.0,
+          pitch_deg: float = 20.0) -> trimesh.Trimesh:
     """A gabled house: walls to ``eave_m``, the ridge along y, roof planes at ``pitch_deg``."""
     w, h = width_m / 2, eave_m + width_m / 2 * math.tan(math.radians(pitch_deg))
     sec = np.array([[-w, 0.0], [w, 0.0], [w, eave_m], [0.0, h], [-w, eave_m]])

@@ -48,7 +48,8 @@ def test_a_structure_narrower_than_the_formation_gets_a_tighter_spacing_with_the
     rep = spacing_report(c, spacing="paper", paper_w_f_m=form.w_f_m, paper_h_f_m=form.h_f_m, no_structure=3,
                          followers=20)
     assert rep["wider_than_structure"]
-    assert rep["message"].startswith("the formation's footprint (48 m x 34 m) is wider than the structure (10 m across)")
+    assert rep["message"].startswith(
+        "the formation's footprint (48 m x 34 m) is wider than the structure (10 m across)")
     assert "3 of 20 follower cameras see no structure; formation.spacing: auto would space the drones" in rep["message"]
 
 
