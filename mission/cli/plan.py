@@ -54,6 +54,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mission.config.scenario import Scenario, load_scenario
 from mission.errors import MissionError
 from mission.formats.export import export_missions
 from mission.formats.kml import missions_kml
@@ -62,9 +63,9 @@ from mission.formats.manifest import seal_plan_set
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.formats.plan_file import write_atomic
 from mission.formats.scene import plan_scene
-from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
 from mission.telemetry.plan_log import PLAN_LOG_NAME, write_plan_log
+from planner.aim import AimLimits
 from planner.budget import check_budget, model_size
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
@@ -223,6 +224,9 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
             "offsets_m": f.offsets_m.tolist(),
             "n_uav": f.n_uav,
             "camera": dataclasses.asdict(f.require_camera()),  # replay-flight's flown coverage
+            "spacing": scenario.formation.spacing,
+            "scale_w": f.scale_w,
+            "scale_h": f.scale_h,
         },
         "viewpoints": {
             "count": len(vp),
@@ -237,9 +241,53 @@ def build_report(scenario: Scenario, result: PlanResult, chosen: str, seeds: lis
         "home_m": None if result.home_m is None else [float(x) for x in result.home_m],
         "coverage": None if result.coverage is None
         else {**result.coverage, "params": dataclasses.asdict(scenario.coverage)},
+        "aim": result.aim_report,
+        "spacing": result.spacing,
         "routing": result.routing,
         "timings_s": timings,
     }
+
+
+def aim_limits(scenario: Scenario) -> AimLimits:
+    """What the drones allow the planner's aim and spacing: the vehicle's gimbal pitch range,
+    the mission's safety margin (or the viewpoints' follower clearance, if larger) and
+    minimum separation."""
+    v, mp = scenario.vehicle, scenario.mission
+    return AimLimits(pitch_min_deg=v.gimbal_pitch_min_deg, pitch_max_deg=v.gimbal_pitch_max_deg,
+                     clearance_m=max(mp.safety_margin_m, scenario.viewpoints.follower_clearance_m),
+                     min_separation_m=mp.min_separation_m)
+
+
+def aim_lines(result: PlanResult) -> list[str]:
+    """The summary's lines on the cameras' aim and the formation's spacing."""
+    a, lines = result.aim_report, []
+    if a:
+        def pct(x):
+            return "n/a" if x is None else f"{100 * x:.0f}%"
+
+        def deg(x):
+            return "n/a" if x is None else f"{x:.1f} deg"
+
+        def pct1(x):
+            return "n/a" if x is None else f"{100 * x:.1f}%"
+
+        p = a["parallel"]
+        lines.append(
+            f"aim ({a['mode']}): {a['photos']} photos of {a['cameras']} cameras, {a['no_structure']} see no structure"
+            + (" (no photo)" if a["mode"] == "per_drone" else "")
+            + f"; axis on the structure {pct(a['photos_axis_on_structure'])}, incidence median "
+            f"{deg(a['photos_incidence_median_deg'])}, 90th percentile {deg(a['photos_incidence_p90_deg'])}"
+            + (f" (parallel cameras: {pct(p['axis_on_structure'])}, {deg(p['incidence_median_deg'])}, "
+               f"{deg(p['incidence_p90_deg'])})" if a["mode"] == "per_drone" else "")
+        )
+        by_aim = (result.coverage or {}).get("by_aim")
+        if by_aim:
+            lines.append("coverage overall by aim: "
+                         + ", ".join(f"{m} {pct1(c['overall'])}" for m, c in by_aim.items()))
+    sp = result.spacing
+    if sp and sp.get("message"):
+        lines.append(sp["message"])
+    return lines
 
 
 def _m(x: float | None) -> str:
@@ -312,6 +360,7 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
                 )
         else:
             lines.append("legs flown straight (routing.mode: straight, the paper's)")
+    lines.extend(aim_lines(result))
     lines.append("(* = path written to leader_path.csv)")
     return "\n".join(lines)
 
@@ -378,9 +427,9 @@ def run(args: argparse.Namespace) -> int:
             result = plan(
                 mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation,
                                    viewpoints=scenario.viewpoints, coverage=scenario.coverage, solver=solver,
-                                   routing=scenario.routing),
+                                   routing=scenario.routing, aim=scenario.aim),
                 home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
-                progress=bar, on_stage=stages,
+                progress=bar, on_stage=stages, aim_limits=aim_limits(scenario),
             )
         finally:
             bar.close()
