@@ -132,14 +132,19 @@ def clean_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     return m
 
 
-def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Average of the points in each cubic voxel: (n, 3) -> (k, 3)."""
+def voxel_downsample(points: np.ndarray, voxel_m: float, *, return_inverse: bool = False):
+    """Average of the points in each cubic voxel: (n, 3) -> (k, 3).
+
+    ``return_inverse``: also return the voxel of each input point ((n,) int into the
+    output).
+    """
     keys = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
     _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inv = inv.ravel()
     out = np.zeros((len(counts), 3))
     np.add.at(out, inv, points)
-    return out / counts[:, None]
+    out /= counts[:, None]
+    return (out, inv) if return_inverse else out
 
 
 def remove_outliers(points: np.ndarray, *, k: int = 16, std_ratio: float = 2.0,
@@ -254,27 +259,46 @@ def splat_mesh(points: np.ndarray, normals: np.ndarray, size_m: float) -> trimes
 
 def clean_point_cloud(
     points: np.ndarray, *, voxel_m: float | None = None, k: int = 16, std_ratio: float = 2.0,
-    min_points: int = 10,
-) -> tuple[np.ndarray, np.ndarray, float]:
+    min_points: int = 10, return_raw: bool = False,
+):
     """Down-sample, filter and estimate normals of a point cloud.
 
     voxel_m : voxel size; ``None`` picks the largest extent / 300 (the extent between the
         0.5 and 99.5 percentiles, so far outliers do not inflate it).
     min_points : fewer points than this after filtering raise :class:`ModelError` (before
         the normals, whose neighbourhoods need a few points).
+    return_raw : also return the raw input points whose voxel survived the outlier
+        filter ((r, 3) float): what the structure really is, for clearance
+        (:mod:`planner.occupancy`), without the isolated scan noise.
 
     Returns
     -------
-    points : (k, 3) float, normals : (k, 3) float, voxel_m : float used.
+    points : (k, 3) float, normals : (k, 3) float, voxel_m : float used
+    (and ``raw`` (r, 3) float with ``return_raw``).
     """
     if voxel_m is None:
         lo, hi = np.percentile(points, [0.5, 99.5], axis=0)
         voxel_m = max(float((hi - lo).max()) / 300.0, 1e-6)
-    pts = voxel_downsample(points, voxel_m)
-    pts = pts[remove_outliers(pts, k=k, std_ratio=std_ratio)]
+    pts, inv = voxel_downsample(points, voxel_m, return_inverse=True)
+    keep = remove_outliers(pts, k=k, std_ratio=std_ratio)
+    pts = pts[keep]
     if len(pts) < min_points:
         raise ModelError(f"the point cloud has fewer than {min_points} points after filtering")
-    return pts, estimate_normals(pts, k=k), voxel_m
+    normals = estimate_normals(pts, k=k)
+    if return_raw:
+        return pts, normals, voxel_m, np.asarray(points, dtype=np.float64)[keep[inv]]
+    return pts, normals, voxel_m
+
+
+def point_spacing_m(points: np.ndarray) -> float:
+    """Median distance of each point to its nearest neighbour ((n, 3) float; 0 if n < 2)."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) < 2:
+        return 0.0
+    d, _ = cKDTree(p).query(p, k=2)
+    return float(np.median(d[:, 1]))
 
 
 def vertex_cluster_proxy(mesh: trimesh.Trimesh, cell_m: float) -> trimesh.Trimesh:

@@ -6,6 +6,13 @@ Steps, in this order: read (trimesh), check for NaN/empty, units and ``scale``,
 column vectors), clean (:mod:`planner.mesh`), check flat / millimetres, and with
 ``ground`` shift the lowest point to z = 0.
 
+A point cloud becomes a splat mesh (:func:`planner.mesh.splat_mesh`, squares as wide as
+1.5 times the larger of the down-sampling voxel and the median spacing of the kept
+points); its raw points (those the outlier filter kept, in the planning frame) travel
+with it in ``mesh.metadata`` (:data:`planner.occupancy.CLOUD_POINTS_KEY`, with their
+median spacing under :data:`planner.occupancy.CLOUD_SPACING_KEY`): clearance and the
+inside test measure against them, not only against the splats, which have gaps.
+
 ``up_axis: y`` maps (x, y, z) -> (x, -z, y) (a +90 deg turn about x, as the Turtle
 Tower's authors do); ``up_axis: x`` maps (x, y, z) -> (y, z, x).
 """
@@ -22,6 +29,7 @@ import trimesh
 from planner import mesh as mesh_mod
 from planner import procedural
 from planner.errors import ModelError, ParamError
+from planner.occupancy import CLOUD_POINTS_KEY, CLOUD_SPACING_KEY
 from planner.validation import check_choice, check_number, check_vector
 
 UNITS_TO_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "ft": 0.3048, "in": 0.0254}
@@ -160,12 +168,17 @@ def to_planning_frame(
             f"{label}: the model is {extent.max() / 1000:.1f} km across in model.units "
             f"{spec.units!r} ({hint})"
         )
+    raw = None
     if faces is None:
         try:
-            pts, normals, voxel = mesh_mod.clean_point_cloud(v, voxel_m=spec.voxel_m, min_points=MIN_CLOUD_POINTS)
+            pts, normals, voxel, raw = mesh_mod.clean_point_cloud(v, voxel_m=spec.voxel_m, min_points=MIN_CLOUD_POINTS,
+                                                                  return_raw=True)
         except ModelError as e:
             raise ModelError(f"{label}: {e}") from e
-        surface = mesh_mod.splat_mesh(pts, normals, 1.5 * voxel)
+        # splats as wide as the gaps between the kept points (a sparse scan), at least
+        # 1.5 voxels: the splat mesh is the surface the planner slices and sees
+        spacing = mesh_mod.point_spacing_m(pts)
+        surface = mesh_mod.splat_mesh(pts, normals, max(1.5 * voxel, 1.5 * spacing))
     else:
         if faces.min() < 0 or faces.max() >= len(v):
             raise ModelError(f"{label}: faces refer to vertices that do not exist")
@@ -180,7 +193,14 @@ def to_planning_frame(
             "a flat model cannot be inspected all around"
         )
     if spec.ground:
-        surface.apply_translation([0.0, 0.0, -surface.bounds[0, 2]])
+        shift = -surface.bounds[0, 2]
+        surface.apply_translation([0.0, 0.0, shift])
+        if raw is not None:
+            raw = raw + [0.0, 0.0, shift]
+    if raw is not None:
+        # the structure itself, for clearance and the inside test (planner.occupancy)
+        surface.metadata[CLOUD_POINTS_KEY] = raw
+        surface.metadata[CLOUD_SPACING_KEY] = mesh_mod.point_spacing_m(raw)
     return surface
 
 

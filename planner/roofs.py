@@ -26,7 +26,7 @@ from sklearn.cluster import DBSCAN
 from planner.coverage import sample_surface
 from planner.formation import Formation
 from planner.raycast import SegmentIndex
-from planner.viewpoint_clearance import FollowerCheck, leader_clear, lift_to_floor
+from planner.viewpoint_clearance import FollowerCheck, InsideTest, leader_clear, lift_to_floor
 
 if TYPE_CHECKING:
     from planner.viewpoints import ViewpointParams
@@ -36,13 +36,15 @@ def roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
                      tree: cKDTree, index: SegmentIndex, rng: np.random.Generator, *,
                      followers: "FollowerCheck | None" = None, push_m: tuple[float, ...] = (),
                      report: dict | None = None, floor_z_m: float = -math.inf,
-                     height_report: dict | None = None):
+                     height_report: dict | None = None, inside: "InsideTest | None" = None):
     """Yield (positions, looks, cluster ids) per roof level, lowest level first.
 
     With ``followers``, a tile also needs every follower clear (step 7);
     ``report`` gets the roof counts. Every candidate is first lifted so that no drone is
-    below ``floor_z_m`` (step 8; ``height_report`` counts them).
+    below ``floor_z_m`` (step 8; ``height_report`` counts them). ``index`` casts the
+    exposure rays; ``inside`` (default ``index``) tells candidates inside the structure.
     """
+    inside = index if inside is None else inside
     d = float(formation.distance_m)
     down = np.array([0.0, 0.0, -1.0])
     up = np.array([0.0, 0.0, 1.0])
@@ -51,10 +53,10 @@ def roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
         return lift_to_floor(c, np.tile(down, (len(c), 1)), formation, floor_z_m)[0]
 
     def check(c: np.ndarray) -> np.ndarray:
-        ok = leader_clear(c, tree, index, min_clear)
+        ok = leader_clear(c, tree, inside, min_clear)
         if followers is not None and ok.any():
             i = np.flatnonzero(ok)
-            ok[i] = followers.ok(c[i], np.tile(down, (len(i), 1)), tree, index)
+            ok[i] = followers.ok(c[i], np.tile(down, (len(i), 1)), tree, inside)
         return ok
 
     upf = mesh.face_normals[:, 2] >= math.cos(math.radians(params.roof_max_tilt_deg))
@@ -104,7 +106,7 @@ def roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
         cand, tile_lift = lift_to_floor(np.column_stack([centre, top + d]), np.tile(down, (len(uk), 1)),
                                         formation, floor_z_m)
         ok = check(cand)
-        lead_ok = leader_clear(cand, tree, index, min_clear) if followers is not None else ok
+        lead_ok = leader_clear(cand, tree, inside, min_clear) if followers is not None else ok
         if report is not None:
             report["without_check"] += int(lead_ok.sum())
             report["without_check_failing"] += int((lead_ok & ~ok).sum())

@@ -2,7 +2,10 @@
 minimum height of every drone (:mod:`planner.viewpoints`, steps 5, 7 and 8).
 
 Leader (:func:`leader_clear`): outside the structure and at least ``clearance_frac * d``
-from every surface sample.
+from every surface sample. "Outside" is the closed voxel occupancy of
+:mod:`planner.occupancy` (an :class:`InsideTest`), which needs no watertight mesh: a
+mesh with holes and a point cloud (whose raw points are among the samples) have an
+inside too.
 
 Followers (``follower_clearance_m``, default 5 m, the mission's safety margin): the
 leader's filter keeps only the leader at ``clearance_frac * d``; at concave corners
@@ -36,12 +39,19 @@ checked the same way.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from planner.formation import Formation, follower_positions
-from planner.raycast import SegmentIndex
+
+
+class InsideTest(Protocol):
+    """Anything that tells points inside the structure: :class:`planner.occupancy.Occupancy`
+    (the default, robust to holes) or :class:`planner.raycast.SegmentIndex` (ray parity)."""
+
+    def inside(self, points: np.ndarray) -> np.ndarray: ...
 
 
 def lift_to_floor(cand: np.ndarray, look: np.ndarray, formation: Formation, floor_z_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -67,7 +77,7 @@ def lift_to_floor(cand: np.ndarray, look: np.ndarray, formation: Formation, floo
     return out, lift
 
 
-def leader_clear(cand: np.ndarray, tree: cKDTree, index: SegmentIndex, min_clear: float) -> np.ndarray:
+def leader_clear(cand: np.ndarray, tree: cKDTree, index: InsideTest, min_clear: float) -> np.ndarray:
     """Mask of candidates far enough from the surface and outside the structure."""
     if len(cand) == 0:
         return np.zeros(0, dtype=bool)
@@ -87,13 +97,22 @@ class FollowerCheck:
     |Delta_i|: the segment leader -> follower would have to cross the surface within
     |Delta_i| of a leader that is farther than that from it. Then the ray-cast inside
     test of the followers is skipped.
+
+    ``mesh``, ``exact_min_m``, ``kd_error_m``: with a mesh, a follower whose KD distance
+    is below ``exact_min_m + kd_error_m`` (the KD distance overestimates the true one by up
+    to about the sample spacing) is judged by its exact distance to the triangles
+    (``trimesh.proximity.closest_point``) against ``exact_min_m`` instead: the export
+    measures exact distances, so a follower the samples call clear must be clear.
     """
 
     formation: Formation
     min_m: float
     need_inside: bool = True
+    mesh: Any = None
+    exact_min_m: float | None = None
+    kd_error_m: float = 0.0
 
-    def ok(self, cand: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex) -> np.ndarray:
+    def ok(self, cand: np.ndarray, look: np.ndarray, tree: cKDTree, index: InsideTest) -> np.ndarray:
         """(m,) bool: every follower of each candidate (look (m, 3)) is outside and clear."""
         if len(cand) == 0:
             return np.zeros(0, dtype=bool)
@@ -101,13 +120,20 @@ class FollowerCheck:
         flat = fol.reshape(-1, 3)
         dist, _ = tree.query(flat)
         good = dist >= self.min_m
+        if self.mesh is not None and self.exact_min_m is not None:
+            near = np.flatnonzero(dist < self.exact_min_m + self.kd_error_m)
+            if len(near):
+                import trimesh
+
+                _, exact, _ = trimesh.proximity.closest_point(self.mesh, flat[near])
+                good[near] = np.minimum(np.asarray(exact), dist[near]) >= self.exact_min_m
         if self.need_inside and good.any():
             good[np.nonzero(good)[0][index.inside(flat[good])]] = False
         return good.reshape(fol.shape[:2]).all(axis=1)
 
 
 def filter_with_followers(
-    cand: np.ndarray, normal: np.ndarray, look: np.ndarray, tree: cKDTree, index: SegmentIndex,
+    cand: np.ndarray, normal: np.ndarray, look: np.ndarray, tree: cKDTree, index: InsideTest,
     min_clear: float, followers: "FollowerCheck | None", push_m: tuple[float, ...],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Leader and follower filter, pushing follower failures outward along ``normal``.

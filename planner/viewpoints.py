@@ -44,6 +44,7 @@ from sklearn.cluster import DBSCAN
 
 from planner.coverage import sample_surface
 from planner.formation import Formation
+from planner.occupancy import Occupancy, build_occupancy, cloud_points
 from planner.raycast import SegmentIndex
 from planner.roofs import roof_viewpoints
 from planner.viewpoint_clearance import FollowerCheck, filter_with_followers, lift_to_floor
@@ -51,6 +52,9 @@ from planner.slicing import band_cut_heights, band_section_samples, section_samp
 from planner.validation import check_choice, check_number
 
 MODES = ("full", "paper")
+#: Followers are held to ``follower_clearance_m`` plus this, measured exactly (m): the
+#: legs leaving a viewpoint then have room before they reach the mission's margin.
+FOLLOWER_EXACT_BUFFER_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -67,7 +71,8 @@ class ViewpointParams:
     clearance_frac : a viewpoint must be at least this times d from every surface.
     roof_max_tilt_deg : faces tilted less than this from horizontal count as roofs.
     follower_clearance_m : every follower at its offset must be at least this far from
-        the surface (step 7, :mod:`planner.viewpoint_clearance`; 0 turns the check off).
+        the surface (step 7, :mod:`planner.viewpoint_clearance`; 0 turns the check off),
+        plus 0.5 m (:data:`FOLLOWER_EXACT_BUFFER_M`), measured exactly near the threshold.
         The default is the mission's default safety margin.
     min_drone_height_m : every drone at every viewpoint at least this high above the
         model's base (step 8, :mod:`planner.viewpoint_clearance`; viewpoints are
@@ -177,6 +182,17 @@ def downsample_contour(points: np.ndarray, spacing_m: float, *, closed_tol_m: fl
     return np.unique(order[idx])
 
 
+def viewpoint_occupancy(mesh: Any, formation: Formation, params: ViewpointParams) -> Occupancy:
+    """The inside test of the viewpoint filters: the closed occupancy of ``mesh``
+    (:func:`planner.occupancy.build_occupancy`) with a voxel of a quarter of the smaller
+    clearance (the leader's ``clearance_frac * d`` or the followers'
+    ``follower_clearance_m``), clipped to [0.25, 2] m and at most 8 million voxels."""
+    d = float(formation.distance_m)
+    need = [c for c in (params.clearance_frac * d, params.follower_clearance_m) if c > 0]
+    voxel = float(np.clip(0.25 * min(need, default=d), 0.25, 2.0))
+    return build_occupancy(mesh, voxel_m=voxel, max_voxels=8_000_000)
+
+
 def generate_viewpoints(
     mesh: Any,
     formation: Formation,
@@ -186,6 +202,7 @@ def generate_viewpoints(
     index: SegmentIndex | None = None,
     slice_mesh: Any = None,
     clearance_samples: int | None = None,
+    occupancy: Occupancy | None = None,
 ) -> Viewpoints:
     """Viewpoints and look vectors for the virtual leader (see the module docstring).
 
@@ -197,7 +214,9 @@ def generate_viewpoints(
     index : ray caster over ``mesh`` (or a proxy of it); built if None.
     slice_mesh : mesh to slice (default ``mesh``).
     clearance_samples : surface samples for the clearance test (default: about one per
-        square metre, between 20,000 and 400,000).
+        square metre, between 20,000 and 400,000); a point cloud's raw points are added.
+    occupancy : the inside test (:mod:`planner.occupancy`); built if None
+        (:func:`viewpoint_occupancy`).
     """
     d = float(formation.distance_m)
     delta_w = formation.w_f_m * (1.0 - params.overlap_w)
@@ -208,8 +227,10 @@ def generate_viewpoints(
     if clearance_samples is None:
         clearance_samples = int(np.clip(mesh.area, 20000, 400000))
     surf, _, _ = sample_surface(mesh, clearance_samples, rng)
-    surf = np.concatenate([surf, mesh.vertices])
+    cloud = cloud_points(mesh)
+    surf = np.concatenate([surf, mesh.vertices] + ([] if cloud is None else [cloud]))
     tree = cKDTree(surf)
+    inside = viewpoint_occupancy(mesh, formation, params) if occupancy is None else occupancy
     min_clear = params.clearance_frac * d
     followers = None
     report = None
@@ -217,7 +238,9 @@ def generate_viewpoints(
         spacing = math.sqrt(float(mesh.area) / max(clearance_samples, 1))
         reach = float(np.linalg.norm(formation.offsets_m, axis=1).max())
         followers = FollowerCheck(formation, params.follower_clearance_m + 0.5 * spacing,
-                                   need_inside=min_clear - 3.0 * spacing <= reach)
+                                   need_inside=min_clear - 3.0 * spacing <= reach, mesh=mesh,
+                                   exact_min_m=params.follower_clearance_m + FOLLOWER_EXACT_BUFFER_M,
+                                   kd_error_m=2.0 * spacing)
         report = {"follower_clearance_m": params.follower_clearance_m, "threshold_m": round(followers.min_m, 3),
                   "without_check": 0, "without_check_failing": 0, "moved_outward": 0, "roof_moved": 0,
                   "dropped_candidates": 0}
@@ -245,14 +268,14 @@ def generate_viewpoints(
             cand0, lift = lift_to_floor(pts[sel] + d * nrm[sel], -nrm[sel], formation, floor_z)
             closed_tol = max(delta_w, 5 * params.section_spacing_m)
             ok, cand, moved, lead_ok = filter_with_followers(
-                cand0, nrm[sel], -nrm[sel], tree, index, min_clear, followers, push_m)
+                cand0, nrm[sel], -nrm[sel], tree, inside, min_clear, followers, push_m)
             if report is not None and lead_ok.any():
                 # what the leader-only filter would have kept, and how many of those fail
                 base_c = cand0[lead_ok]
                 base_keep = downsample_contour(base_c, delta_w, closed_tol_m=closed_tol)
                 report["without_check"] += int(len(base_keep))
                 report["without_check_failing"] += int((~followers.ok(
-                    base_c[base_keep], -nrm[sel][lead_ok][base_keep], tree, index)).sum())
+                    base_c[base_keep], -nrm[sel][lead_ok][base_keep], tree, inside)).sum())
                 report["dropped_candidates"] += int((lead_ok & ~ok).sum())
             if not ok.any():
                 continue
@@ -271,7 +294,8 @@ def generate_viewpoints(
     if params.mode == "full":
         for i, (p, lk, cl) in enumerate(roof_viewpoints(mesh, formation, params, tree, index, rng,
                                                          followers=followers, push_m=push_m, report=report,
-                                                         floor_z_m=floor_z, height_report=height_report)):
+                                                         floor_z_m=floor_z, height_report=height_report,
+                                                         inside=inside)):
             pos.append(p)
             look.append(lk)
             layer.append(np.full(len(p), n_layers + i))

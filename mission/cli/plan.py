@@ -16,6 +16,12 @@ report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower 
 clearance (relaxed or unroutable) are counted in the summary and listed, with their least
 distance, in report.json ``routing.tight_legs``. User mistakes exit with status 2 and one
 line ``plan-mission: error: <message>``.
+
+Clearance is a hard rule: the written ``.plan`` files are measured against the structure
+(:mod:`mission.formats.plan_clearance`), viewpoints that cannot be flown safely are
+dropped (:mod:`mission.formats.safe_export`), and a plan that still has a leg closer
+than ``mission.safety_margin_m`` is not written: exit 2, one line per offending leg
+(file, drone, sortie, leg, distance, phase), unless ``--allow-clearance-violations``.
 """
 
 from __future__ import annotations
@@ -31,8 +37,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from mission.errors import MissionError
-from mission.formats.export import export_missions
+from mission.formats.export import write_files
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
+from mission.formats.plan_clearance import ClearanceRefused
+from mission.formats.safe_export import build_safe_missions
 from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
 from planner.errors import ParamError, PlannerError
@@ -52,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="runs of the stochastic solvers (paper: 10)")
     p.add_argument("--solver", choices=SOLVERS, help="solver whose path is used")
     p.add_argument("--compare", action="store_true", help="run aco, aco-paper and baf")
+    p.add_argument("--allow-clearance-violations", action="store_true",
+                   help="write the plan even if legs pass closer than mission.safety_margin_m to the structure")
     p.add_argument("-v", "--verbose", action="store_true", help="log each stage")
     return p
 
@@ -213,6 +223,17 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
     return "\n".join(lines)
 
 
+def clearance_line(c: dict[str, Any]) -> str:
+    """One line on the independent clearance check of the written plans."""
+    line = (f"clearance (the written .plan legs): {c['legs_checked']} legs, closest {_m(c['min_clearance_m'])}, "
+            f"margin {c['margin_m']:g} m, {len(c['violations'])} under it")
+    if c.get("dropped"):
+        lost = c["coverage_lost"]
+        line += (f"; {len(c['dropped'])} viewpoint(s) dropped (no safe way to fly them), coverage "
+                 f"{100 * lost['before']['overall']:.1f}% -> {100 * lost['after']['overall']:.1f}%")
+    return line
+
+
 def run(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
     scenario = load_scenario(args.scenario)
@@ -250,6 +271,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     timings.update(result.timings_s)
+    t = time.perf_counter()
+    safe = build_safe_missions(result, scenario, allow_violations=args.allow_clearance_violations)
+    result = safe.plan
+    timings["export_missions"] = time.perf_counter() - t
     out = Path(args.out) if args.out else Path("out") / scenario.name
     with staged_output(out) as stage:
         t = time.perf_counter()
@@ -273,14 +298,14 @@ def run(args: argparse.Namespace) -> int:
                                   f"routed around the structure (J {r['J_straight']:.0f} -> {r['J_routed']:.0f})")
         plots.plot_convergence(result.results, stage / "convergence.png")
         timings["outputs"] = time.perf_counter() - t
-        t = time.perf_counter()
-        missions = export_missions(result, scenario, stage)
-        timings["export_missions"] = time.perf_counter() - t
+        write_files(safe.built.files, stage)
         timings["total"] = time.perf_counter() - t_all
         report = build_report(scenario, result, solver.name, seeds, timings)
-        report["missions"] = missions
+        report["missions"] = safe.built.summary
+        report["clearance"] = safe.clearance
         write_json(stage / "report.json", report)
     print(summary_table(result, chosen=solver.name))
+    print(clearance_line(safe.clearance))
     print(f"wrote {out}/ in {timings['total']:.1f} s")
     return 0
 
@@ -291,6 +316,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         format="%(name)s: %(message)s")
     try:
         return run(args)
+    except ClearanceRefused as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        for line in e.lines:
+            print(f"{PROG}:   {line}", file=sys.stderr)
+        return 2
     except (MissionError, PlannerError) as e:
         msg = " ".join(str(e).split())
         print(f"{PROG}: error: {msg}", file=sys.stderr)

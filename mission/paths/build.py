@@ -232,15 +232,18 @@ def slot_stage(inspection: Inspection, scenario) -> DroneSequence:
                          pitch_deg=ins.pitch_deg, slot=slot)
 
 
-def leg_routing_stage(seq: DroneSequence, plan, scenario) -> DroneSequence:
+def leg_routing_stage(seq: DroneSequence, plan, scenario, surface: SurfaceIndex | None = None) -> DroneSequence:
     """Stage 4: each drone's leg closer than ``safety_margin_m`` routed at the margin
-    (``mission.route_over`` with the planner's router and more than one point); the
-    inserted points fly the heading, pitch and slot of the leg's start, without photo."""
+    (``mission.route_over`` with the planner's router and more than one point), then
+    split away from the structure where its exact distance (``surface``) is still under
+    the margin; the inserted points fly the heading, pitch and slot of the leg's start,
+    without photo."""
     mp = scenario.mission
     router = getattr(plan, "router", None)
-    if not (mp.route_over and router is not None and seq.points_m.shape[1] > 1):
+    if not (mp.route_over and (router is not None or surface is not None) and seq.points_m.shape[1] > 1):
         return seq
-    routes = route_drone_legs(seq.points_m, router, mp.safety_margin_m, min_separation_m=mp.min_separation_m)
+    routes = route_drone_legs(seq.points_m, router, mp.safety_margin_m, min_separation_m=mp.min_separation_m,
+                              surface=surface, step_m=mp.clearance_step_m, movable=seq.vp < 0)
     if not routes.report["points_inserted"]:
         return dataclasses.replace(seq, leg_routes=routes)
     src = routes.source
@@ -257,7 +260,7 @@ def leg_routing_stage(seq: DroneSequence, plan, scenario) -> DroneSequence:
     )
 
 
-def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario) -> Sorties:
+def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario, surface: SurfaceIndex | None = None) -> Sorties:
     """Stage 5: whole flights split into sorties that fit the battery.
 
     ``mission.route_over``: around the structure with the planner's router when the plan
@@ -268,8 +271,10 @@ def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario) -> Sorties:
     mp, prof = scenario.mission, scenario.vehicle
     router = getattr(plan, "router", None)
     rng = np.random.default_rng(int(getattr(scenario.solver, "seed", 0)))
-    surface = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
-    transit = TransitRouter(router, mp.safety_margin_m) if mp.route_over and router is not None else None
+    surface = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng) if surface is None else surface
+    transit = (TransitRouter(router, mp.safety_margin_m, surface=surface, step_m=mp.clearance_step_m,
+                             min_separation_m=mp.min_separation_m)
+               if mp.route_over and router is not None else None)
     obstacles = ObstacleTops(surface.points, mp.safety_margin_m) if mp.route_over and transit is None else None
     sorties, endurance = split_sorties(
         seq.points_m, seq.yaw_rad, seq.pitch_deg, launch.launch_m, mp, prof, obstacles=obstacles, seq_vp=seq.vp,
@@ -301,8 +306,10 @@ def build_paths(plan, scenario) -> MissionPaths:
     """
     inspection = inspection_stage(plan, scenario)
     launch = launch_stage(plan, scenario, inspection)
-    seq = leg_routing_stage(slot_stage(inspection, scenario), plan, scenario)
-    flights = sortie_stage(seq, launch, plan, scenario)
+    surface = SurfaceIndex(plan.mesh, scenario.mission.clearance_step_m,
+                           rng=np.random.default_rng(int(getattr(scenario.solver, "seed", 0))))
+    seq = leg_routing_stage(slot_stage(inspection, scenario), plan, scenario, surface)
+    flights = sortie_stage(seq, launch, plan, scenario, surface)
     checks = check_mission(flights.sorties, launch.launch_m, flights.surface, flights.endurance, scenario,
                            clamped_viewpoints=inspection.clamped_viewpoints)
     return MissionPaths(inspection=inspection, launch=launch, sequence=seq, sorties=flights.sorties, checks=checks)

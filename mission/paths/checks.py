@@ -6,14 +6,18 @@ reported. Endurance is checked where sorties are split (:mod:`mission.paths.sort
 
 Clearance
     The structure is sampled on its surface (every ``step`` metres on average, plus
-    its vertices) into a KD-tree; every path *segment* is sampled every ``step`` metres
-    and each sample's nearest surface sample is found. A KD distance overestimates the
-    true one by at most about the surface spacing, so around each leg's closest samples
-    (and wherever the KD distance is within the margin + spacing) the exact closest
-    point on the triangles is computed with ``trimesh.proximity.closest_point``. A leg
-    that crosses a face (ray test) has clearance 0 and ``cuts_structure``. Legs touching
-    the ground (take-off, landing) are checked only above ``min_alt_m`` so that a model
-    with a ground plate does not flag every landing.
+    its vertices and, for a point cloud, its raw points) into a KD-tree; every path
+    *segment* is sampled every ``step`` metres and each sample's nearest surface sample
+    is found. A KD distance overestimates the true one by at most about the surface
+    spacing, so around each leg's closest samples (and wherever the KD distance is
+    within the margin + spacing) the exact closest point on the triangles is computed
+    with ``trimesh.proximity.closest_point`` (the raw points of a cloud are exact
+    already). A leg that crosses a face (ray test) or has a sample inside the structure
+    (the closed voxel occupancy of :mod:`planner.occupancy`, which needs no watertight
+    mesh: a splat mesh's gaps do not hide a leg through a scanned torso) has clearance
+    0 and ``cuts_structure``. Legs touching the ground (take-off, landing) are checked
+    only above ``min_alt_m`` so that a model with a ground plate does not flag every
+    landing.
 Separation
     Between two drones on the same leg both move linearly in time (synchronised speeds,
     each drone stopping on arrival and waiting), so their distance is minimised in
@@ -47,19 +51,29 @@ class SurfaceIndex:
 
     Parameters
     ----------
-    mesh : trimesh.Trimesh or trimesh.PointCloud (or anything with ``vertices``)
+    mesh : trimesh.Trimesh or trimesh.PointCloud (or anything with ``vertices``); a
+        splat mesh made from a point cloud also brings its raw points
+        (:func:`planner.occupancy.cloud_points`), which count as structure.
     step_m : float
         Mean spacing of the surface samples.
     rng : numpy.random.Generator
         Source of the surface samples.
+    inside_voxel_m : float or None
+        Voxel of the inside test (:meth:`inside`); None: ``clip(step_m * 2, 0.5, 2)``.
     """
 
-    def __init__(self, mesh, step_m: float, *, rng: np.random.Generator):
+    def __init__(self, mesh, step_m: float, *, rng: np.random.Generator, inside_voxel_m: float | None = None):
+        from planner.occupancy import cloud_points
+
         self.mesh = mesh
         verts = np.asarray(mesh.vertices, dtype=np.float64)
         faces = getattr(mesh, "faces", None)
         self.has_faces = faces is not None and len(faces) > 0
-        pts = [verts]
+        self.cloud = cloud_points(mesh) if self.has_faces else None
+        self._cloud_tree = cKDTree(self.cloud) if self.cloud is not None and len(self.cloud) else None
+        self.inside_voxel_m = float(np.clip(2.0 * step_m, 0.5, 2.0)) if inside_voxel_m is None else float(inside_voxel_m)
+        self._occupancy = None
+        pts = [verts] + ([self.cloud] if self._cloud_tree is not None else [])
         if self.has_faces:
             import trimesh
 
@@ -73,13 +87,15 @@ class SurfaceIndex:
         self.points = np.vstack(pts)
         self.tree = cKDTree(self.points)
 
-    def kd_distance(self, q: np.ndarray) -> np.ndarray:
-        """Distance to the nearest surface sample (an upper bound on the true distance)."""
-        d, _ = self.tree.query(np.asarray(q, dtype=np.float64).reshape(-1, 3))
+    def kd_distance(self, q: np.ndarray, *, upper_m: float = np.inf) -> np.ndarray:
+        """Distance to the nearest surface sample (an upper bound on the true distance);
+        ``inf`` where it is farther than ``upper_m`` (a faster query)."""
+        d, _ = self.tree.query(np.asarray(q, dtype=np.float64).reshape(-1, 3), distance_upper_bound=upper_m)
         return d
 
     def exact(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Exact distance and closest surface point (KD result for point clouds)."""
+        """Exact distance and closest structure point: to the triangles, or to a cloud's
+        raw points where those are nearer (KD result for bare point clouds)."""
         q = np.asarray(q, dtype=np.float64).reshape(-1, 3)
         if len(q) == 0:
             return np.zeros(0), np.zeros((0, 3))
@@ -89,7 +105,33 @@ class SurfaceIndex:
         import trimesh
 
         closest, dist, _ = trimesh.proximity.closest_point(self.mesh, q)
-        return np.asarray(dist, dtype=np.float64), np.asarray(closest, dtype=np.float64)
+        dist = np.asarray(dist, dtype=np.float64)
+        closest = np.asarray(closest, dtype=np.float64)
+        if self._cloud_tree is not None:
+            dc, ic = self._cloud_tree.query(q)
+            nearer = dc < dist
+            dist = np.where(nearer, dc, dist)
+            closest[nearer] = self.cloud[ic[nearer]]
+        return dist, closest
+
+    @property
+    def occupancy(self):
+        """The closed voxel occupancy of the structure (:func:`planner.occupancy.build_occupancy`),
+        built on first use."""
+        if self._occupancy is None and self.has_faces:
+            from planner.occupancy import build_occupancy
+
+            self._occupancy = build_occupancy(self.mesh, voxel_m=self.inside_voxel_m, max_voxels=16_000_000)
+        return self._occupancy
+
+    def inside(self, q: np.ndarray) -> np.ndarray:
+        """(k,) bool: points inside the structure (closed occupancy; no watertight mesh needed)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 3)
+        occ = self.occupancy
+        if occ is None or len(q) == 0:
+            return np.zeros(len(q), dtype=bool)
+        # below the model's base is the ground, not the structure: the altitude check's
+        return occ.inside(q) & (q[:, 2] >= occ.floor_z_m - 0.5 * occ.voxel_m)
 
     def segment_hits(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(k,) bool: does segment a[i] -> b[i] cross a face of the mesh?"""
@@ -202,6 +244,11 @@ def check_clearance(
     f2 = np.concatenate([[0], np.flatnonzero(np.diff(seg_of[o2])) + 1])
     seg_arg[seg_of[o2[f2]]] = o2[f2]
     cuts = index.segment_hits(a, b)
+    # a sample inside the structure (robust to holes in the mesh and gaps in a cloud)
+    ins = np.zeros(len(q), dtype=bool)
+    ins[valid] = index.inside(q[valid])
+    if ins.any():
+        cuts[np.unique(seg_of[ins])] = True
     if ground_z_m is not None:
         # a ground leg may touch a ground plate on purpose: only its upper part counts
         gl = np.array([kinds[j + 1] in ("takeoff", "land") for j in range(m - 1)])[leg_no]

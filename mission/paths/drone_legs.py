@@ -5,7 +5,11 @@ narrower than that clearance it leaves the leader's leg straight, and a follower
 straight leg can then pass closer than ``mission.safety_margin_m``.
 :func:`route_drone_legs` routes each such drone leg alone at the margin and gives the
 other drones as many extra points along their own legs, so that "same index, same
-moment" still holds for the synchronised speeds and the separation check.
+moment" still holds for the synchronised speeds and the separation check. Then, with
+the structure's exact distance (``surface``), every leg still closer than the margin is
+split at its closest point pushed away from the structure
+(:func:`mission.paths.leg_repair.repair_legs`): the field the roadmap runs on is only
+good to 1.5 voxels, the exact distance decides.
 """
 
 from __future__ import annotations
@@ -75,7 +79,7 @@ def _pad_leg(a: np.ndarray, b: np.ndarray, routes: dict[int, np.ndarray]) -> np.
     return extra
 
 
-def _leg_separation(a: np.ndarray, extra: np.ndarray, b: np.ndarray) -> float:
+def leg_separation(a: np.ndarray, extra: np.ndarray, b: np.ndarray) -> float:
     """Least distance between two drones flying the sub-legs ``a -> extra -> b``
     together (each sub-leg synchronised: drones start and arrive together, positions
     linear in the same parameter)."""
@@ -94,7 +98,8 @@ def _leg_separation(a: np.ndarray, extra: np.ndarray, b: np.ndarray) -> float:
 
 
 def route_drone_legs(points_m: np.ndarray, router, margin_m: float, *,
-                     min_separation_m: float | None = None, passes: int = 2) -> DroneLegRoutes:
+                     min_separation_m: float | None = None, passes: int = 2, surface=None,
+                     step_m: float = 0.5, movable: np.ndarray | None = None) -> DroneLegRoutes:
     """Route each drone's leg that passes closer than ``margin_m`` around the structure.
 
     The planner routes the *leader* at the formation's clearance; in pockets narrower
@@ -112,16 +117,41 @@ def route_drone_legs(points_m: np.ndarray, router, margin_m: float, *,
     Parameters
     ----------
     points_m : (n_uav, s, 3) float
-    router : planner.routing.Router
+    router : planner.routing.Router or None (None: no roadmap routing, only the repair)
     margin_m : float
     min_separation_m : float or None
         A leg's routes are kept only if the drones stay this far apart on it (all the
         routes of the leg together, else a single one); None: not tested.
+    surface : mission.paths.checks.SurfaceIndex or None
+        The structure's exact distance for the final repair
+        (:func:`mission.paths.leg_repair.repair_legs`, legs sampled every ``step_m``);
+        None: no repair.
+    movable : (s,) bool or None
+        Points that carry no photo (the planner's detour points): the repair may move
+        them; the points inserted here are movable too.
 
     Returns
     -------
     DroneLegRoutes
     """
+    routes = _route_on_field(points_m, router, margin_m, min_separation_m=min_separation_m, passes=passes)
+    if surface is None or routes.points_m.shape[1] < 2:
+        return routes
+    from mission.paths.leg_repair import repair_legs
+
+    mov = routes.inserted.copy()
+    if movable is not None:
+        mov |= np.asarray(movable, dtype=bool)[routes.source]
+    p, src, ins, rep = repair_legs(routes.points_m, surface, margin_m=margin_m, step_m=step_m,
+                                   min_separation_m=min_separation_m, movable=mov)
+    report = dict(routes.report)
+    report["exact_repair"] = rep
+    return DroneLegRoutes(p, routes.source[src], routes.inserted[src] | ins, report)
+
+
+def _route_on_field(points_m: np.ndarray, router, margin_m: float, *, min_separation_m: float | None,
+                    passes: int) -> DroneLegRoutes:
+    """The roadmap part of :func:`route_drone_legs` (no repair)."""
     import dataclasses
 
     from planner.routing import (
@@ -133,6 +163,10 @@ def route_drone_legs(points_m: np.ndarray, router, margin_m: float, *,
 
     p = np.asarray(points_m, dtype=np.float64)
     n_uav, s = p.shape[:2]
+    if router is None:
+        report = {"legs_close": 0, "drone_legs_close": 0, "drone_legs_routed": 0, "legs_routed": 0,
+                  "points_inserted": 0, "clearance_m": float(margin_m), "rejected_for_separation": 0}
+        return DroneLegRoutes(p, np.arange(s), np.zeros(s, bool), report)
     field = router.field
     thresh = float(margin_m) + float(field.tol_m)
     a = p[:, :-1].reshape(-1, 3)
@@ -196,7 +230,7 @@ def _route_pass(p, bad, tried, dmin, cache, min_separation_m, report):
             if not sel:
                 continue
             cand = _pad_leg(p[:, j], p[:, j + 1], sel)
-            if min_separation_m is None or _leg_separation(p[:, j], cand, p[:, j + 1]) >= min_separation_m:
+            if min_separation_m is None or leg_separation(p[:, j], cand, p[:, j + 1]) >= min_separation_m:
                 extra = cand
                 routes = sel
                 break
@@ -214,4 +248,4 @@ def _route_pass(p, bad, tried, dmin, cache, min_separation_m, report):
     return np.stack(cols, axis=1), np.asarray(src), np.asarray(ins, dtype=bool)
 
 
-__all__ = ["DroneLegRoutes", "route_drone_legs"]
+__all__ = ["DroneLegRoutes", "leg_separation", "route_drone_legs"]

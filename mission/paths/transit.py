@@ -32,6 +32,15 @@ structure, or keeps the direct legs if they stay farther; the clearance check re
 what remains.
 Without a router (hand-made plans) ``route_over`` raises the level legs over the
 structure (:class:`mission.paths.checks.ObstacleTops`), within ``max_alt_m``.
+
+Altitudes: the transit layers stay within ``[min_alt_m, max_alt_m]`` above each drone's
+launch point whenever the slots they join do (:func:`transit_layers`: a stack that
+would rise above the ceiling is moved down under it, the drones then descend onto their
+slots), and the planner's routes keep to the same band (its transit nodes,
+:func:`planner.routing.roadmap.transit_nodes`). With the structure's exact distance
+(``TransitRouter.surface``) the approach and the return are measured leg by leg and a
+leg that still comes closer than the margin is split at its closest point, pushed away
+from the structure (:func:`mission.paths.leg_repair.repair_legs`).
 """
 
 from __future__ import annotations
@@ -66,6 +75,13 @@ def transit_layers(
     :class:`mission.paths.checks.ObstacleTops`) raises the layers over the structure when
     the highest layer stays within ``max_alt_m``; otherwise the direct legs are kept
     and the clearance check reports them.
+
+    Altitude band: a stack whose highest layer would be above ``max_alt_m`` over its
+    drone's launch point is moved down until it is not (the drones then descend onto
+    their slots; the order of the layers, and so the rule above, is kept), but never
+    below ``min_alt_m``; with too narrow a band the layers are squeezed between the two
+    (never closer than ``min_separation_m``). So a 96 m tower whose highest viewpoint is
+    at 115.5 m is approached and left under 120 m.
     """
     tz = np.asarray(target_z_m, dtype=np.float64)
     lz = np.asarray(launch_z_m, dtype=np.float64)
@@ -78,7 +94,28 @@ def transit_layers(
     if clear_z_m is not None and math.isfinite(clear_z_m) and clear_z_m > base:
         if clear_z_m + (n - 1) * spacing - float(lz.min()) <= params.max_alt_m:
             base = float(clear_z_m)
-    return base + rank * spacing
+    return _within_band(base + rank * spacing, lz, params, spacing)
+
+
+def _within_band(layers: np.ndarray, launch_z_m: np.ndarray, params, spacing: float) -> np.ndarray:
+    """``layers`` ((n,) float) moved into ``[launch z + min_alt_m, launch z + max_alt_m]``
+    of every drone, their order kept (see :func:`transit_layers`)."""
+    lz = np.asarray(launch_z_m, dtype=np.float64)
+    ceiling = float((lz + params.max_alt_m).min())
+    floor = float((lz + params.min_alt_m).max())
+    out = np.asarray(layers, dtype=np.float64).copy()
+    over = float(out.max()) - ceiling
+    if over > 0:
+        out -= over
+    under = floor - float(out.min())
+    if under > 0:
+        out += under
+        if float(out.max()) > ceiling and len(out) > 1:  # squeeze the stack into the band
+            rank = np.argsort(np.argsort(out, kind="stable"), kind="stable")
+            step = max((ceiling - floor) / (len(out) - 1), float(params.min_separation_m))
+            step = min(step, spacing)
+            out = floor + rank * step
+    return out
 
 
 class TransitRouter:
@@ -93,13 +130,23 @@ class TransitRouter:
         The mission's safety margin: a drone's direct leg is clear when its field
         distance stays >= ``margin_m + field.tol_m`` (the field's error bound).
 
+    surface : mission.paths.checks.SurfaceIndex or None
+        The structure's exact distance: the approach and return legs that still come
+        closer than the margin are split away from it (:meth:`repair`); None: no repair.
+    step_m : sample spacing of that measure along the legs.
+
     Results are cached: :func:`split_sorties` rebuilds the same take-off and return for
     many trial sorties.
     """
 
-    def __init__(self, router: Any, margin_m: float):
+    def __init__(self, router: Any, margin_m: float, *, surface: Any = None, step_m: float = 0.5,
+                 min_separation_m: float | None = None):
         self.router = router
         self.margin_m = float(margin_m)
+        self.surface = surface
+        self.step_m = float(step_m)
+        self.min_separation_m = min_separation_m
+        self._repaired: dict[bytes, np.ndarray] = {}
         self._clear: dict[bytes, bool] = {}
         self._route: dict[bytes, np.ndarray | None] = {}
         self.route_calls = 0
@@ -221,6 +268,22 @@ class TransitRouter:
         self._route[key] = out
         return None if out is None else out.copy()
 
+    def repair(self, poly_m: np.ndarray) -> np.ndarray:
+        """``poly_m`` ((n_uav, p, 3) float, every drone's polyline, ends fixed) with each
+        leg closer than the margin split away from the structure
+        (:func:`mission.paths.leg_repair.repair_legs`); unchanged without ``surface``."""
+        p = np.asarray(poly_m, dtype=np.float64)
+        if self.surface is None or p.shape[1] < 2:
+            return p
+        key = self._key(p)
+        if key not in self._repaired:
+            from mission.paths.leg_repair import repair_legs
+
+            movable = np.ones(p.shape[1], dtype=bool)  # every transit point (the ends are kept)
+            self._repaired[key] = repair_legs(p, self.surface, margin_m=self.margin_m, step_m=self.step_m,
+                                              min_separation_m=self.min_separation_m, movable=movable)[0]
+        return self._repaired[key].copy()
+
     def min_distance(self, path_m: np.ndarray) -> float:
         """Least field distance along every drone's polyline ``path_m`` ((n_uav, p, 3))."""
         from planner.routing import segments_min_distance
@@ -259,6 +322,19 @@ def transit_legs(
     Returns ``(points, routed, unroutable)``: the legs' end points, each (n_uav, 3);
     whether they go around the structure; whether no clear route reached the slot.
     """
+    pts, routed, bad = _transit_legs(slot_m, lead_m, launch, takeoff, params=params, obstacles=obstacles,
+                                     transit=transit, inbound=inbound)
+    if transit is None or transit.surface is None:
+        return pts, routed, bad
+    # the exact distance decides: split what still grazes the structure (ends fixed)
+    poly = np.stack([takeoff, *pts, slot_m] if inbound else [slot_m, *pts], axis=1)
+    fixed = transit.repair(poly)
+    inner = fixed[:, 1:-1] if inbound else fixed[:, 1:]
+    return [inner[:, k] for k in range(inner.shape[1])], routed, bad
+
+
+def _transit_legs(slot_m, lead_m, launch, takeoff, *, params, obstacles, transit, inbound):
+    """:func:`transit_legs` without the final repair."""
     lz = launch[:, 2]
     lxy = launch[:, :2]
 

@@ -2,18 +2,24 @@
 
 1. **Distance field** (:func:`build_field`). The surface is sampled densely and
    deterministically (every vertex, every edge at ``voxel_m / 2``, and about
-   ``4 area / voxel_m**2`` low-discrepancy points inside each face), the samples mark
+   ``4 area / voxel_m**2`` low-discrepancy points inside each face; for a point cloud
+   also its raw points, :func:`planner.occupancy.structure_points`), the samples mark
    the voxels of a grid that covers the model plus a pad, and
    ``scipy.ndimage.distance_transform_edt`` gives the distance of every voxel centre to
-   the nearest marked voxel. Voxels enclosed by the structure (not reached by a
-   6-connected flood fill of the free space from the grid's sides and top; the surface
-   is dilated by one voxel first so that the fill cannot leak through sampling gaps) get
-   distance -1: the inside of a building is blocked even far from its walls. The bottom
-   of the grid is the ground (the lowest point of the model, viewpoints or home): the
-   fill does not start there, so a building without a floor is closed by the ground,
-   and everything below it is blocked. Open meshes and disjoint parts need nothing
-   special. The voxel is ``clearance / 12`` clipped to [0.25, 2] m, enlarged so that the
-   grid stays under ``max_voxels``.
+   the nearest marked voxel. Voxels enclosed by the structure get distance -1: the
+   inside of a building is blocked even far from its walls. Inside is decided by the
+   closed occupancy of :mod:`planner.occupancy` (the marked voxels dilated by the
+   closing radius, one voxel for a mesh, twice the point spacing for a cloud, then a
+   6-connected flood fill of the free space from the grid's sides and top), so a mesh
+   with holes or a scan with gaps still has an inside. The bottom of the grid is the
+   ground (the lowest point of the model, viewpoints or home): the fill does not start
+   there, so a building without a floor is closed by the ground, and everything below
+   it is blocked. Disjoint parts need nothing special. The voxel is ``clearance / 12``
+   clipped to [0.25, 2] m, enlarged so that the grid stays under ``max_voxels``.
+   ``z_range_m`` is the band of heights the routed legs may use (the roadmap's transit
+   nodes are kept inside it, :func:`planner.routing.roadmap.transit_nodes`; a route
+   joins nodes and end points by straight segments, so it stays in the band when its
+   end points are in it).
    Lookups are trilinear. The field is within about one voxel of the exact distance,
    so segments are held to ``clearance_m + tol_m`` (``tol_m = 1.5 voxel_m``) and the
    tests check the exact distance (trimesh) against ``clearance_m``.
@@ -29,6 +35,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +43,7 @@ import numpy as np
 import scipy.ndimage as ndi
 
 from planner.errors import PlannerError
+from planner.occupancy import close_and_fill, default_close_m, occupied_grid, structure_points
 from planner.validation import check_number
 
 
@@ -49,6 +57,8 @@ class DistanceField:
     bounds_m : (2, 3) float, the model's bounding box (lower bound of the distance
         outside the grid).
     clearance_m : the leader's clearance; tol_m : 1.5 voxel, the field's error bound.
+    z_range_m : (lowest, highest) z the routes' transit nodes may take (planning frame;
+        (-inf, inf): no band), see the module docstring.
     """
 
     origin_m: np.ndarray
@@ -57,6 +67,7 @@ class DistanceField:
     bounds_m: np.ndarray
     clearance_m: float
     tol_m: float
+    z_range_m: tuple[float, float] = (-math.inf, math.inf)
 
     @property
     def floor_z_m(self) -> float:
@@ -125,13 +136,19 @@ def build_field(
     max_voxels: int = 12_000_000,
     floor_z_m: float | None = None,
     pad_m: float | None = None,
+    z_range_m: tuple[float, float] | None = None,
+    close_m: float | None = None,
 ) -> DistanceField:
     """Voxel distance field of ``mesh`` (see the module docstring).
 
-    mesh : trimesh.Trimesh (planning frame, metres); clearance_m : the leader's clearance.
+    mesh : trimesh.Trimesh (planning frame, metres; a splat mesh also uses its cloud's
+        raw points); clearance_m : the leader's clearance.
     floor_z_m : the ground (default: the model's lowest z); nothing below it is free.
     pad_m : free space kept around the model (default: room for the transit shell,
         ``2 clearance + 6 voxels``; beyond it the distance is the one to the bounding box).
+    z_range_m : the band of heights of the routes' transit nodes (default: none).
+    close_m : the closing radius of the inside test (default
+        :func:`planner.occupancy.default_close_m`).
     """
     check_number("clearance_m", clearance_m, lo=0, lo_open=True)
     bounds = np.asarray(mesh.bounds, dtype=np.float64)
@@ -147,25 +164,17 @@ def build_field(
         if int(np.prod(shape)) <= max_voxels:
             break
         v *= 1.15
-    samples = surface_samples(mesh, 0.5 * v)
-    idx = np.rint((samples - lo) / v).astype(np.int64)
-    idx = np.clip(idx, 0, shape - 1)
-    occ = np.zeros(tuple(shape), dtype=bool)
-    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    samples = structure_points(mesh, 0.5 * v)
+    occ = occupied_grid(np.clip(samples, lo, lo + (shape - 1) * v), voxel_m=v, lo_m=lo, shape=tuple(shape))
     dist = ndi.distance_transform_edt(~occ, sampling=v).astype(np.float32)
     # inside: free voxels that the flood fill from the sides and the top does not reach
-    wall = ndi.binary_dilation(occ)
-    free = ~wall
-    labels, _ = ndi.label(free)
-    seeds = np.unique(np.concatenate([
-        labels[0].ravel(), labels[-1].ravel(), labels[:, 0].ravel(), labels[:, -1].ravel(),
-        labels[:, :, -1].ravel(),
-    ]))
-    seeds = seeds[seeds > 0]
-    inside = free & ~np.isin(labels, seeds)
+    # through the closed surface (planner.occupancy)
+    close = default_close_m(mesh, v) if close_m is None else float(close_m)
+    _, inside = close_and_fill(occ, voxel_m=v, close_m=close)
     dist[inside] = -1.0
+    band = (-math.inf, math.inf) if z_range_m is None else (float(z_range_m[0]), float(z_range_m[1]))
     return DistanceField(origin_m=lo, voxel_m=v, dist_m=dist, bounds_m=bounds,
-                         clearance_m=float(clearance_m), tol_m=1.5 * v)
+                         clearance_m=float(clearance_m), tol_m=1.5 * v, z_range_m=band)
 
 
 def field_distance(field: DistanceField, points_m: np.ndarray) -> np.ndarray:

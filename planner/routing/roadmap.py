@@ -3,7 +3,9 @@
 **Roadmap** (:func:`build_router`): nodes are the viewpoints plus transit nodes, a cubic
 lattice (spacing ``transit_spacing_m``, default half the clearance, at least 2 voxels)
 kept where the field distance is in ``[required + g/4, required + 5g/4]``: a shell around
-the structure that also covers the top. Edges join each node to its ``neighbours``
+the structure that also covers the top, within the field's band of heights
+(``DistanceField.z_range_m``: no transit node above the ceiling or below the floor the
+drones may use). Edges join each node to its ``neighbours``
 nearest nodes when the segment is clear; the weight is the paper's F (eq. 8,
 ``w1 |dxy| + w2 |dz|``), so J (eq. 7) stays the objective.
 """
@@ -60,6 +62,8 @@ def transit_nodes(field: DistanceField, spacing_m: float) -> np.ndarray:
     if any(len(ax) == 0 for ax in axes):
         return np.zeros((0, 3))
     g = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    lo_z, hi_z = field.z_range_m
+    g = g[(g[:, 2] >= lo_z) & (g[:, 2] <= hi_z)]
     d = field_distance(field, g)
     req = field.required_m
     keep = (d >= req + 0.25 * spacing_m) & (d <= req + 1.25 * spacing_m)
