@@ -1,4 +1,4 @@
-"""Roof viewpoints (:mod:`planner.viewpoints`, step 6; ``mode: full`` only).
+"""Roof and tilted-face viewpoints (:mod:`planner.viewpoints`, step 6; ``mode: full`` only).
 
 Roofs: slicing never sees upward faces. Exposed upward faces (tilt below
 ``roof_max_tilt_deg``, nothing above them within d) are clustered (DBSCAN in 3D) and
@@ -12,6 +12,21 @@ moves to its roof point nearest the centre that is clear at d above it.
 With follower checks (step 7, :mod:`planner.viewpoint_clearance`) a tile whose followers
 are too close moves to another clear point of the tile, or up by 10 % / 20 % of d; every
 candidate is first lifted so that no drone is below the minimum height (step 8).
+
+Tilted faces (:func:`tilted_viewpoints`): faces tilted between ``roof_max_tilt_deg`` and
+``tilted_max_tilt_deg`` from horizontal (a solar panel, a pitched roof, a dam's face),
+facing up, exposed along their normal (nothing within d), are grouped by direction
+(normals within 30 degrees of azimuth and 15 degrees of tilt) and by place (DBSCAN in
+3D); a group with at least a tenth of a tile's area of face (:data:`MIN_GROUP_FRAC`;
+smaller facets are the top-up's) is tiled in its own plane with viewpoints d along its mean normal,
+looking along minus the normal: the formation is tilted to the face
+(:func:`planner.formation.formation_frames`: heading the look's, its plane parallel to
+the face), so its width w_f lies along the face's horizontal and h_f up its slope; the
+tiles are delta_w x delta_h there. Every drone must keep ``follower_clearance_m`` and the
+leader half of d (not ``clearance_frac * d``: over a field of parallel panels a
+viewpoint d along one panel's normal is nearer the next row than d; the camera still
+sees its own tile unoccluded, which is checked). A slice at the same height would see
+such a face only at its edge, from the side.
 """
 
 from __future__ import annotations
@@ -24,9 +39,14 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from planner.coverage import sample_surface
-from planner.formation import Formation
+from planner.formation import Formation, formation_frames
 from planner.raycast import SegmentIndex
-from planner.viewpoint_clearance import FollowerCheck, InsideTest, leader_clear, lift_to_floor
+from planner.viewpoint_clearance import (
+    FollowerCheck,
+    InsideTest,
+    leader_clear,
+    lift_to_floor,
+)
 
 if TYPE_CHECKING:
     from planner.viewpoints import ViewpointParams
@@ -143,3 +163,113 @@ def roof_viewpoints(mesh, formation: Formation, params: ViewpointParams,
             height_report["max_lift_m"] = max(height_report["max_lift_m"], float(rise.max(initial=0.0)))
         look = np.tile([0.0, 0.0, -1.0], (len(cand), 1))
         yield cand, look, np.full(len(cand), ci)
+
+
+#: The leader of a tilted-face viewpoint keeps at least this fraction of d from every
+#: surface (see the module docstring).
+TILTED_LEADER_FRAC = 0.5
+#: A group of tilted faces gets viewpoints only with at least this fraction of a tile's
+#: area (delta_w x delta_h) of face: smaller facets are left to the coverage top-up,
+#: which adds a viewpoint only where it sees enough.
+MIN_GROUP_FRAC = 0.1
+#: A tile of a group gets a viewpoint only if face fills this fraction of it (of the
+#: part of the tile the group spans).
+MIN_TILE_FRAC = 0.25
+
+
+def tilted_viewpoints(mesh, formation: Formation, params: ViewpointParams, tree: cKDTree, index: SegmentIndex,
+                      rng: np.random.Generator, *, followers: "FollowerCheck | None" = None,
+                      inside: "InsideTest | None" = None, floor_z_m: float = -math.inf,
+                      height_report: dict | None = None):
+    """Yield (positions, looks, cluster ids) per group of tilted faces (see the module
+    docstring), lowest group first; ``index`` casts the exposure and line-of-sight rays,
+    ``inside`` (default ``index``) tells candidates inside the structure."""
+    inside = index if inside is None else inside
+    if params.tilted_max_tilt_deg <= params.roof_max_tilt_deg:
+        return
+    d = float(formation.distance_m)
+    nz = mesh.face_normals[:, 2]
+    sel = (nz < math.cos(math.radians(params.roof_max_tilt_deg))) & (
+        nz > math.cos(math.radians(params.tilted_max_tilt_deg)))
+    if not sel.any():
+        return
+    area = float(mesh.area_faces[sel].sum())
+    s = params.section_spacing_m
+    n = int(np.clip(area / (4 * s * s), 200, 50000))
+    sub = mesh.submesh([np.nonzero(sel)[0]], append=True)
+    pts, nrm, _ = sample_surface(sub, n, rng)
+    start = pts + 1e-3 * nrm
+    exposed = ~index.segment_hits(start, start + d * nrm)
+    pts, nrm = pts[exposed], nrm[exposed]
+    if len(pts) == 0:
+        return
+    az = np.floor((np.arctan2(nrm[:, 1], nrm[:, 0]) + math.pi) / (math.pi / 6)).astype(np.int64) % 12
+    tilt = np.floor(np.arccos(np.clip(nrm[:, 2], -1, 1)) / (math.pi / 12)).astype(np.int64)
+    tile_w = formation.w_f_m * (1.0 - params.overlap_w)
+    tile_h = formation.h_f_m * (1.0 - params.overlap_h)
+    min_clear = TILTED_LEADER_FRAC * d
+    per_sample = area / n  # m2 of face per sample
+    min_group = MIN_GROUP_FRAC * tile_w * tile_h / per_sample
+    eps = max(params.dbscan_eps_m, 2.5 * s)
+    groups = []
+    for key in np.unique(np.column_stack([az, tilt]), axis=0):
+        g = np.flatnonzero((az == key[0]) & (tilt == key[1]))
+        if len(g) < params.dbscan_min_samples:
+            continue
+        labels = DBSCAN(eps=eps, min_samples=params.dbscan_min_samples).fit_predict(pts[g])
+        groups += [g[labels == k] for k in range(labels.max() + 1) if (labels == k).sum() >= min_group]
+    groups.sort(key=lambda g: float(pts[g, 2].mean()))
+    for ci, g in enumerate(groups):
+        nbar = nrm[g].mean(axis=0)
+        nbar /= np.linalg.norm(nbar)
+        look = -nbar
+        frame = formation_frames(look[None, :]).frames[0]  # columns: look, left, up (tilted)
+        left, upv = frame[:, 1], frame[:, 2]
+        p = pts[g]
+        uv = np.column_stack([p @ left, p @ upv])
+        h = p @ nbar
+        lo = uv.min(axis=0)
+        span = uv.max(axis=0) - lo
+        nu = max(1, int(math.ceil(span[0] / tile_w - 1e-9)))
+        nv = max(1, int(math.ceil(span[1] / tile_h - 1e-9)))
+        cu = np.floor((uv[:, 0] - lo[0]) / max(span[0], 1e-9) * nu).clip(0, nu - 1)
+        cv = np.floor((uv[:, 1] - lo[1]) / max(span[1], 1e-9) * nv).clip(0, nv - 1)
+        _, inv, counts = np.unique((cu * nv + cv).astype(np.int64), return_inverse=True, return_counts=True)
+        inv = inv.ravel()
+        # a tile with little face in it (for the part of the tile the group spans: a
+        # panel 6 m up the slope fills a 34 m tile's width only) is left to the top-up
+        clip_u = min(tile_w, max(float(span[0]), 1e-9))
+        clip_v = min(tile_h, max(float(span[1]), 1e-9))
+        big = counts >= MIN_TILE_FRAC * clip_u * clip_v / per_sample
+        if not big.any():
+            continue
+        keep_pt = big[inv]
+        p, uv, h = p[keep_pt], uv[keep_pt], h[keep_pt]
+        _, inv = np.unique(inv[keep_pt], return_inverse=True)
+        inv = inv.ravel()
+        k = int(inv.max()) + 1
+        t_lo = np.full((k, 2), np.inf)
+        t_hi = np.full((k, 2), -np.inf)
+        np.minimum.at(t_lo, inv, uv)
+        np.maximum.at(t_hi, inv, uv)
+        top = np.full(k, -np.inf)
+        np.maximum.at(top, inv, h)
+        centre = 0.5 * (t_lo + t_hi)
+        cand = centre[:, :1] * left + centre[:, 1:] * upv + (top + d)[:, None] * nbar
+        looks = np.tile(look, (k, 1))
+        cand, lift = lift_to_floor(cand, looks, formation, floor_z_m)
+        ok = leader_clear(cand, tree, inside, min_clear)
+        if followers is not None and ok.any():
+            i = np.flatnonzero(ok)
+            ok[i] = followers.ok(cand[i], looks[i], tree, inside)
+        # the camera must see its tile: the ray from the viewpoint to the tile's middle is free
+        if ok.any():
+            i = np.flatnonzero(ok)
+            mid = np.array([p[inv == t][np.argmin(np.linalg.norm(uv[inv == t] - centre[t], axis=1))] for t in i])
+            ok[i] = ~index.segment_hits(cand[i], mid + 1e-2 * nbar)
+        if not ok.any():
+            continue
+        if height_report is not None:
+            height_report["lifted"] += int((lift[ok] > 1e-9).sum())
+            height_report["max_lift_m"] = max(height_report["max_lift_m"], float(lift[ok].max(initial=0.0)))
+        yield cand[ok], looks[ok], np.full(int(ok.sum()), ci)

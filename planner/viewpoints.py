@@ -1,6 +1,6 @@
 """Viewpoint generation (paper eqs. 4-6).
 
-Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
+Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6 and 9):
 
 1. delta_w = w_f - w_o, delta_h = h_f - h_o (eq. 4), with w_o = ``overlap_w * w_f`` and
    h_o = ``overlap_h * h_f``.
@@ -15,14 +15,19 @@ Steps (``mode: paper`` does 1-5, the default ``mode: full`` adds 6):
    (concave corners, nearby blocks), order each cluster along its contour and keep evenly
    spaced points at most delta_w apart (the paper's "down-sampling by delta_w").
    The look vector is minus the normal: horizontal, towards the wall.
-6. Roofs (``mode: full``): exposed upward faces tiled with viewpoints d above them,
-   looking straight down (:mod:`planner.roofs`).
+6. Roofs and tilted faces (``mode: full``): exposed upward faces tiled with
+   viewpoints d above them, looking straight down; faces tilted between a roof and a
+   wall tiled in their own plane with viewpoints d along their normal, the formation
+   tilted to them (:mod:`planner.roofs`).
 7. Followers: every follower of a candidate, as flown, outside the structure and at
    least ``follower_clearance_m`` from it; failing candidates are pushed outward or
    dropped (:mod:`planner.viewpoint_clearance`, ``Viewpoints.follower_report``).
 8. Minimum height: every drone at least ``min_drone_height_m`` above the model's base;
    lower viewpoints are lifted (:func:`planner.viewpoint_clearance.lift_to_floor`,
    ``Viewpoints.height_report``).
+9. Top-up (``mode: full``): viewpoints where the coverage estimate finds reachable
+   surface unseen, until ``target_coverage`` of it or ``topup_max_viewpoints``
+   (:mod:`planner.topup`, ``Viewpoints.topup_report``).
 
 Choices where the paper is vague: DBSCAN noise points are dropped; a structure lower
 than h_f gets one slice at mid-height, whose section merges cuts at several heights
@@ -42,14 +47,23 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
-from planner.coverage import sample_surface
+from planner.coverage import CoverageParams, sample_surface
 from planner.formation import Formation
 from planner.occupancy import Occupancy, build_occupancy, cloud_points
 from planner.raycast import SegmentIndex
-from planner.roofs import roof_viewpoints
-from planner.viewpoint_clearance import FollowerCheck, filter_with_followers, lift_to_floor
-from planner.slicing import band_cut_heights, band_section_samples, section_samples, slice_heights
+from planner.roofs import roof_viewpoints, tilted_viewpoints
+from planner.slicing import (
+    band_cut_heights,
+    band_section_samples,
+    section_samples,
+    slice_heights,
+)
 from planner.validation import check_choice, check_number
+from planner.viewpoint_clearance import (
+    FollowerCheck,
+    filter_with_followers,
+    lift_to_floor,
+)
 
 MODES = ("full", "paper")
 #: Followers are held to ``follower_clearance_m`` plus this, measured exactly (m): the
@@ -70,6 +84,10 @@ class ViewpointParams:
     section_spacing_m : spacing of the section points along the cut.
     clearance_frac : a viewpoint must be at least this times d from every surface.
     roof_max_tilt_deg : faces tilted less than this from horizontal count as roofs.
+    tilted_max_tilt_deg : faces tilted between ``roof_max_tilt_deg`` and this from
+        horizontal, facing up, get viewpoints along their normal (``mode: full``,
+        :func:`planner.roofs.tilted_viewpoints`); steeper faces are walls, seen by the
+        slices. Equal to ``roof_max_tilt_deg``: no tilted viewpoints.
     follower_clearance_m : every follower at its offset must be at least this far from
         the surface (step 7, :mod:`planner.viewpoint_clearance`; 0 turns the check off),
         plus 0.5 m (:data:`FOLLOWER_EXACT_BUFFER_M`), measured exactly near the threshold.
@@ -78,6 +96,11 @@ class ViewpointParams:
         model's base (step 8, :mod:`planner.viewpoint_clearance`; viewpoints are
         lifted). The default 3 m passes the mission's default ``min_alt_m`` of 2 m with a
         margin; 0 allows drones down to the base itself.
+    target_coverage : the top-up (step 9) stops when this fraction of the reachable
+        surface is seen (0: no top-up).
+    topup_max_viewpoints : the most viewpoints the top-up adds.
+    topup_samples : surface samples the top-up works on (its own, not the coverage
+        report's).
     """
 
     overlap_w: float = 0.0
@@ -88,8 +111,12 @@ class ViewpointParams:
     section_spacing_m: float = 1.0
     clearance_frac: float = 0.9
     roof_max_tilt_deg: float = 25.0
+    tilted_max_tilt_deg: float = 65.0
     follower_clearance_m: float = 5.0
     min_drone_height_m: float = 3.0
+    target_coverage: float = 0.95
+    topup_max_viewpoints: int = 200
+    topup_samples: int = 10000
 
     def __post_init__(self) -> None:
         check_number("overlap_w", self.overlap_w, lo=0, hi=1, hi_open=True)
@@ -100,8 +127,12 @@ class ViewpointParams:
         check_number("section_spacing_m", self.section_spacing_m, lo=0.01, hi=100)
         check_number("clearance_frac", self.clearance_frac, lo=0, hi=1)
         check_number("roof_max_tilt_deg", self.roof_max_tilt_deg, lo=0, hi=89)
+        check_number("tilted_max_tilt_deg", self.tilted_max_tilt_deg, lo=self.roof_max_tilt_deg, hi=89)
         check_number("follower_clearance_m", self.follower_clearance_m, lo=0, hi=1000)
         check_number("min_drone_height_m", self.min_drone_height_m, lo=0, hi=1000)
+        check_number("target_coverage", self.target_coverage, lo=0, hi=1)
+        check_number("topup_max_viewpoints", self.topup_max_viewpoints, lo=0, hi=5000, integer=True)
+        check_number("topup_samples", self.topup_samples, lo=500, hi=500_000, integer=True)
 
 
 @dataclass(frozen=True)
@@ -110,9 +141,11 @@ class Viewpoints:
 
     positions_m : (n, 3) float, where the leader is.
     look : (n, 3) float, unit vector the cameras look along (towards the surface).
-    layer : (n,) int, slice index from the bottom (roof layers come after the slices).
+    layer : (n,) int, slice index from the bottom (roof layers come after the slices,
+        then the tilted-face groups, then the top-up).
     cluster : (n,) int, DBSCAN cluster id within the layer (several blocks -> several ids).
-    roof : (n,) bool, True for roof viewpoints (look straight down), or None.
+    roof : (n,) bool, True for roof and tilted-face viewpoints (tiles of a face, the
+        formation tilted to it), or None.
     heights_m : (k,) float, the slicing planes used.
     follower_report : JSON-able counts of the follower check (step 7):
         ``without_check`` (viewpoints the leader-only filter would give),
@@ -124,6 +157,8 @@ class Viewpoints:
         ``min_drone_height_m``, ``floor_z_m`` (the lowest z any drone may take),
         ``lifted`` (viewpoints lifted), ``max_lift_m``, ``cut_heights_m`` (the heights
         sectioned for a structure lower than h_f, else None).
+    topup_report : the top-up's figures (step 9, :func:`planner.topup.topup_viewpoints`),
+        or None (``mode: paper``, or no top-up).
     """
 
     positions_m: "np.ndarray"
@@ -134,6 +169,7 @@ class Viewpoints:
     heights_m: "np.ndarray | None" = None
     follower_report: "dict | None" = None
     height_report: "dict | None" = None
+    topup_report: "dict | None" = None
 
     def __len__(self) -> int:
         return int(len(self.positions_m))
@@ -203,6 +239,8 @@ def generate_viewpoints(
     slice_mesh: Any = None,
     clearance_samples: int | None = None,
     occupancy: Occupancy | None = None,
+    coverage: CoverageParams | None = None,
+    tolerance_m: float = 0.05,
 ) -> Viewpoints:
     """Viewpoints and look vectors for the virtual leader (see the module docstring).
 
@@ -217,6 +255,8 @@ def generate_viewpoints(
         square metre, between 20,000 and 400,000); a point cloud's raw points are added.
     occupancy : the inside test (:mod:`planner.occupancy`); built if None
         (:func:`viewpoint_occupancy`).
+    coverage, tolerance_m : the camera test of the top-up (step 9; default
+        :class:`planner.coverage.CoverageParams`) and the ray caster's tolerance.
     """
     d = float(formation.distance_m)
     delta_w = formation.w_f_m * (1.0 - params.overlap_w)
@@ -301,10 +341,41 @@ def generate_viewpoints(
             layer.append(np.full(len(p), n_layers + i))
             cluster.append(cl)
             roof.append(np.ones(len(p), dtype=bool))
+        n_layers = max([n_layers] + [int(x.max()) + 1 for x in layer if len(x)])
+        for i, (p, lk, cl) in enumerate(tilted_viewpoints(mesh, formation, params, tree, index, rng,
+                                                           followers=followers, inside=inside, floor_z_m=floor_z,
+                                                           height_report=height_report)):
+            pos.append(p)
+            look.append(lk)
+            layer.append(np.full(len(p), n_layers + i))
+            cluster.append(cl)
+            roof.append(np.ones(len(p), dtype=bool))
+    topup_report = None
+    if params.mode == "full" and params.target_coverage > 0 and params.topup_max_viewpoints > 0:
+        from planner.coverage import exposure_samples
+        from planner.topup import topup_viewpoints
+
+        cov = CoverageParams() if coverage is None else coverage
+        smp = exposure_samples(mesh, params.topup_samples, rng, distance_m=d, index=index, inside=inside,
+                               clearance_frac=params.clearance_frac, tree=tree,
+                               tree_spacing_m=math.sqrt(float(mesh.area) / max(clearance_samples, 1)),
+                               start_m=tolerance_m)
+        base_p = np.concatenate(pos) if pos else np.zeros((0, 3))
+        base_l = np.concatenate(look) if look else np.zeros((0, 3))
+        top = topup_viewpoints(smp, base_p, base_l, formation, params, cov, index=index, tolerance_m=tolerance_m,
+                               tree=tree, inside=inside, followers=followers, floor_z_m=floor_z, rng=rng)
+        topup_report = top.report
+        if len(top.positions_m):
+            n_layers = max([n_layers] + [int(x.max()) + 1 for x in layer if len(x)])
+            pos.append(top.positions_m)
+            look.append(top.look)
+            layer.append(np.full(len(top.positions_m), n_layers))
+            cluster.append(np.zeros(len(top.positions_m), dtype=np.int64))
+            roof.append(np.zeros(len(top.positions_m), dtype=bool))
     if not pos:
         empty = np.zeros((0, 3))
         return Viewpoints(empty, empty, np.zeros(0, int), np.zeros(0, int), np.zeros(0, bool), heights, report,
-                          height_report)
+                          height_report, topup_report)
     return Viewpoints(
         positions_m=np.concatenate(pos),
         look=np.concatenate(look),
@@ -314,4 +385,5 @@ def generate_viewpoints(
         heights_m=heights,
         follower_report=report,
         height_report=height_report,
+        topup_report=topup_report,
     )

@@ -267,6 +267,8 @@ def run(args: argparse.Namespace) -> int:
             mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
                                coverage=scenario.coverage, solver=solver, routing=scenario.routing),
             home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
+            drone_z_range_m=(float(home.position_m[2]) + scenario.mission.min_alt_m,
+                             float(home.position_m[2]) + scenario.mission.max_alt_m),
         )
     finally:
         bar.close()

@@ -238,6 +238,16 @@ def _sync_report(sorties: list[SortiePath]) -> dict:
     }
 
 
+#: How the altitude refusal names the waypoint kind that is out of range.
+_KIND_TEXT = {
+    "inspect": "a viewpoint",
+    "transit": "a transit waypoint (the approach, or a detour between viewpoints)",
+    "return": "a return waypoint",
+    "takeoff": "the take-off",
+    "land": "the landing",
+}
+
+
 def _stops(checks: dict, mp) -> None:
     """Raise CheckError for the first failed check named in ``fail_on``."""
     for name in mp.fail_on:
@@ -248,15 +258,18 @@ def _stops(checks: dict, mp) -> None:
             if c["too_high"]:
                 w = max(c["too_high"], key=lambda v: v["rel_alt_m"])
                 raise CheckError(
-                    f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point, above "
-                    f"mission.max_alt_m = {c['max_alt_m']:g} m; if this is allowed where you fly, raise "
-                    f"mission.max_alt_m in the scenario"
+                    f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point at "
+                    f"{_KIND_TEXT.get(w.get('kind'), 'a waypoint')}, above mission.max_alt_m = {c['max_alt_m']:g} m"
+                    + ("; lower camera.distance_m or, if this is allowed where you fly, raise mission.max_alt_m in "
+                       "the scenario" if w.get("kind") == "inspect" else
+                       "; if this is allowed where you fly, raise mission.max_alt_m in the scenario")
                 )
             w = min(c["too_low"], key=lambda v: v["rel_alt_m"])
+            fix = ("raise viewpoints.min_drone_height_m above mission.min_alt_m, or lower mission.min_alt_m"
+                   if w.get("kind") == "inspect" else "lower mission.min_alt_m")
             raise CheckError(
-                f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point, below "
-                f"mission.min_alt_m = {c['min_alt_m']:g} m (a viewpoint near or under the ground); raise "
-                f"viewpoints.min_drone_height_m above mission.min_alt_m, or lower mission.min_alt_m"
+                f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point at "
+                f"{_KIND_TEXT.get(w.get('kind'), 'a waypoint')}, below mission.min_alt_m = {c['min_alt_m']:g} m; {fix}"
             )
         if name == "geofence":
             raise CheckError(

@@ -438,7 +438,9 @@ def check_altitude(
     """Highest and lowest altitude above each drone's launch point.
 
     ``paths_m`` : (n_uav, m, 3); ``launch_z_m`` : (n_uav,). The lowest altitude is taken
-    over waypoints other than launch, take-off and land.
+    over waypoints other than launch, take-off and land. Each waypoint out of range is
+    listed with its drone, index, kind ('inspect': a viewpoint; 'transit', 'return':
+    the legs to and from it, detours included) and altitude.
     """
     p = np.asarray(paths_m, dtype=np.float64)
     n_uav = p.shape[0]
@@ -448,11 +450,11 @@ def check_altitude(
     airborne = np.array([k not in ("launch", "takeoff", "land") for k in kinds])
     lo = float(rel[:, airborne].min()) if airborne.any() else hi
     too_high = [
-        {"drone": int(ids[i]), "waypoint": int(w), "rel_alt_m": round(float(rel[i, w]), 2)}
+        {"drone": int(ids[i]), "waypoint": int(w), "kind": kinds[w], "rel_alt_m": round(float(rel[i, w]), 2)}
         for i, w in zip(*np.nonzero(rel > max_alt_m + 1e-6))
     ]
     too_low = [
-        {"drone": int(ids[i]), "waypoint": int(w), "rel_alt_m": round(float(rel[i, w]), 2)}
+        {"drone": int(ids[i]), "waypoint": int(w), "kind": kinds[w], "rel_alt_m": round(float(rel[i, w]), 2)}
         for i, w in zip(*np.nonzero((rel < min_alt_m - 1e-6) & airborne[None, :]))
     ]
     return {

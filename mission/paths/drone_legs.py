@@ -176,7 +176,8 @@ def _route_on_field(points_m: np.ndarray, router, margin_m: float, *, min_separa
     report = {"legs_close": int(bad.any(axis=0).sum()), "drone_legs_close": int(bad.sum()),
               "drone_legs_routed": 0, "legs_routed": 0, "points_inserted": 0, "clearance_m": float(margin_m),
               "rejected_for_separation": 0}
-    f2 = dataclasses.replace(field, clearance_m=float(margin_m))
+    # one drone alone: the margin, and the single drone's band of heights
+    f2 = dataclasses.replace(field, clearance_m=float(margin_m), z_range_m=field.drone_z_range_m)
     if bad.any():
         # legs that already keep the margin's required distance (relaxed near their ends,
         # :func:`planner.routing.leg_required_m`) have no route: skip the roadmap for them

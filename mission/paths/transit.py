@@ -250,6 +250,8 @@ class TransitRouter:
         dist, idx = self.cache.tree.query(vp, k=k)
         idx = np.atleast_1d(idx)[np.atleast_1d(dist) > 1e-6]
         above = vp[None, :] + np.outer([0.5, 1.0, 1.5, 2.0, 3.0, 4.0], [0.0, 0.0, self.router.field.clearance_m])
+        lo_z, hi_z = self.router.field.z_range_m  # the leader's band of heights
+        above = above[(above[:, 2] >= lo_z) & (above[:, 2] <= hi_z)]
         c = np.vstack([nodes[idx], above])
         f = self.router.field
         a = (c[:, None, :] + o[None]).reshape(-1, 3)

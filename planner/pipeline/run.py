@@ -32,6 +32,7 @@ def plan(
     seeds: Sequence[int] | None = None,
     compare_modes: bool = True,
     progress: Progress | None = None,
+    drone_z_range_m: tuple[float, float] | None = None,
 ) -> PlanResult:
     """Plan the virtual leader's inspection path on a cleaned mesh.
 
@@ -43,6 +44,10 @@ def plan(
     solvers, seeds, progress : see :func:`planner.pipeline.stages.order_viewpoints`.
     compare_modes : also generate the other viewpoint mode's viewpoints and coverage, for
         ``coverage["by_mode"]``.
+    drone_z_range_m : (lowest, highest) z any drone may fly at, planning frame (the
+        mission's ``min_alt_m`` / ``max_alt_m`` above the launch point); the routes keep
+        to it (:func:`planner.pipeline.stages.leg_costs`). None: only the model's base
+        plus ``viewpoints.min_drone_height_m`` below.
 
     With ``routing: mode: detour`` (the default) the ant colonies minimise J on the
     routed cost matrix (legs as flown) and the blocked legs of the chosen order are then
@@ -55,9 +60,9 @@ def plan(
     formation = build_formation(settings.camera, settings.formation)
     timings = {"formation": time.perf_counter() - t}
     model = prepare_model(mesh, proxy_max_faces=settings.coverage.proxy_max_faces)
-    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng)
+    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng, coverage=settings.coverage)
     costs = leg_costs(model, formation, vps, settings.routing, w1=settings.solver.w1, w2=settings.solver.w2,
-                      home_m=home)
+                      home_m=home, drone_z_range_m=drone_z_range_m)
     order = order_viewpoints(vps, costs, settings.solver, solvers=solvers, seeds=seeds, progress=progress)
     path = route_path(vps, costs, order)
     coverage = estimate_plan_coverage(model, formation, vps, settings.coverage, rng=rng, compare_modes=compare_modes)

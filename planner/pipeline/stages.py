@@ -36,9 +36,15 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from planner.cost import pair_cost, path_cost
-from planner.coverage import CoverageParams, estimate_coverage
+from planner.coverage import (
+    CoverageParams,
+    estimate_coverage,
+    exposed_coverage,
+    exposure_samples,
+)
 from planner.errors import PlannerError
 from planner.formation import Camera, Formation, FormationSpec, make_formation
+from planner.occupancy import CLOUD_SPACING_KEY
 from planner.pipeline.route_report import route_summary
 from planner.pipeline.runs import add_flown, add_improvements_vs_baf, summarize_runs
 from planner.raycast import SegmentIndex, ray_index
@@ -49,13 +55,19 @@ from planner.routing import (
     build_field,
     build_router,
     formation_clearance_m,
+    leader_z_range_m,
     route_legs,
     routed_costs,
     segments_clear,
     segments_min_distance,
 )
 from planner.solve import SolveResult, SolverParams, solve
-from planner.viewpoints import ViewpointParams, Viewpoints, generate_viewpoints
+from planner.viewpoints import (
+    ViewpointParams,
+    Viewpoints,
+    generate_viewpoints,
+    viewpoint_occupancy,
+)
 
 #: progress(stage, done, total, best_cost): called during solver runs.
 Progress = Callable[[str, int, int, float], None]
@@ -80,9 +92,19 @@ class PreparedModel:
 
 
 def prepare_model(mesh: Any, *, proxy_max_faces: int) -> PreparedModel:
-    """Stage 1: the ray caster of ``mesh`` (trimesh.Trimesh, cleaned, planning frame)."""
+    """Stage 1: the ray caster of ``mesh`` (trimesh.Trimesh, cleaned, planning frame).
+
+    A splat mesh made from a point cloud casts against a proxy of a quarter of its faces
+    (its squares overlap in thick, slow-to-cast layers; the proxy joins them into one
+    surface) with a tolerance of three point spacings at least: neighbouring squares
+    overlap at angles and must not occlude each other.
+    """
     t = time.perf_counter()
+    spacing = float((getattr(mesh, "metadata", None) or {}).get(CLOUD_SPACING_KEY, 0.0) or 0.0)
+    if spacing > 0:
+        proxy_max_faces = max(1000, min(proxy_max_faces, len(mesh.faces) // 4))
     index, tol_m = ray_index(mesh, proxy_max_faces)
+    tol_m = max(tol_m, 3.0 * spacing)
     return PreparedModel(mesh, index, tol_m, {"ray_index": time.perf_counter() - t})
 
 
@@ -98,32 +120,39 @@ class PlanViewpoints:
 
     samples_seed : seed of the clearance test's surface samples; the other viewpoint mode
     (coverage ``by_mode``) is generated with the same samples.
+    occupancy : the inside test the viewpoints were filtered with
+    (:func:`planner.viewpoints.viewpoint_occupancy`), for the coverage classes.
     """
 
     viewpoints: Viewpoints
     params: ViewpointParams
     samples_seed: int
     timings_s: dict[str, float]
+    occupancy: Any = None
 
 
 def make_viewpoints(
-    model: PreparedModel, formation: Formation, params: ViewpointParams, *, rng: np.random.Generator
+    model: PreparedModel, formation: Formation, params: ViewpointParams, *, rng: np.random.Generator,
+    coverage: CoverageParams | None = None,
 ) -> PlanViewpoints:
-    """Stage 3: the viewpoints at the formation's d (paper eqs. 4-6).
+    """Stage 3: the viewpoints at the formation's d (paper eqs. 4-6; roofs, tilted faces
+    and the coverage top-up in ``mode: full``, whose camera test is ``coverage``'s).
 
     Draws one seed from ``rng`` for the surface samples. Raises :class:`PlannerError` if
     no viewpoint keeps its clearance.
     """
     t = time.perf_counter()
     seed = int(rng.integers(2**63))
-    vps = generate_viewpoints(model.mesh, formation, params, rng=np.random.default_rng(seed), index=model.index)
+    occupancy = viewpoint_occupancy(model.mesh, formation, params)
+    vps = generate_viewpoints(model.mesh, formation, params, rng=np.random.default_rng(seed), index=model.index,
+                              occupancy=occupancy, coverage=coverage, tolerance_m=model.tolerance_m)
     if len(vps) == 0:
         raise PlannerError(
             "no viewpoint is at least "
             f"{params.clearance_frac * formation.distance_m:.1f} m from the model: "
             "lower camera.distance_m or viewpoints.clearance_frac"
         )
-    return PlanViewpoints(vps, params, seed, {"viewpoints": time.perf_counter() - t})
+    return PlanViewpoints(vps, params, seed, {"viewpoints": time.perf_counter() - t}, occupancy)
 
 
 # --------------------------------------------------------------------------- leg costs
@@ -169,18 +198,30 @@ def leg_costs(
     w1: float,
     w2: float,
     home_m: np.ndarray,
+    drone_z_range_m: tuple[float, float] | None = None,
 ) -> LegCosts:
     """Stage 4: distance field and roadmap of the viewpoints, and the solver's cost matrix.
 
     The leader's clearance keeps the whole formation clear (its largest offset); the
     field's floor is the lowest viewpoint or ``home_m`` ((3,) float), whichever is lower.
+    ``drone_z_range_m``: the lowest and highest z any drone may fly at (the mission's
+    ``min_alt_m`` and ``max_alt_m`` above the launch point); the model's base plus
+    ``viewpoints.min_drone_height_m`` raises the floor. The roadmap's transit nodes keep
+    every drone of the formation inside it (:func:`planner.routing.leader_z_range_m`), so
+    no detour climbs over the ceiling or dips under the floor.
     """
     p = np.asarray(viewpoints.viewpoints.positions_m, dtype=np.float64)
     home = np.asarray(home_m, dtype=np.float64)
     clearance = formation_clearance_m(params, formation.offsets_m)
     t0 = time.perf_counter()
     floor = min(float(p[:, 2].min()), float(home[2]))
-    field_ = build_field(model.mesh, clearance, voxel_m=params.voxel_m, max_voxels=params.max_voxels, floor_z_m=floor)
+    base_z = float(model.mesh.bounds[0, 2]) + viewpoints.params.min_drone_height_m
+    lo, hi = (base_z, np.inf) if drone_z_range_m is None else (max(float(drone_z_range_m[0]), base_z),
+                                                                float(drone_z_range_m[1]))
+    drone_band = (lo, hi) if lo <= hi else None
+    leader_band = None if drone_band is None else leader_z_range_m(drone_band, formation.offsets_m)
+    field_ = build_field(model.mesh, clearance, voxel_m=params.voxel_m, max_voxels=params.max_voxels, floor_z_m=floor,
+                         z_range_m=leader_band, drone_z_range_m=drone_band)
     t1 = time.perf_counter()
     router = build_router(field_, p, w1=w1, w2=w2, transit_spacing_m=params.transit_spacing_m,
                           neighbours=params.neighbours)
@@ -390,16 +431,30 @@ def estimate_plan_coverage(
     )
     coverage["mode"] = vp_params.mode
     coverage["viewpoints"] = len(vps)
+    # the exposed surface seen (planner.coverage.exposed_coverage): the same figures for
+    # any viewpoint set; samples of their own seed (not the top-up's)
+    occupancy = viewpoints.occupancy
+    if occupancy is None:
+        occupancy = viewpoint_occupancy(model.mesh, formation, vp_params)
+    exp_rng = np.random.default_rng([seed, 1])
+    samples = exposure_samples(model.mesh, params.samples, exp_rng, distance_m=formation.distance_m,
+                               index=model.index, inside=occupancy, clearance_frac=vp_params.clearance_frac,
+                               start_m=model.tolerance_m)
+    coverage["exposed"] = exposed_coverage(model.mesh, vps.positions_m, vps.look, formation, params,
+                                           index=model.index, tolerance_m=model.tolerance_m, samples=samples)
     timings["coverage"] = time.perf_counter() - t
     if compare_modes:
         t = time.perf_counter()
         other = "paper" if vp_params.mode == "full" else "full"
         ovp = generate_viewpoints(model.mesh, formation, dataclasses.replace(vp_params, mode=other),
-                                  rng=np.random.default_rng(viewpoints.samples_seed), index=model.index)
+                                  rng=np.random.default_rng(viewpoints.samples_seed), index=model.index,
+                                  occupancy=occupancy, coverage=params, tolerance_m=model.tolerance_m)
         ocov = estimate_coverage(model.mesh, ovp.positions_m, ovp.look, formation, params,
                                  rng=np.random.default_rng(seed), index=model.index, tolerance_m=model.tolerance_m)
         ocov["viewpoints"] = len(ovp)
-        coverage["by_mode"] = {vp_params.mode: {k: coverage[k] for k in _BY_MODE_KEYS},
-                               other: {k: ocov[k] for k in _BY_MODE_KEYS}}
+        oexp = exposed_coverage(model.mesh, ovp.positions_m, ovp.look, formation, params, index=model.index,
+                                tolerance_m=model.tolerance_m, samples=samples)
+        coverage["by_mode"] = {vp_params.mode: {k: coverage[k] for k in _BY_MODE_KEYS} | {"exposed": coverage["exposed"]},
+                               other: {k: ocov[k] for k in _BY_MODE_KEYS} | {"exposed": oexp}}
         timings["coverage_other_mode"] = time.perf_counter() - t
     return PlanCoverage(coverage, timings)

@@ -43,13 +43,20 @@ from planner.routing.field import (
     surface_samples,
 )
 from planner.routing.legs import flown_path, route_legs
-from planner.routing.params import ROUTING_MODES, RoutingParams, formation_clearance_m
+from planner.routing.params import (
+    ROUTING_MODES,
+    RoutingParams,
+    formation_clearance_m,
+    leader_z_range_m,
+    vertical_reach_m,
+)
 from planner.routing.roadmap import Router, build_router, transit_nodes
 from planner.routing.transit import RouteCache, route_segment, route_segments
 
 __all__ = [
     "ROUTED_ROWS_BYTES", "ROUTING_MODES", "DistanceField", "RouteCache", "RoutedCosts", "Router", "RoutingParams",
     "blocked_matrix", "build_field", "build_router", "field_distance", "flown_path", "formation_clearance_m",
-    "leg_required_m", "route_legs", "route_segment", "route_segments", "routed_cost_matrix", "routed_costs",
-    "segments_clear", "segments_min_distance", "surface_samples", "transit_nodes",
+    "leader_z_range_m", "leg_required_m", "route_legs", "route_segment", "route_segments", "routed_cost_matrix",
+    "routed_costs", "segments_clear", "segments_min_distance", "surface_samples", "transit_nodes",
+    "vertical_reach_m",
 ]

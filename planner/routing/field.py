@@ -58,7 +58,10 @@ class DistanceField:
         outside the grid).
     clearance_m : the leader's clearance; tol_m : 1.5 voxel, the field's error bound.
     z_range_m : (lowest, highest) z the routes' transit nodes may take (planning frame;
-        (-inf, inf): no band), see the module docstring.
+        (-inf, inf): no band), see the module docstring: the band of the virtual leader.
+    drone_z_range_m : the same band for a single drone (the leader's widened by the
+        formation's vertical reach), for routes of one drone alone
+        (:mod:`mission.paths.drone_legs`).
     """
 
     origin_m: np.ndarray
@@ -68,6 +71,7 @@ class DistanceField:
     clearance_m: float
     tol_m: float
     z_range_m: tuple[float, float] = (-math.inf, math.inf)
+    drone_z_range_m: tuple[float, float] = (-math.inf, math.inf)
 
     @property
     def floor_z_m(self) -> float:
@@ -137,6 +141,7 @@ def build_field(
     floor_z_m: float | None = None,
     pad_m: float | None = None,
     z_range_m: tuple[float, float] | None = None,
+    drone_z_range_m: tuple[float, float] | None = None,
     close_m: float | None = None,
 ) -> DistanceField:
     """Voxel distance field of ``mesh`` (see the module docstring).
@@ -146,7 +151,8 @@ def build_field(
     floor_z_m : the ground (default: the model's lowest z); nothing below it is free.
     pad_m : free space kept around the model (default: room for the transit shell,
         ``2 clearance + 6 voxels``; beyond it the distance is the one to the bounding box).
-    z_range_m : the band of heights of the routes' transit nodes (default: none).
+    z_range_m, drone_z_range_m : the bands of heights of the routes' transit nodes, for
+        the leader and for a single drone (default: none).
     close_m : the closing radius of the inside test (default
         :func:`planner.occupancy.default_close_m`).
     """
@@ -172,9 +178,11 @@ def build_field(
     close = default_close_m(mesh, v) if close_m is None else float(close_m)
     _, inside = close_and_fill(occ, voxel_m=v, close_m=close)
     dist[inside] = -1.0
-    band = (-math.inf, math.inf) if z_range_m is None else (float(z_range_m[0]), float(z_range_m[1]))
-    return DistanceField(origin_m=lo, voxel_m=v, dist_m=dist, bounds_m=bounds,
-                         clearance_m=float(clearance_m), tol_m=1.5 * v, z_range_m=band)
+    def band(r):
+        return (-math.inf, math.inf) if r is None else (float(r[0]), float(r[1]))
+
+    return DistanceField(origin_m=lo, voxel_m=v, dist_m=dist, bounds_m=bounds, clearance_m=float(clearance_m),
+                         tol_m=1.5 * v, z_range_m=band(z_range_m), drone_z_range_m=band(drone_z_range_m))
 
 
 def field_distance(field: DistanceField, points_m: np.ndarray) -> np.ndarray:

@@ -60,6 +60,25 @@ class RoutingParams:
         check_number("neighbours", self.neighbours, lo=2, hi=100, integer=True)
 
 
+def vertical_reach_m(offsets_m: np.ndarray | None) -> float:
+    """How far above or below the leader a drone of the formation can be, in any frame
+    the formation flies (:func:`planner.formation.formation_frames`: heading about z,
+    tilt about the body y axis, which is horizontal): max over the offsets of
+    ``hypot(Delta_x, Delta_z)``; 0 without offsets."""
+    if offsets_m is None or len(offsets_m) == 0:
+        return 0.0
+    o = np.asarray(offsets_m, dtype=np.float64).reshape(-1, 3)
+    return float(np.hypot(o[:, 0], o[:, 2]).max())
+
+
+def leader_z_range_m(drone_z_range_m: tuple[float, float], offsets_m: np.ndarray | None) -> tuple[float, float] | None:
+    """The band of heights of the virtual leader that keeps every drone inside
+    ``drone_z_range_m`` (lowest, highest z of any drone), or None if it is empty."""
+    r = vertical_reach_m(offsets_m)
+    lo, hi = float(drone_z_range_m[0]) + r, float(drone_z_range_m[1]) - r
+    return (lo, hi) if lo <= hi else None
+
+
 def formation_clearance_m(params: RoutingParams, offsets_m: np.ndarray | None) -> float:
     """The leader's clearance: ``params.clearance_m`` or margin + max |Delta_i|."""
     if params.clearance_m is not None:

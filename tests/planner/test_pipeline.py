@@ -67,7 +67,8 @@ def test_turtle_tower_plan(shared_dir):
     assert sorted(r.order.tolist()) == list(range(len(r.viewpoints)))
     assert r.coverage["overall"] > 0.1
     assert 0 < r.coverage["reachable"] < 1
-    # every viewpoint looks at the tower from d, with nothing closer than 0.9 d
+    # every viewpoint looks at the tower from d, with nothing closer than 0.9 d (a
+    # tilted-face viewpoint, the formation tilted to its face: 0.5 d, planner.roofs)
     ray = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
     vp = r.viewpoints
     loc, idx, _ = ray.intersects_location(vp.positions_m, vp.look, multiple_hits=False)
@@ -75,7 +76,10 @@ def test_turtle_tower_plan(shared_dir):
     hit = np.linalg.norm(loc - vp.positions_m[idx], axis=1)
     assert np.median(np.abs(hit - 20.0)) < 0.5 and hit.min() > 0.9 * 20.0 - 1.0
     closest, _, _ = trimesh.proximity.closest_point(mesh, vp.positions_m)
-    assert np.linalg.norm(closest - vp.positions_m, axis=1).min() > 0.9 * 20.0 - 1.0
+    gap = np.linalg.norm(closest - vp.positions_m, axis=1)
+    tilted = vp.roof & (vp.look[:, 2] > -0.999)
+    assert tilted.any() and gap[tilted].min() > 0.5 * 20.0 - 1.0
+    assert gap[~tilted].min() > 0.9 * 20.0 - 1.0
     assert r.coverage["by_mode"]["paper"]["viewpoints"] < len(r.viewpoints)
     # the tower's pockets: every relaxed or unroutable leg is listed with its least distance
     routing = r.routing
