@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from planner.coverage import sample_surface
-from planner.formation import Formation, formation_frames
+from planner.formation import Formation, follower_positions, formation_frames
 from planner.raycast import SegmentIndex
 from planner.viewpoint_clearance import (
     FollowerCheck,
@@ -180,10 +180,11 @@ MIN_TILE_FRAC = 0.25
 def tilted_viewpoints(mesh, formation: Formation, params: ViewpointParams, tree: cKDTree, index: SegmentIndex,
                       rng: np.random.Generator, *, followers: "FollowerCheck | None" = None,
                       inside: "InsideTest | None" = None, floor_z_m: float = -math.inf,
-                      height_report: dict | None = None):
+                      height_report: dict | None = None, ceiling_z_m: float = math.inf):
     """Yield (positions, looks, cluster ids) per group of tilted faces (see the module
     docstring), lowest group first; ``index`` casts the exposure and line-of-sight rays,
-    ``inside`` (default ``index``) tells candidates inside the structure."""
+    ``inside`` (default ``index``) tells candidates inside the structure; no drone above
+    ``ceiling_z_m`` (the mission's ``max_alt_m``)."""
     inside = index if inside is None else inside
     if params.tilted_max_tilt_deg <= params.roof_max_tilt_deg:
         return
@@ -258,7 +259,8 @@ def tilted_viewpoints(mesh, formation: Formation, params: ViewpointParams, tree:
         cand = centre[:, :1] * left + centre[:, 1:] * upv + (top + d)[:, None] * nbar
         looks = np.tile(look, (k, 1))
         cand, lift = lift_to_floor(cand, looks, formation, floor_z_m)
-        ok = leader_clear(cand, tree, inside, min_clear)
+        top = np.maximum(follower_positions(cand, looks, formation)[:, :, 2].max(axis=1), cand[:, 2])
+        ok = leader_clear(cand, tree, inside, min_clear) & (top <= ceiling_z_m)
         if followers is not None and ok.any():
             i = np.flatnonzero(ok)
             ok[i] = followers.ok(cand[i], looks[i], tree, inside)

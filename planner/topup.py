@@ -12,7 +12,8 @@ After the paper's slices, the roofs and the tilted faces (``viewpoints.mode: ful
 3. a round: up to 128 unseen reachable samples are drawn; each gives a candidate
    viewpoint d along its free probe direction (head-on where it is free, else tilted
    up to 70 degrees, never looking up), looking back at it; the candidate is lifted to
-   the minimum height and must pass the viewpoints' own safety filters (the leader at
+   the minimum height, must keep every drone under the ceiling (the mission's
+   ``max_alt_m``, when the caller gives it) and must pass the viewpoints' own safety filters (the leader at
    ``clearance_frac * d`` from every surface and outside the structure, every follower
    at ``follower_clearance_m``, :mod:`planner.viewpoint_clearance`);
 4. greedy set cover: the candidate whose formation sees the most unseen reachable
@@ -41,7 +42,7 @@ from planner.coverage import (
     formation_cameras,
     visible_pairs,
 )
-from planner.formation import Formation
+from planner.formation import Formation, follower_positions
 from planner.raycast import SegmentIndex
 from planner.viewpoint_clearance import (
     FollowerCheck,
@@ -73,6 +74,13 @@ class Topup:
     report: dict
 
 
+def _top_z(cand: np.ndarray, look: np.ndarray, formation: Formation) -> np.ndarray:
+    """(m,) float: the highest drone of each candidate's formation (as flown)."""
+    if len(cand) == 0:
+        return np.zeros(0)
+    return np.maximum(follower_positions(cand, look, formation)[:, :, 2].max(axis=1), cand[:, 2])
+
+
 def topup_viewpoints(
     samples: ExposureSamples,
     positions_m: np.ndarray,
@@ -88,11 +96,13 @@ def topup_viewpoints(
     followers: FollowerCheck | None,
     floor_z_m: float,
     rng: np.random.Generator,
+    ceiling_z_m: float = np.inf,
 ) -> Topup:
     """Top-up viewpoints for the viewpoints ``positions_m``, ``look`` ((n, 3) float each)
     (see the module docstring). ``params`` : :class:`planner.viewpoints.ViewpointParams`
     (``target_coverage``, ``topup_max_viewpoints``, ``clearance_frac``); ``tree`` : KD
-    tree over the structure's samples (the viewpoints' clearance test)."""
+    tree over the structure's samples (the viewpoints' clearance test); ``ceiling_z_m``:
+    no drone of an added viewpoint above it (the mission's ``max_alt_m``)."""
     from planner.coverage import class_fractions
 
     d = float(formation.distance_m)
@@ -122,7 +132,7 @@ def topup_viewpoints(
         cand = samples.points[pick] + d * probe
         cl_look = -probe
         cand, _ = lift_to_floor(cand, cl_look, formation, floor_z_m)
-        ok = leader_clear(cand, tree, inside, min_clear)
+        ok = leader_clear(cand, tree, inside, min_clear) & (_top_z(cand, cl_look, formation) <= ceiling_z_m)
         if followers is not None and ok.any():
             i = np.flatnonzero(ok)
             ok[i] = followers.ok(cand[i], cl_look[i], tree, inside)

@@ -241,6 +241,7 @@ def generate_viewpoints(
     occupancy: Occupancy | None = None,
     coverage: CoverageParams | None = None,
     tolerance_m: float = 0.05,
+    ceiling_z_m: float | None = None,
 ) -> Viewpoints:
     """Viewpoints and look vectors for the virtual leader (see the module docstring).
 
@@ -257,7 +258,12 @@ def generate_viewpoints(
         (:func:`viewpoint_occupancy`).
     coverage, tolerance_m : the camera test of the top-up (step 9; default
         :class:`planner.coverage.CoverageParams`) and the ray caster's tolerance.
+    ceiling_z_m : the highest z a drone may fly at (the mission's ``max_alt_m`` above
+        the launch point): tilted-face and top-up viewpoints keep every drone under it
+        (the paper's slices and the roofs do not: a structure taller than the limit is
+        refused by the mission's altitude check, with the viewpoint named).
     """
+    ceiling = math.inf if ceiling_z_m is None else float(ceiling_z_m)
     d = float(formation.distance_m)
     delta_w = formation.w_f_m * (1.0 - params.overlap_w)
     delta_h = formation.h_f_m * (1.0 - params.overlap_h)
@@ -344,7 +350,7 @@ def generate_viewpoints(
         n_layers = max([n_layers] + [int(x.max()) + 1 for x in layer if len(x)])
         for i, (p, lk, cl) in enumerate(tilted_viewpoints(mesh, formation, params, tree, index, rng,
                                                            followers=followers, inside=inside, floor_z_m=floor_z,
-                                                           height_report=height_report)):
+                                                           height_report=height_report, ceiling_z_m=ceiling)):
             pos.append(p)
             look.append(lk)
             layer.append(np.full(len(p), n_layers + i))
@@ -363,7 +369,8 @@ def generate_viewpoints(
         base_p = np.concatenate(pos) if pos else np.zeros((0, 3))
         base_l = np.concatenate(look) if look else np.zeros((0, 3))
         top = topup_viewpoints(smp, base_p, base_l, formation, params, cov, index=index, tolerance_m=tolerance_m,
-                               tree=tree, inside=inside, followers=followers, floor_z_m=floor_z, rng=rng)
+                               tree=tree, inside=inside, followers=followers, floor_z_m=floor_z, rng=rng,
+                               ceiling_z_m=ceiling)
         topup_report = top.report
         if len(top.positions_m):
             n_layers = max([n_layers] + [int(x.max()) + 1 for x in layer if len(x)])

@@ -36,12 +36,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from mission.config.scenario import Scenario, load_scenario
 from mission.errors import MissionError
 from mission.formats.export import write_files
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
 from mission.formats.plan_clearance import ClearanceRefused
 from mission.formats.safe_export import build_safe_missions
-from mission.config.scenario import Scenario, load_scenario
 from mission.paths.launch import resolve_home
 from planner.errors import ParamError, PlannerError
 from planner.model_io import load_model
@@ -194,6 +194,34 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
             if mode != c["mode"]:
                 lines.append(f"coverage ({mode}, {m['viewpoints']} viewpoints): overall {pct(m['overall'])}, "
                              f"vertical {pct(m['vertical'])}, upward {pct(m['upward'])}")
+        e = c.get("exposed")
+        if e:
+            u = e["unseen"]
+            lines.append(
+                f"exposed surface seen ({c['mode']}): overall {pct(e['overall'])}, walls {pct(e['walls'])}, "
+                f"tilted {pct(e['tilted'])}, upward {pct(e['upward'])}, downward {pct(e['downward'])}; "
+                f"of the reachable surface {pct(e['of_reachable'])}"
+            )
+            lines.append(
+                f"unseen (of the whole surface): occluded {pct(u['occluded'])}, facing down {pct(u['facing_down'])}, "
+                f"too narrow for the formation {pct(u['too_narrow'])}, reachable but not covered {pct(u['not_covered'])}"
+            )
+            for mode, m in c.get("by_mode", {}).items():
+                if mode != c["mode"] and m.get("exposed"):
+                    oe = m["exposed"]
+                    lines.append(f"exposed surface seen ({mode}, {m['viewpoints']} viewpoints): overall "
+                                 f"{pct(oe['overall'])}, walls {pct(oe['walls'])}, tilted {pct(oe['tilted'])}, "
+                                 f"upward {pct(oe['upward'])}")
+    top = getattr(vp, "topup_report", None)
+    if top:
+        def pct1(x):
+            return "n/a" if x is None else f"{100 * x:.1f}%"
+
+        lines.append(
+            f"top-up: {top['added']} viewpoint(s) added (target {100 * top['target_coverage']:.0f}% of the reachable "
+            f"surface, at most {top['budget']}; on its own samples {pct1(top['of_reachable_before'])} -> "
+            f"{pct1(top['of_reachable_after'])})"
+        )
     r = result.routing
     if r:
         lines.append(
@@ -223,6 +251,21 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
     return "\n".join(lines)
 
 
+def plan_settings(scenario: Scenario, solver) -> PlanSettings:
+    """The planner's settings of ``scenario``, with the mission's margin as the floor of the
+    router's (``routing.margin_m``) and of the followers' clearance at the viewpoints
+    (``viewpoints.follower_clearance_m``, unless 0: off): the export enforces
+    ``mission.safety_margin_m``, so the plan is made for it."""
+    m = scenario.mission.safety_margin_m
+    vp, rt = scenario.viewpoints, scenario.routing
+    if 0 < vp.follower_clearance_m < m:
+        vp = dataclasses.replace(vp, follower_clearance_m=m)
+    if rt.margin_m < m:
+        rt = dataclasses.replace(rt, margin_m=m)
+    return PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=vp,
+                        coverage=scenario.coverage, solver=solver, routing=rt)
+
+
 def clearance_line(c: dict[str, Any]) -> str:
     """One line on the independent clearance check of the written plans."""
     line = (f"clearance (the written .plan legs): {c['legs_checked']} legs, closest {_m(c['min_clearance_m'])}, "
@@ -230,7 +273,9 @@ def clearance_line(c: dict[str, Any]) -> str:
     if c.get("dropped"):
         lost = c["coverage_lost"]
         line += (f"; {len(c['dropped'])} viewpoint(s) dropped (no safe way to fly them), coverage "
-                 f"{100 * lost['before']['overall']:.1f}% -> {100 * lost['after']['overall']:.1f}%")
+                 f"{100 * lost['before']['overall']:.1f}% -> {100 * lost['after']['overall']:.1f}%, exposed surface "
+                 f"seen {100 * lost['before']['exposed']['overall']:.1f}% -> "
+                 f"{100 * lost['after']['exposed']['overall']:.1f}%")
     return line
 
 
@@ -264,8 +309,7 @@ def run(args: argparse.Namespace) -> int:
     bar = _Bar()
     try:
         result = plan(
-            mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=scenario.viewpoints,
-                               coverage=scenario.coverage, solver=solver, routing=scenario.routing),
+            mesh, plan_settings(scenario, solver),
             home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds, progress=bar,
             drone_z_range_m=(float(home.position_m[2]) + scenario.mission.min_alt_m,
                              float(home.position_m[2]) + scenario.mission.max_alt_m),

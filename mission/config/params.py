@@ -71,7 +71,14 @@ class MissionParams:
         checked. The inspection legs are the planner's either way and are only checked.
     fail_on : checks whose failure stops the export with CheckError (an operator's
         stop); every other failed check is reported in missions.json and the log.
-        Names: clearance, separation, altitude, geofence, endurance.
+        Names: clearance, separation, altitude, geofence, endurance. Clearance is
+        enforced whatever this says: the written ``.plan`` legs are measured against the
+        structure and a plan with a leg closer than ``safety_margin_m`` is not exported
+        (:mod:`mission.formats.safe_export`; ``plan-mission --allow-clearance-violations``
+        writes it anyway).
+    max_dropped_fraction : the export drops at most this fraction of the plan's
+        viewpoints because no safe way to fly them was found (each dropped viewpoint and
+        the coverage lost are reported); 0: never drop, refuse instead.
     """
 
     home_m: tuple[float, float, float] | None = None
@@ -93,6 +100,7 @@ class MissionParams:
     reassign_slots: bool = True
     route_over: bool = True
     fail_on: tuple[str, ...] = ("altitude", "geofence", "endurance")
+    max_dropped_fraction: float = 0.15
 
     def __post_init__(self) -> None:
         if self.home_m is not None:
@@ -119,3 +127,4 @@ class MissionParams:
         check_bool("reassign_slots", self.reassign_slots)
         check_bool("formation_tilt", self.formation_tilt)
         check_names("fail_on", self.fail_on, CHECK_NAMES, what="check names")
+        check_number("max_dropped_fraction", self.max_dropped_fraction, lo=0, hi=1)

@@ -98,8 +98,9 @@ class PlanLegs:
 
     name : the file name; drone, sortie : from the name ``uavN[_sK].plan`` (1-based).
     points_m : (m, 3) float, planning frame; vertex 0 is home (the launch point).
-    kinds : (m,) str: 'launch', 'takeoff' (end of the vertical climb), 'waypoint',
-        'photo' (a waypoint with a photo), 'land' (end of the descent).
+    kinds : (m,) str: 'launch', 'takeoff' (end of the vertical climb), 'after-takeoff'
+        (PX4: the take-off item's position), 'waypoint', 'photo' (a waypoint with a
+        photo), 'to-land' (above the landing point), 'land' (end of the descent).
     item : (m,) int, index in the file's mission items of the navigation item each
         vertex belongs to (-1 for home).
     nav : (m,) int, 1-based number of that navigation item among the file's
@@ -173,14 +174,14 @@ def plan_legs(plan: Plan, origin: GeoOrigin, *, name: str = "<plan>", default_dr
             nav.append(n_nav)
             if px4 and has_pos and (lat, lon) != (cur[0], cur[1]):
                 geo.append((lat, lon, alt))
-                kinds.append("waypoint")
+                kinds.append("after-takeoff")
                 item.append(k)
                 nav.append(n_nav)
             continue
         if cmd == NAV_LAND:
             if has_pos:
                 geo.append((lat, lon, cur[2]))
-                kinds.append("waypoint")
+                kinds.append("to-land")
                 item.append(k)
                 nav.append(n_nav)
             ground = alt if it.z != 0 or it.frame == FRAME_GLOBAL else h_alt

@@ -11,8 +11,8 @@
    dropped (:func:`planner.pipeline.prune.drop_viewpoints`): for an approach leg the
    sortie's first viewpoint, for a return leg its last, for an inspection leg whichever
    of the two viewpoints around it is nearer to where the leg comes closest; the plan
-   is built and measured again, up to ``max_rounds`` times and at most ``max_drop_frac``
-   of the viewpoints;
+   is built and measured again, up to ``max_rounds`` times and at most
+   ``mission.max_dropped_fraction`` of the viewpoints;
 4. if legs are still too close, :class:`mission.formats.plan_clearance.ClearanceRefused`
    lists them, one line each, and nothing is written; with ``allow_violations`` (the
    CLI's ``--allow-clearance-violations``) the last plan is exported with the violations
@@ -87,7 +87,7 @@ def _drop_for(violations: list[dict], built: BuiltMissions) -> dict[int, dict]:
 
 
 def build_safe_missions(plan, scenario, *, allow_violations: bool = False, max_rounds: int = 8,
-                        max_drop_frac: float = 0.15, with_plot: bool = True) -> SafeMissions:
+                        max_drop_frac: float | None = None, with_plot: bool = True) -> SafeMissions:
     """Build the mission files of ``plan`` that keep the margin (see the module docstring).
 
     Parameters
@@ -96,7 +96,8 @@ def build_safe_missions(plan, scenario, *, allow_violations: bool = False, max_r
     scenario : mission.config.scenario.Scenario
     allow_violations : export the last plan even if legs are still too close.
     max_rounds : builds at most (the first one included).
-    max_drop_frac : most viewpoints dropped, as a fraction of the plan's.
+    max_drop_frac : most viewpoints dropped, as a fraction of the plan's (default
+        ``mission.max_dropped_fraction``).
 
     Raises
     ------
@@ -109,7 +110,8 @@ def build_safe_missions(plan, scenario, *, allow_violations: bool = False, max_r
     mp = scenario.mission
     surface = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=np.random.default_rng(int(scenario.solver.seed)))
     cache = RouteCache(plan.router) if plan.router is not None else None
-    budget = int(max_drop_frac * len(plan.order))
+    frac = float(getattr(mp, "max_dropped_fraction", 0.15) if max_drop_frac is None else max_drop_frac)
+    budget = int(frac * len(plan.order))
     original = plan
     dropped: list[dict] = []
     built = verdict = None

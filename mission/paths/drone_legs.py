@@ -142,8 +142,9 @@ def route_drone_legs(points_m: np.ndarray, router, margin_m: float, *,
     mov = routes.inserted.copy()
     if movable is not None:
         mov |= np.asarray(movable, dtype=bool)[routes.source]
+    band = None if router is None else router.field.drone_z_range_m
     p, src, ins, rep = repair_legs(routes.points_m, surface, margin_m=margin_m, step_m=step_m,
-                                   min_separation_m=min_separation_m, movable=mov)
+                                   min_separation_m=min_separation_m, movable=mov, z_range_m=band)
     report = dict(routes.report)
     report["exact_repair"] = rep
     return DroneLegRoutes(p, routes.source[src], routes.inserted[src] | ins, report)

@@ -117,8 +117,13 @@ def _legs_min(surface, starts: np.ndarray, ends: np.ndarray, *, step_m: float, o
     return float(c.min_m.min()) if len(c.min_m) else np.inf
 
 
+def _in_band(x: np.ndarray, z_range_m: tuple[float, float] | None) -> bool:
+    return z_range_m is None or bool(np.all((x[..., 2] >= z_range_m[0] - 1e-6) & (x[..., 2] <= z_range_m[1] + 1e-6)))
+
+
 def _try_leg(surface, a: np.ndarray, b: np.ndarray, i: int, lc: LegClearance, before_m: np.ndarray, *,
-             margin_m: float, target_m: float, step_m: float, min_separation_m: float | None) -> np.ndarray | None:
+             margin_m: float, target_m: float, step_m: float, min_separation_m: float | None,
+             z_range_m: tuple[float, float] | None = None) -> np.ndarray | None:
     """The point (n_uav, 3) to insert into the leg ``a -> b`` ((n_uav, 3) each) whose
     drone ``i`` grazes (``before_m`` (n_uav,): each drone's least distance on it; see the
     module docstring): no drone may end up closer than before (or than the margin), and
@@ -144,6 +149,8 @@ def _try_leg(surface, a: np.ndarray, b: np.ndarray, i: int, lc: LegClearance, be
     single[i] = base[i] + push * u
     cands.append(single)
     for k, mid in enumerate(cands):
+        if not _in_band(mid, z_range_m):
+            continue
         if k == len(cands) - 1 and not _separation_ok(a, mid[:, None, :], b, min_separation_m):
             continue
         c = leg_clearance(surface, np.vstack([a, mid]), np.vstack([mid, b]), step_m=step_m,
@@ -159,7 +166,7 @@ def _try_leg(surface, a: np.ndarray, b: np.ndarray, i: int, lc: LegClearance, be
 
 
 def _move_column(surface, prev: np.ndarray | None, col: np.ndarray, nxt: np.ndarray | None, *, margin_m: float,
-                 target_m: float, step_m: float) -> np.ndarray | None:
+                 target_m: float, step_m: float, z_range_m: tuple[float, float] | None = None) -> np.ndarray | None:
     """A movable column (n_uav, 3) (a transit point) one of whose drones is closer than
     the margin, translated (every drone alike) away from the structure until it is
     ``target_m`` away, if its legs then lose nothing; None."""
@@ -183,6 +190,8 @@ def _move_column(surface, prev: np.ndarray | None, col: np.ndarray, nxt: np.ndar
     before = legs(col)
     for scale in (1.0, 2.0):
         moved = col + scale * (target_m - float(d[i])) * u[None, :]
+        if not _in_band(moved, z_range_m):
+            continue
         dm, _ = surface.exact(moved)
         if float(dm.min()) >= ok_m and not surface.inside(moved).any() and legs(moved) >= min(before, ok_m):
             return moved
@@ -191,7 +200,8 @@ def _move_column(surface, prev: np.ndarray | None, col: np.ndarray, nxt: np.ndar
 
 def repair_legs(points_m: np.ndarray, surface, *, margin_m: float, step_m: float, target_extra_m: float = 1.0,
                 min_separation_m: float | None = None, passes: int = 4,
-                movable: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+                movable: np.ndarray | None = None,
+                z_range_m: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Repair every leg of ``points_m`` ((n_uav, s, 3) float: the drones' polylines, the
     same index is the same moment) that comes closer than ``margin_m`` (see the module
     docstring); pushed points are ``margin_m + target_extra_m`` from the structure.
@@ -199,6 +209,8 @@ def repair_legs(points_m: np.ndarray, surface, *, margin_m: float, step_m: float
     movable : (s,) bool, columns that are transit points (no photo, not an end): one
         whose drones are too close is itself moved away first (the whole formation
         alike). Inserted points are movable. Default: none of the given columns.
+    z_range_m : (lowest, highest) z a drone may take (the mission's ``min_alt_m`` and
+        ``max_alt_m`` above its launch point): no point is pushed outside it.
 
     Returns ``(points (n_uav, s2, 3), source (s2,) int, inserted (s2,) bool, report)``:
     ``source`` is, for each new column, the index of the original column it comes from
@@ -236,7 +248,7 @@ def repair_legs(points_m: np.ndarray, surface, *, margin_m: float, step_m: float
             if float(d.min()) >= ok_m and not surface.inside(p[:, j]).any():
                 continue
             moved = _move_column(surface, p[:, j - 1], p[:, j], p[:, j + 1], margin_m=margin_m, target_m=target,
-                                 step_m=step_m)
+                                 step_m=step_m, z_range_m=z_range_m)
             if moved is not None:
                 p[:, j] = moved
                 report["points_moved"] += 1
@@ -265,7 +277,7 @@ def repair_legs(points_m: np.ndarray, surface, *, margin_m: float, step_m: float
             k = i * (p.shape[1] - 1) + j
             one = LegClearance(lc.min_m[k], lc.at_m[k], lc.away[k], lc.t[k])
             mid = _try_leg(surface, p[:, j], p[:, j + 1], i, one, dmin[:, j], margin_m=margin_m, target_m=target,
-                           step_m=step_m, min_separation_m=min_separation_m)
+                           step_m=step_m, min_separation_m=min_separation_m, z_range_m=z_range_m)
             if mid is None:
                 left.add(key)
                 continue

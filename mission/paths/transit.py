@@ -283,7 +283,8 @@ class TransitRouter:
 
             movable = np.ones(p.shape[1], dtype=bool)  # every transit point (the ends are kept)
             self._repaired[key] = repair_legs(p, self.surface, margin_m=self.margin_m, step_m=self.step_m,
-                                              min_separation_m=self.min_separation_m, movable=movable)[0]
+                                              min_separation_m=self.min_separation_m, movable=movable,
+                                              z_range_m=self.router.field.drone_z_range_m)[0]
         return self._repaired[key].copy()
 
     def min_distance(self, path_m: np.ndarray) -> float:

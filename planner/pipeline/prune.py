@@ -20,7 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from planner.coverage import CoverageParams, estimate_coverage
+from planner.coverage import (
+    CoverageParams,
+    estimate_coverage,
+    exposed_coverage,
+    exposure_samples,
+)
 from planner.errors import PlannerError
 from planner.pipeline.result import PlanResult
 from planner.viewpoints import Viewpoints
@@ -77,20 +82,34 @@ def drop_viewpoints(result: PlanResult, positions: Sequence[int], *, cache: Any 
 
 
 def coverage_lost(before: PlanResult, after: PlanResult, *, params: CoverageParams | None = None,
-                  seed: int = 0) -> dict[str, Any]:
-    """Coverage (:func:`planner.coverage.estimate_coverage`, the same samples for both)
-    of ``before`` and ``after``, and the difference: a JSON-able dict
-    ``{"before": {...}, "after": {...}, "overall_lost": float}``."""
+                  seed: int = 0, exposed_samples: int = 12000) -> dict[str, Any]:
+    """Coverage of ``before`` and ``after`` on the same samples, and the difference: a
+    JSON-able dict ``{"before": {...}, "after": {...}, "overall_lost": float,
+    "exposed_lost": float}``, each side with :func:`planner.coverage.estimate_coverage`'s
+    fractions and ``exposed`` (:func:`planner.coverage.exposed_coverage` on
+    ``exposed_samples`` samples: overall, walls, tilted, upward, of the reachable)."""
+    from planner.raycast import ray_index
+    from planner.viewpoints import ViewpointParams, viewpoint_occupancy
+
     p = params or CoverageParams()
     keys = ("overall", "vertical", "upward", "downward")
+    mesh, formation = before.mesh, before.formation
+    index, tol = ray_index(mesh, p.proxy_max_faces)
+    samples = exposure_samples(mesh, min(int(exposed_samples), p.samples), np.random.default_rng([seed, 2]),
+                               distance_m=formation.distance_m, index=index,
+                               inside=viewpoint_occupancy(mesh, formation, ViewpointParams()))
 
     def cov(r: PlanResult) -> dict[str, Any]:
         c = estimate_coverage(r.mesh, r.leader_points_m, r.leader_look, r.formation, p,
-                              rng=np.random.default_rng(seed))
-        return {k: c[k] for k in keys} | {"viewpoints": len(r.leader_points_m)}
+                              rng=np.random.default_rng(seed), index=index, tolerance_m=tol)
+        e = exposed_coverage(r.mesh, r.leader_points_m, r.leader_look, r.formation, p, index=index, tolerance_m=tol,
+                             samples=samples)
+        ex = {k: e[k] for k in ("overall", "walls", "tilted", "upward", "of_reachable")}
+        return {k: c[k] for k in keys} | {"viewpoints": len(r.leader_points_m), "exposed": ex}
 
     b, a = cov(before), cov(after)
-    return {"before": b, "after": a, "overall_lost": float(b["overall"] - a["overall"])}
+    return {"before": b, "after": a, "overall_lost": float(b["overall"] - a["overall"]),
+            "exposed_lost": float(b["exposed"]["overall"] - a["exposed"]["overall"])}
 
 
 __all__ = ["coverage_lost", "drop_viewpoints"]

@@ -60,7 +60,8 @@ def plan(
     formation = build_formation(settings.camera, settings.formation)
     timings = {"formation": time.perf_counter() - t}
     model = prepare_model(mesh, proxy_max_faces=settings.coverage.proxy_max_faces)
-    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng, coverage=settings.coverage)
+    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng, coverage=settings.coverage,
+                          ceiling_z_m=None if drone_z_range_m is None else drone_z_range_m[1])
     costs = leg_costs(model, formation, vps, settings.routing, w1=settings.solver.w1, w2=settings.solver.w2,
                       home_m=home, drone_z_range_m=drone_z_range_m)
     order = order_viewpoints(vps, costs, settings.solver, solvers=solvers, seeds=seeds, progress=progress)

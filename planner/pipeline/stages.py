@@ -133,10 +133,11 @@ class PlanViewpoints:
 
 def make_viewpoints(
     model: PreparedModel, formation: Formation, params: ViewpointParams, *, rng: np.random.Generator,
-    coverage: CoverageParams | None = None,
+    coverage: CoverageParams | None = None, ceiling_z_m: float | None = None,
 ) -> PlanViewpoints:
     """Stage 3: the viewpoints at the formation's d (paper eqs. 4-6; roofs, tilted faces
-    and the coverage top-up in ``mode: full``, whose camera test is ``coverage``'s).
+    and the coverage top-up in ``mode: full``, whose camera test is ``coverage``'s;
+    ``ceiling_z_m``: the highest z of their drones).
 
     Draws one seed from ``rng`` for the surface samples. Raises :class:`PlannerError` if
     no viewpoint keeps its clearance.
@@ -145,7 +146,8 @@ def make_viewpoints(
     seed = int(rng.integers(2**63))
     occupancy = viewpoint_occupancy(model.mesh, formation, params)
     vps = generate_viewpoints(model.mesh, formation, params, rng=np.random.default_rng(seed), index=model.index,
-                              occupancy=occupancy, coverage=coverage, tolerance_m=model.tolerance_m)
+                              occupancy=occupancy, coverage=coverage, tolerance_m=model.tolerance_m,
+                              ceiling_z_m=ceiling_z_m)
     if len(vps) == 0:
         raise PlannerError(
             "no viewpoint is at least "

@@ -165,19 +165,21 @@ def test_arcade_with_pockets_narrower_than_the_formation(tmp_path, capsys):
 
 
 def test_no_safe_plan_is_refused_with_its_legs(tmp_path, capsys):
-    """A margin wider than the working distance: no drone can fly its viewpoints safely."""
+    """The launch point 2 m from the block's wall: every take-off climbs beside it, and no
+    viewpoint dropped would change that."""
     truth = low_block()
     truth.export(tmp_path / "block.stl")
-    rc, err, out = _plan(tmp_path, "too_close", {"path": "block.stl"}, capsys,
-                         extra={"mission": {"safety_margin_m": 25.0}})
+    near = {"mission": {"home_m": [-2.0, 10.0, 0.0], "launch_spacing_m": 1.0}}
+    rc, err, out = _plan(tmp_path, "too_close", {"path": "block.stl"}, capsys, extra=near)
     assert rc == 2
     lines = err.strip().splitlines()
-    assert "closer than mission.safety_margin_m = 25 m" in lines[0]
+    assert "closer than mission.safety_margin_m = 5 m" in lines[0]
     legs = [x for x in lines[1:] if ".plan: drone " in x]
     assert legs and all("m from the structure" in x and "phase " in x and "sortie " in x for x in legs)
+    assert any("phase approach" in x for x in legs)
     assert not out.exists()
-    rc, err, out = _plan(tmp_path, "too_close", {"path": "block.stl"}, capsys,
-                         extra={"mission": {"safety_margin_m": 25.0}}, args=("--allow-clearance-violations",))
+    rc, err, out = _plan(tmp_path, "too_close", {"path": "block.stl"}, capsys, extra=near,
+                         args=("--allow-clearance-violations",))
     assert rc == 0, err
     report = json.loads((out / "report.json").read_text())
     assert report["clearance"]["violations"] and not report["clearance"]["pass"]
