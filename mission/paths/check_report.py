@@ -6,10 +6,13 @@ the endurance figures of :func:`mission.paths.sorties.split_sorties`, the
 synchronisation spread and the gimbal clamping into missions.json's ``checks``, logs
 what failed, and stops (:class:`mission.errors.CheckError`) on the first failed check
 named in ``mission.fail_on``: by default altitude (above ``max_alt_m`` or below
-``min_alt_m``), the operator's geofence, and a single viewpoint that does not fit the
-battery. Clearance and separation failures are reported (each failing leg is listed
-with its ``phase``: approach, inspection or return, and logged as a warning); add them
-to ``fail_on`` to stop.
+``min_alt_m``; the message names the kind of waypoint out of range: a viewpoint, a
+transit or a return waypoint), the operator's geofence, and a single viewpoint that does
+not fit the battery. Clearance and separation failures are reported here (each failing
+leg is listed with its ``phase``: approach, inspection or return, and logged as a
+warning); add them to ``fail_on`` to stop here. Clearance is decided again, and always
+enforced, on the written ``.plan`` files (:mod:`mission.formats.safe_export`): this
+report is the builder's own book, that check is the export's.
 """
 
 from __future__ import annotations
