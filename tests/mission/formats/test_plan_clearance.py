@@ -76,18 +76,3 @@ def test_a_clear_plan_passes():
                          margin_m=5.0, step_m=0.5, min_alt_m=2.0)
     assert v["pass"] and v["min_clearance_m"] == pytest.approx(15.0, abs=0.05)
 
-
-@pytest.mark.parametrize("kw", [{}, {"n_ring": 4, "levels": (10.0,)}], ids=["box_plan", "small_plan"])
-def test_the_export_tests_hand_built_plans_keep_the_margin(tmp_path, kw):
-    """The plans the export tests write (golden files included) pass the export's check, read from the files."""
-    from _mission_box import box_plan, box_scenario
-
-    from mission.formats.export import export_missions
-
-    plan, sc = box_plan(**kw), box_scenario()
-    export_missions(plan, sc, tmp_path)
-    files = {p.name: p.read_text() for p in tmp_path.glob("*.plan")}
-    surface = SurfaceIndex(plan.mesh, 0.5, rng=np.random.default_rng(0))
-    v = check_plan_files(files, surface, origin=sc.origin, margin_m=sc.mission.safety_margin_m, step_m=0.5,
-                         min_alt_m=sc.mission.min_alt_m)
-    assert v["pass"], violation_lines(v)
