@@ -10,9 +10,12 @@ Method (choices where the paper says nothing), one module per step:
 * :mod:`planner.routing.params`: the ``routing:`` section and the leader's clearance
   that keeps the whole formation clear (margin + the largest follower offset).
 * :mod:`planner.routing.field`: the voxel distance field of the structure (-1 inside,
-  the ground closes the bottom) and the clear-segment tests (sphere tracing).
+  decided by the closed occupancy of :mod:`planner.occupancy`, which needs no
+  watertight mesh; the ground closes the bottom; a point cloud's raw points count) and
+  the clear-segment tests (sphere tracing).
 * :mod:`planner.routing.roadmap`: viewpoints plus a shell of transit nodes, joined by
-  clear edges weighted by the paper's F (eq. 8).
+  clear edges weighted by the paper's F (eq. 8), the nodes inside the drones' band of
+  heights (the mission's ``min_alt_m`` .. ``max_alt_m``).
 * :mod:`planner.routing.polyline`: string pulling and smoothing of a roadmap route.
 * :mod:`planner.routing.legs`: the detours of the legs between consecutive viewpoints
   (relaxed or unroutable legs in pockets narrower than the clearance) and the path as
