@@ -1,6 +1,6 @@
 """Issue 10: safety and coverage on real-world shapes, end to end through ``plan-mission``.
 
-Five shapes are made here (:mod:`_shapes`), written as a user would bring them, and
+Five shapes are made here (:mod:`_safety_shapes`), written as a user would bring them, and
 planned by the CLI with fast solver settings. Each plan is judged by an independent
 reader of the exported ``.plan`` files (:mod:`_plan_legs`: the items back in the planning
 frame with pymap3d, straight legs between navigation items, exact distance to the *true*
@@ -29,7 +29,7 @@ import pytest
 import trimesh
 import yaml
 from _plan_legs import Truth, leg_clearances, plan_polyline
-from _shapes import (
+from _safety_shapes import (
     arcade,
     clock_tower,
     low_block,
