@@ -165,7 +165,7 @@ def topup_viewpoints(
         picked_any = bool(chosen)
         if chosen:  # what the chosen ones see of every unseen sample
             sel = np.asarray(chosen)
-            c2, a2, o2 = formation_cameras(cand[sel], cl_look[sel], formation)
+            c2, a2, _ = formation_cameras(cand[sel], cl_look[sel], formation)
             _, smp2 = visible_pairs(samples.points[todo_all], samples.normals[todo_all], c2, a2, camera, coverage,
                                     index=index, tolerance_m=tolerance_m)
             covered[todo_all[smp2]] = True

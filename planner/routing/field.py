@@ -43,7 +43,12 @@ import numpy as np
 import scipy.ndimage as ndi
 
 from planner.errors import PlannerError
-from planner.occupancy import close_and_fill, default_close_m, occupied_grid, structure_points
+from planner.occupancy import (
+    close_and_fill,
+    default_close_m,
+    occupied_grid,
+    structure_points,
+)
 from planner.validation import check_number
 
 

@@ -25,7 +25,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 import trimesh
 import yaml
 from _plan_legs import Truth, leg_clearances, plan_polyline
