@@ -57,6 +57,8 @@ same figures for the paper's parallel cameras.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -197,6 +199,15 @@ class CameraAim:
         frames (n*u, 3, 3), every camera along the leader's look."""
         u = self.slots_m.shape[1]
         return self.slots_m.reshape(-1, 3), np.repeat(formation_frames(self.look, tilt=True).frames, u, axis=0)
+
+    def subset(self, positions: np.ndarray) -> "CameraAim":
+        """The aim at the visiting-order ``positions`` ((k,) int) only (a viewpoint dropped
+        from the path takes its cameras with it)."""
+        k = np.asarray(positions, dtype=np.int64)
+        per_vp = {name: getattr(self, name)[k] for name in (
+            "look", "slots_m", "positions_m", "yaw_rad", "pitch_deg", "photo", "axis_hit", "incidence_deg",
+            "distance_m", "moved_m", "clearance_limited", "separation_limited", "patch_distance_m")}
+        return dataclasses.replace(self, **per_vp, parallel={key: v[k] for key, v in self.parallel.items()})
 
     @property
     def axes(self) -> np.ndarray:

@@ -19,6 +19,12 @@ report.json (``objective_*``, see ``objective_note``). Legs in pockets narrower 
 clearance (relaxed or unroutable) are counted in the summary and listed, with their least
 distance, in report.json ``routing.tight_legs``.
 
+Clearance is a hard rule: the written ``.plan`` files are measured against the structure
+(:mod:`mission.formats.plan_clearance`), viewpoints that cannot be flown safely are
+dropped (:mod:`mission.formats.safe_export`), and a plan that still has a leg closer
+than ``mission.safety_margin_m`` is not written: exit 2, one line per offending leg
+(file, drone, sortie, leg, distance, phase), unless ``--allow-clearance-violations``.
+
 Before planning, the work the scenario asks for is estimated from the model and the
 settings (:mod:`planner.budget`) and a plan over budget is refused with the field to
 change; planning itself has a wall-time budget (``--max-time``, default
@@ -29,14 +35,7 @@ sealed with a manifest in missions.json (:mod:`mission.formats.manifest`); witho
 
 Exit status (one line on stderr for every non-zero status, never a traceback):
 
-===  ===========================================================================
-0    planned, OUT written
-1    an internal error (a bug, not the input: ``-v`` shows the traceback)
-2    a user mistake: a bad scenario, model, option or output folder, a plan over
-     the work budget or the wall-time budget; OUT is left as it was
-130  interrupted (Ctrl-C, or 143 for SIGTERM); OUT is left as it was
-===  ===========================================================================
-"""
+===  ===================================================================="""
 
 from __future__ import annotations
 
@@ -56,12 +55,14 @@ import numpy as np
 
 from mission.config.scenario import Scenario, load_scenario
 from mission.errors import MissionError
-from mission.formats.export import export_missions
+from mission.formats.export import write_files
 from mission.formats.kml import missions_kml
-from mission.formats.mission_view import mission_view
 from mission.formats.manifest import seal_plan_set
+from mission.formats.mission_view import mission_view
 from mission.formats.outputs import staged_output, write_json, write_leader_csv
+from mission.formats.plan_clearance import ClearanceRefused
 from mission.formats.plan_file import write_atomic
+from mission.formats.safe_export import build_safe_missions
 from mission.formats.scene import plan_scene
 from mission.paths.launch import resolve_home
 from mission.telemetry.plan_log import PLAN_LOG_NAME, write_plan_log
@@ -99,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", action="store_true", help="run aco, aco-paper and baf")
     p.add_argument("--max-time", type=float, default=DEFAULT_MAX_TIME_S, metavar="S",
                    help=f"wall-time budget of planning in seconds (default {DEFAULT_MAX_TIME_S:g})")
+    p.add_argument("--allow-clearance-violations", action="store_true",
+                   help="write the plan even if legs pass closer than mission.safety_margin_m to the structure")
     p.add_argument("-v", "--verbose", action="store_true", help="log each stage")
     return p
 
@@ -335,6 +338,34 @@ def summary_table(result: PlanResult, *, chosen: str) -> str:
             if mode != c["mode"]:
                 lines.append(f"coverage ({mode}, {m['viewpoints']} viewpoints): overall {pct(m['overall'])}, "
                              f"vertical {pct(m['vertical'])}, upward {pct(m['upward'])}")
+        e = c.get("exposed")
+        if e:
+            u = e["unseen"]
+            lines.append(
+                f"exposed surface seen ({c['mode']}): overall {pct(e['overall'])}, walls {pct(e['walls'])}, "
+                f"tilted {pct(e['tilted'])}, upward {pct(e['upward'])}, downward {pct(e['downward'])}; "
+                f"of the reachable surface {pct(e['of_reachable'])}"
+            )
+            lines.append(
+                f"unseen (of the whole surface): occluded {pct(u['occluded'])}, facing down {pct(u['facing_down'])}, "
+                f"too narrow for the formation {pct(u['too_narrow'])}, reachable but not covered {pct(u['not_covered'])}"
+            )
+            for mode, m in c.get("by_mode", {}).items():
+                if mode != c["mode"] and m.get("exposed"):
+                    oe = m["exposed"]
+                    lines.append(f"exposed surface seen ({mode}, {m['viewpoints']} viewpoints): overall "
+                                 f"{pct(oe['overall'])}, walls {pct(oe['walls'])}, tilted {pct(oe['tilted'])}, "
+                                 f"upward {pct(oe['upward'])}")
+    top = getattr(vp, "topup_report", None)
+    if top:
+        def pct1(x):
+            return "n/a" if x is None else f"{100 * x:.1f}%"
+
+        lines.append(
+            f"top-up: {top['added']} viewpoint(s) added (target {100 * top['target_coverage']:.0f}% of the reachable "
+            f"surface, at most {top['budget']}; on its own samples {pct1(top['of_reachable_before'])} -> "
+            f"{pct1(top['of_reachable_after'])})"
+        )
     r = result.routing
     if r:
         lines.append(
@@ -376,6 +407,34 @@ def write_mission_views(stage: Path, mesh: Any, scenario: Scenario) -> dict[str,
     scene = plan_scene(mesh.vertices, mesh.faces, view, axis_length_m=scenario.camera.distance_m, t_ns=time.time_ns())
     write_plan_log(stage / PLAN_LOG_NAME, scene, metadata={"scenario": scenario.name, "model": scenario.model.label})
     return {"missions_kml": t_kml, "plan_mcap": time.perf_counter() - t}
+
+
+def plan_settings(scenario: Scenario, solver) -> PlanSettings:
+    """The planner's settings of ``scenario``, with the mission's margin as the floor of the
+    router's (``routing.margin_m``) and of the followers' clearance at the viewpoints
+    (``viewpoints.follower_clearance_m``, unless 0: off): the export enforces
+    ``mission.safety_margin_m``, so the plan is made for it."""
+    m = scenario.mission.safety_margin_m
+    vp, rt = scenario.viewpoints, scenario.routing
+    if 0 < vp.follower_clearance_m < m:
+        vp = dataclasses.replace(vp, follower_clearance_m=m)
+    if rt.margin_m < m:
+        rt = dataclasses.replace(rt, margin_m=m)
+    return PlanSettings(camera=scenario.camera, formation=scenario.formation, viewpoints=vp,
+                        coverage=scenario.coverage, solver=solver, routing=rt, aim=scenario.aim)
+
+
+def clearance_line(c: dict[str, Any]) -> str:
+    """One line on the independent clearance check of the written plans."""
+    line = (f"clearance (the written .plan legs): {c['legs_checked']} legs, closest {_m(c['min_clearance_m'])}, "
+            f"margin {c['margin_m']:g} m, {len(c['violations'])} under it")
+    if c.get("dropped"):
+        lost = c["coverage_lost"]
+        line += (f"; {len(c['dropped'])} viewpoint(s) dropped (no safe way to fly them), coverage "
+                 f"{100 * lost['before']['overall']:.1f}% -> {100 * lost['after']['overall']:.1f}%, exposed surface "
+                 f"seen {100 * lost['before']['exposed']['overall']:.1f}% -> "
+                 f"{100 * lost['after']['exposed']['overall']:.1f}%")
+    return line
 
 
 def run(args: argparse.Namespace) -> int:
@@ -425,15 +484,20 @@ def run(args: argparse.Namespace) -> int:
         bar = _Bar()
         try:
             result = plan(
-                mesh, PlanSettings(camera=scenario.camera, formation=scenario.formation,
-                                   viewpoints=scenario.viewpoints, coverage=scenario.coverage, solver=solver,
-                                   routing=scenario.routing, aim=scenario.aim),
+                mesh, plan_settings(scenario, solver),
                 home_m=home.position_m, rng=np.random.default_rng(solver.seed), solvers=names, seeds=seeds,
                 progress=bar, on_stage=stages, aim_limits=aim_limits(scenario),
+                drone_z_range_m=(float(home.position_m[2]) + scenario.mission.min_alt_m,
+                                 float(home.position_m[2]) + scenario.mission.max_alt_m),
             )
         finally:
             bar.close()
     timings.update(result.timings_s)
+    stages("checking the clearance of the written legs")
+    t = time.perf_counter()
+    safe = build_safe_missions(result, scenario, allow_violations=args.allow_clearance_violations)
+    result = safe.plan
+    timings["export_missions"] = time.perf_counter() - t
     stages("writing the outputs")
     with staged_output(out, seal=seal_plan_set) as stage:
         t = time.perf_counter()
@@ -457,17 +521,18 @@ def run(args: argparse.Namespace) -> int:
                                   f"routed around the structure (J {r['J_straight']:.0f} -> {r['J_routed']:.0f})")
         plots.plot_convergence(result.results, stage / "convergence.png")
         timings["outputs"] = time.perf_counter() - t
-        t = time.perf_counter()
-        missions = export_missions(result, scenario, stage)
-        timings["export_missions"] = time.perf_counter() - t
+        write_files(safe.built.files, stage)
+        missions = safe.built.summary
         timings.update(write_mission_views(stage, mesh, scenario))
         missions["files"] = sorted(missions["files"] + ["missions.kml", PLAN_LOG_NAME])
         timings["total"] = time.perf_counter() - t_all
         report = build_report(scenario, result, solver.name, seeds, timings)
         report["missions"] = missions
+        report["clearance"] = safe.clearance
         report["work_estimate"] = est.to_dict()
         write_json(stage / "report.json", report)
     print(summary_table(result, chosen=solver.name))
+    print(clearance_line(safe.clearance))
     print(f"wrote {out}/ in {timings['total']:.1f} s")
     return 0
 
@@ -489,6 +554,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         old_term = signal.signal(signal.SIGTERM, _terminate)
     try:
         return run(args)
+    except ClearanceRefused as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        for line in e.lines:
+            print(f"{PROG}:   {line}", file=sys.stderr)
+        return 2
     except (MissionError, PlannerError) as e:
         print(_error(e), file=sys.stderr)
         return 2

@@ -36,6 +36,7 @@ def plan(
     progress: Progress | None = None,
     on_stage: Callable[[str], None] | None = None,
     aim_limits: AimLimits | None = None,
+    drone_z_range_m: tuple[float, float] | None = None,
 ) -> PlanResult:
     """Plan the virtual leader's inspection path on a cleaned mesh.
 
@@ -51,6 +52,10 @@ def plan(
     aim_limits : what the drones allow the aim and the spacing (the caller's: the
         vehicle's gimbal pitch range, the mission's safety margin and minimum separation;
         default :class:`planner.aim.AimLimits`, the 3DR Solo and 5 m).
+    drone_z_range_m : (lowest, highest) z any drone may fly at, planning frame (the
+        mission's ``min_alt_m`` / ``max_alt_m`` above the launch point); the routes keep
+        to it (:func:`planner.pipeline.stages.leg_costs`). None: only the model's base
+        plus ``viewpoints.min_drone_height_m`` below.
 
     With ``routing: mode: detour`` (the default) the ant colonies minimise J on the
     routed cost matrix (legs as flown) and the blocked legs of the chosen order are then
@@ -71,16 +76,19 @@ def plan(
     stage("ray caster")
     model = prepare_model(mesh, proxy_max_faces=settings.coverage.proxy_max_faces)
     limits = AimLimits() if aim_limits is None else aim_limits
+    ceiling = None if drone_z_range_m is None else drone_z_range_m[1]
     stage("viewpoints")
-    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng)
+    vps = make_viewpoints(model, formation, settings.viewpoints, rng=rng, coverage=settings.coverage,
+                          ceiling_z_m=ceiling)
     stage("formation spacing")
     spacing = choose_formation_spacing(
         model, formation, vps, settings.formation, aim=settings.aim, limits=limits,
-        remake=lambda f: make_viewpoints(model, f, settings.viewpoints, seed=vps.samples_seed))
+        remake=lambda f: make_viewpoints(model, f, settings.viewpoints, seed=vps.samples_seed,
+                                         coverage=settings.coverage, ceiling_z_m=ceiling))
     formation, vps = spacing.formation, spacing.viewpoints
     stage(f"leg costs ({len(vps.viewpoints)} viewpoints)")
     costs = leg_costs(model, formation, vps, settings.routing, w1=settings.solver.w1, w2=settings.solver.w2,
-                      home_m=home)
+                      home_m=home, drone_z_range_m=drone_z_range_m)
     stage("solver")
     order = order_viewpoints(vps, costs, settings.solver, solvers=solvers, seeds=seeds, progress=progress)
     stage("routing")
