@@ -132,10 +132,11 @@ def build_safe_missions(plan, scenario, *, allow_violations: bool = False, max_r
                  rounds, len(verdict["violations"]), len(drops))
         plan = drop_viewpoints(plan, sorted(drops), cache=cache)
     if with_plot:  # the plot of the plan exported (the same title as build_missions's)
+        from mission.formats.mission_view import mission_view
         from mission.formats.plot_missions import render_missions_png
 
         built.files["missions.png"] = render_missions_png(
-            plan.mesh, built.sorties,
+            plan.mesh, mission_view(built.doc), axis_length_m=scenario.camera.distance_m,
             title=f"{scenario.name}: {built.doc['n_drones']} UAVs, {len(built.sorties)} sortie(s)")
         built.summary["files"] = sorted(built.files)
     report = dict(verdict)
