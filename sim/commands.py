@@ -8,7 +8,7 @@ x/y and a frame; COMMAND_LONG degrees in p5/p6 (AMSL altitude in p7 for DO_REPOS
 Known: arm/disarm (force with p2 21196), DO_SET_MODE, NAV_TAKEOFF (ArduPilot: GUIDED,
 on the ground; PX4: switches to AUTO.TAKEOFF), NAV_LAND, NAV_RETURN_TO_LAUNCH,
 MISSION_START, DO_SET_MISSION_CURRENT, DO_REPOSITION, CONDITION_YAW, the payload DO
-commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates, at most 50 Hz),
+commands and the ROI commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates, at most 50 Hz),
 REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_SET_HOME and
 PREFLIGHT_REBOOT_SHUTDOWN (accepted, and ignored, when disarmed).
 """
@@ -22,7 +22,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from sim.executor import (ACTIVE, DO_CHANGE_SPEED, DO_DIGICAM_CONTROL,
                           DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL, IMAGE_START_CAPTURE,
                           IMAGE_STOP_CAPTURE)
-from sim.mission_item import AMSL_FRAMES
+from sim.mission_item import AMSL_FRAMES, FRAME_GLOBAL_RELATIVE_ALT
+from sim.payload import ROI_COMMANDS
 from sim.results import ACCEPTED, DENIED, FAILED, UNSUPPORTED
 from sim.telemetry import KNOWN_STREAMS
 
@@ -121,6 +122,11 @@ class CommandsMixin:
         if cmd in (DO_CHANGE_SPEED, DO_MOUNT_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
                    DO_DIGICAM_CONTROL, IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE):
             return self.do_command(cmd, p)
+        if cmd in ROI_COMMANDS:
+            # COMMAND_LONG carries degrees and an altitude above home (ArduPilot converts it
+            # to a COMMAND_INT in MAV_FRAME_GLOBAL_RELATIVE_ALT); COMMAND_INT its own frame
+            is_int = m.get_type() == "COMMAND_INT"
+            return self.do_command(cmd, p, frame=frame if is_int else FRAME_GLOBAL_RELATIVE_ALT, int_coords=is_int)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id, interval_us = int(p[0]), p[1]
             if msg_id not in KNOWN_STREAMS:

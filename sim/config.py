@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.personality import AUTOPILOTS
+from sim.errors import ConfigError
+from sim.personality import ARDUPILOT_VERSIONS, AUTOPILOTS
 from sim.validation import check_choice, check_number
 
 
@@ -26,6 +27,7 @@ class VehicleConfig:
     """
 
     autopilot: str = "ardupilot"
+    ardupilot_version: str = "4.5"  # sim.personality.ARDUPILOT_VERSIONS: the yaw and mount rules followed
     speedup: float = 1.0
     sim_dt_s: float = 0.05
     tick_wall_s: float = 0.02
@@ -57,6 +59,7 @@ class VehicleConfig:
     gimbal_yaw_min_deg: float = -180.0
     gimbal_yaw_max_deg: float = 180.0
     gimbal_rate_deg_s: float = 90.0
+    mount: bool = True  # the autopilot drives the gimbal (False: mount commands are ignored)
     # failsafes
     link_loss_timeout_wall_s: float = 5.0
     link_loss_action: str = "rtl"
@@ -73,6 +76,9 @@ class VehicleConfig:
 
     def __post_init__(self) -> None:
         check_choice("autopilot", self.autopilot, AUTOPILOTS)
+        check_choice("ardupilot_version", self.ardupilot_version, ARDUPILOT_VERSIONS)
+        if not isinstance(self.mount, bool):
+            raise ConfigError("mount", f"must be true or false, got {self.mount!r}")
         check_number("speedup", self.speedup, lo=0, hi=1000, lo_open=True)
         check_number("sim_dt_s", self.sim_dt_s, lo=0.001, hi=0.5)
         check_number("tick_wall_s", self.tick_wall_s, lo=0.001, hi=0.5)

@@ -14,10 +14,15 @@ Practical consequence for a photo at waypoint N: put CONDITION_YAW and
 DO_MOUNT_CONTROL *before* waypoint N (they run during the leg to N) and the
 DO_DIGICAM_CONTROL / IMAGE_START_CAPTURE *after* waypoint N with a hold time p1 > 0,
 so the photo is taken at N with the vehicle stopped, turned and the gimbal settled.
-NAV_WAYPOINT's yaw (p4) is ignored; the heading follows WP_YAW_BEHAVIOR (default 2:
-face the next waypoint); a waypoint start resets a CONDITION_YAW heading to that
-default unless WP_YAW_BEHAVIOR is 0 (a running CONDITION_YAW keeps re-asserting its
-heading until reached, as ArduCopter's verify_yaw does). MISSION_ITEM_REACHED is sent
+NAV_WAYPOINT's yaw (p4) is ignored; the heading follows the yaw mode
+(``sim.guidance``): WP_YAW_BEHAVIOR's default (2: face the next waypoint), a
+CONDITION_YAW heading, a DO_MOUNT_CONTROL heading (3.6+, pitch-only mount) or a region of
+interest (DO_SET_ROI). A waypoint start keeps an ROI, keeps a CONDITION_YAW heading only
+on 4.x with WP_YAW_BEHAVIOR 0, and resets the rest to the default (3.x
+``Copter::auto_wp_start``, master ``ModeAuto::wp_start``); a running CONDITION_YAW keeps
+re-asserting its heading until within 2 deg (``verify_yaw``). Entering AUTO clears an ROI
+left from before (``ModeAuto::init``: ROI -> HOLD). A waypoint with a hold p1 counts its
+whole seconds from arrival (``ModeAuto::verify_nav_wp``). MISSION_ITEM_REACHED is sent
 for navigation items.
 
 PX4 (Navigator, simplified): items run strictly in order from item 0; do items execute
@@ -28,8 +33,8 @@ p1 seconds; NaN yaw faces the direction of travel. CONDITION_YAW is not supporte
 
 Both: a mission that ends without RTL/LAND hovers at its last position (mission state
 COMPLETE, mode unchanged); TAKEOFF climbs vertically; LAND and RETURN_TO_LAUNCH
-complete on touchdown (the vehicle disarms). DO_JUMP, ROI and spline waypoints are
-not simulated (ignored).
+complete on touchdown (the vehicle disarms). DO_JUMP and spline waypoints are not
+simulated (ignored); PX4 ignores ROI items.
 """
 
 from __future__ import annotations
@@ -56,6 +61,9 @@ CONDITION_YAW = 115
 DO_CHANGE_SPEED = 178
 DO_DIGICAM_CONTROL = 203
 DO_MOUNT_CONTROL = 205
+DO_SET_ROI_LOCATION = 195
+DO_SET_ROI_NONE = 197
+DO_SET_ROI = 201
 DO_GIMBAL_MANAGER_PITCHYAW = 1000
 IMAGE_START_CAPTURE = 2000
 IMAGE_STOP_CAPTURE = 2001
@@ -114,7 +122,10 @@ class MissionExecutor:
         return True
 
     def start_or_resume(self) -> None:
-        """Entering AUTO: restart if complete or never started, else resume the nav item."""
+        """Entering AUTO: restart if complete or never started, else resume the nav item.
+        ArduCopter: an ROI left from a previous run stops steering the yaw."""
+        if self.apm:
+            self.v.clear_roi_on_auto()
         if self.complete or not self.started:
             start = self._start_at if self._start_at is not None else self.first
             self.reset()
@@ -136,16 +147,16 @@ class MissionExecutor:
             return NOT_STARTED
         return ACTIVE if in_auto else PAUSED
 
-    def nav_positions(self):
-        """Horizontal distance and altitude above home of every positional nav item."""
+    def nav_points(self):
+        """ENU position (east, north, up above the ENU origin) of every positional nav item."""
         for it in self.items[self.first:]:
             if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_TAKEOFF,
                               NAV_LAND) and it.frame != FRAME_MISSION:
                 if it.command == NAV_TAKEOFF or (it.x == 0 and it.y == 0):
-                    yield it.seq, 0.0, self.v.item_up_m(it)
+                    hx, hy, _ = self.v.home_enu()
+                    yield it.seq, hx, hy, self.v.item_up_m(it)
                 else:
-                    e, n, u = self.v.item_enu(it)
-                    yield it.seq, math.hypot(e, n), u
+                    yield (it.seq, *self.v.item_enu(it))
 
     # --- running ---------------------------------------------------------------
     def update(self) -> None:
@@ -273,7 +284,7 @@ class MissionExecutor:
             st["delay"] = max(0.0, it.param1)
         else:
             v.do_command(c, (it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z),
-                         seq=it.seq)
+                         seq=it.seq, frame=it.frame, int_coords=True)
 
     def _verify(self, it: MissionItem, st: dict) -> bool:
         v = self.v
@@ -281,7 +292,8 @@ class MissionExecutor:
         if c == NAV_TAKEOFF:
             return v.pm.u_m >= st["alt"] - 0.3
         if c in (NAV_WAYPOINT, NAV_LOITER_TIME):
-            hold = it.param1 if c == NAV_WAYPOINT else it.param1
+            # ArduPilot keeps the hold as whole seconds (AP_Mission: uint16 cmd.p1)
+            hold = float(int(max(0.0, it.param1))) if self.apm else it.param1
             if "arrived" not in st:
                 radius = it.param2 if (c == NAV_WAYPOINT and it.param2 > 0) else \
                     v.settings.acceptance_radius_m

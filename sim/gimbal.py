@@ -3,7 +3,9 @@
 Angles in degrees: pitch 0 is level, negative down; yaw is relative to the vehicle's
 nose (body frame), positive clockwise. Commands outside the limits are clamped (as
 ArduPilot's mount library and PX4's gimbal manager do). An earth-frame yaw command
-(``yaw_lock``) is converted to body frame at every step.
+(``yaw_lock``) is converted to body frame at every step. A gimbal whose yaw range is
+empty (``yaw_min_deg == yaw_max_deg``) has no yaw axis (:attr:`has_pan`: ArduPilot's
+``AP_Mount_Backend::has_pan_control()``), like the 3DR Solo's.
 """
 
 from __future__ import annotations
@@ -44,6 +46,11 @@ class Gimbal:
         lim = self.rate_deg_s * dt_s
         self.pitch_deg += max(-lim, min(lim, self.target_pitch_deg - self.pitch_deg))
         self.yaw_deg += max(-lim, min(lim, self.target_yaw_deg - self.yaw_deg))
+
+    @property
+    def has_pan(self) -> bool:
+        """The gimbal has a yaw axis."""
+        return self.yaw_max_deg > self.yaw_min_deg
 
     @property
     def settled(self) -> bool:

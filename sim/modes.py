@@ -3,8 +3,8 @@
 The modes are the simulator's internal names (STABILIZE, POSCTL, GUIDED, LOITER, AUTO,
 RTL, LAND, TAKEOFF); ``sim.personality`` numbers them per autopilot and says which
 ones allow arming. A switch to AUTO is refused without a mission, (ArduPilot, on the
-ground and armed) without a TAKEOFF as first navigation item, and when the mission
-would leave the geofence (``sim.failsafes``); GUIDED exists only on ArduPilot; TAKEOFF
+ground and armed) without a TAKEOFF as first navigation item, and (PX4) when the
+mission would leave the geofence (``sim.failsafes``); GUIDED exists only on ArduPilot; TAKEOFF
 needs the vehicle armed. Arming is refused in a non-armable mode and below the
 low-battery level (unless forced); it sets home where the vehicle stands. Disarming is
 refused in flight (unless forced).
@@ -45,7 +45,7 @@ class ModesMixin:
                     return DENIED
             breach = self._mission_breach()
             if breach and reason == "gcs":
-                self._statustext(breach)
+                self._statustext(breach, 2)  # MAV_SEVERITY_CRITICAL, as PX4's mavlink_log_critical
                 return DENIED
             if self.mode == "AUTO" and self.executor.state(True) == ACTIVE:
                 return ACCEPTED

@@ -19,6 +19,26 @@ AUTO.LAND. Mode switches are refused (MAV_RESULT_DENIED) only for unknown modes,
 AUTO/MISSION without a mission, and (PX4) for OFFBOARD; a switch to LOITER/Hold is
 always accepted while the vehicle has a position (always, in the simulator), so
 MAVSDK's arm-after-Hold sequence never meets a refused Hold.
+
+ArduCopter versions (``VehicleConfig.ardupilot_version``, :data:`ARDUPILOT_VERSIONS`):
+the yaw and mount behaviour a mission item sees changed between firmware generations,
+and the simulator follows the one it is told (the mission side's dialect documents why
+it is right on all three, :mod:`mission.formats.dialects`):
+
+==========  ==================================================================================
+``"3.5"``   ArduCopter 3.3-3.5 (the 3DR Solo's): a waypoint start resets every yaw mode but ROI
+            (``Copter::auto_wp_start``); CONDITION_YAW turns at ATC_SLEW_YAW whatever its rate
+            parameter; DO_MOUNT_CONTROL only moves the mount (``Copter::do_mount_control``);
+            DO_SET_ROI (201) only (no 195 / 197); AUTOPILOT_VERSION 3.5.7
+``"4.5"``   ArduCopter 3.6-4.5 (default): a waypoint start also keeps a CONDITION_YAW heading
+            when WP_YAW_BEHAVIOR = 0 (``ModeAuto::wp_start``); CONDITION_YAW turns at
+            ``MIN(ATC_SLEW_YAW, p2)`` (``AutoYaw::set_fixed_yaw``); DO_MOUNT_CONTROL on a
+            mount without pan control also turns the vehicle to its yaw as an absolute
+            heading (PR 7446, ``auto_yaw.set_yaw_angle_rate``); DO_SET_ROI_LOCATION (195)
+            and DO_SET_ROI_NONE (197) too; AUTOPILOT_VERSION 4.5.7
+``"master"`` as 4.5, but DO_MOUNT_CONTROL's yaw is a body-frame offset to the current yaw
+            target (PR 27071, ``set_yaw_angle_offset_deg``); AUTOPILOT_VERSION 4.7.0 dev
+==========  ==================================================================================
 """
 
 from __future__ import annotations
@@ -64,6 +84,7 @@ class Settings:
     takeoff_alt_m: float
     rtl_alt_m: float
     fence_enabled: int
+    fence_type: int
     fence_alt_max_m: float
     fence_radius_m: float
     fence_action: int
@@ -107,6 +128,7 @@ APM_PARAMS = {
     "PILOT_TKOFF_ALT": ("takeoff_alt_m", 100, False),
     "ATC_SLEW_YAW": ("yaw_rate_deg_s", 100, False),
     "FENCE_ENABLE": ("fence_enabled", 1, True),
+    "FENCE_TYPE": ("fence_type", 1, True),
     "FENCE_ALT_MAX": ("fence_alt_max_m", 1, False),
     "FENCE_RADIUS": ("fence_radius_m", 1, False),
     "FENCE_ACTION": ("fence_action", 1, True),
@@ -145,6 +167,12 @@ PX4_PARAMS = {
 class Personality:
     name = "base"
     autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+    version = ""
+    default_fence_type = 0
+    wp_start_keeps_fixed_yaw = True
+    condition_yaw_rate = True
+    mount_control_yaw: str | None = None
+    roi_commands: tuple[int, ...] = ()
     home_at_seq0 = False
     boot_mode = "STABILIZE"
     params: dict = {}
@@ -169,6 +197,14 @@ class Personality:
         return float(raw)
 
 
+#: The ArduCopter generations the simulator can be (module docstring).
+ARDUPILOT_VERSIONS = ("3.5", "4.5", "master")
+#: AUTOPILOT_VERSION.flight_sw_version of each: (major, minor, patch, type; 255 official, 0 dev)
+_APM_SW_VERSION = {"3.5": (3, 5, 7, 255), "4.5": (4, 5, 7, 255), "master": (4, 7, 0, 0)}
+#: FENCE_TYPE default: AC_FENCE_TYPE_DEFAULT (3.x: max altitude | circle; 4.x: | polygon)
+_APM_FENCE_TYPE = {"3.5": 3, "4.5": 7, "master": 7}
+
+
 class ArduCopter(Personality):
     name = "ardupilot"
     autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -176,7 +212,36 @@ class ArduCopter(Personality):
     boot_mode = "STABILIZE"
     params = APM_PARAMS
     not_armable = ("AUTO", "RTL", "LAND")
-    flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
+
+    def __init__(self, version: str = "4.5") -> None:
+        check_choice("ardupilot_version", version, ARDUPILOT_VERSIONS)
+        self.version = version
+        major, minor, patch, kind = _APM_SW_VERSION[version]
+        self.flight_sw_version = (major << 24) | (minor << 16) | (patch << 8) | kind
+        self.default_fence_type = _APM_FENCE_TYPE[version]
+
+    @property
+    def wp_start_keeps_fixed_yaw(self) -> bool:
+        """A waypoint start keeps a CONDITION_YAW heading when WP_YAW_BEHAVIOR = 0 (4.x)."""
+        return self.version != "3.5"
+
+    @property
+    def condition_yaw_rate(self) -> bool:
+        """CONDITION_YAW's rate parameter is honoured (capped at ATC_SLEW_YAW; 4.x)."""
+        return self.version != "3.5"
+
+    @property
+    def mount_control_yaw(self) -> str | None:
+        """What DO_MOUNT_CONTROL's yaw does to a vehicle whose mount cannot pan: None
+        (3.x), 'absolute' heading (3.6-4.5) or 'offset' to the yaw target (master)."""
+        return {"3.5": None, "4.5": "absolute", "master": "offset"}[self.version]
+
+    @property
+    def roi_commands(self) -> tuple[int, ...]:
+        """The ROI commands this version's ``start_command`` knows."""
+        if self.version == "3.5":
+            return (mavlink.MAV_CMD_DO_SET_ROI,)
+        return (mavlink.MAV_CMD_DO_SET_ROI, mavlink.MAV_CMD_DO_SET_ROI_LOCATION, mavlink.MAV_CMD_DO_SET_ROI_NONE)
 
     def custom_mode(self, mode: str) -> int:
         return APM_MODES.get(mode, 0)
@@ -241,7 +306,10 @@ PERSONALITIES: dict[str, type[Personality]] = {p.name: p for p in (ArduCopter, P
 AUTOPILOTS: tuple[str, ...] = tuple(PERSONALITIES)
 
 
-def make_personality(autopilot: str) -> Personality:
-    """A new personality for ``autopilot`` (one of :data:`AUTOPILOTS`)."""
+def make_personality(autopilot: str, *, ardupilot_version: str = "4.5") -> Personality:
+    """A new personality for ``autopilot`` (one of :data:`AUTOPILOTS`); ArduCopter
+    behaves as ``ardupilot_version`` (one of :data:`ARDUPILOT_VERSIONS`)."""
     check_choice("autopilot", autopilot, AUTOPILOTS)
+    if autopilot == "ardupilot":
+        return ArduCopter(ardupilot_version)
     return PERSONALITIES[autopilot]()

@@ -120,7 +120,7 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
         self.port = int(gcs_port)
         self.config = cfg = config or VehicleConfig()
         self._rng = rng if rng is not None else np.random.default_rng(self.sysid)
-        self.personality = make_personality(cfg.autopilot)
+        self.personality = make_personality(cfg.autopilot, ardupilot_version=cfg.ardupilot_version)
         self._lock = threading.RLock()
         self.home = (float(home[0]), float(home[1]), float(home[2]))
         self._origin = self.home  # the ENU frame's origin (fixed)
@@ -140,7 +140,8 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
             yaw_rate_deg_s=cfg.yaw_rate_deg_s, acceptance_radius_m=cfg.acceptance_radius_m,
             takeoff_alt_m=cfg.takeoff_alt_m,
             rtl_alt_m=cfg.rtl_alt_m if cfg.rtl_alt_m is not None else (15.0 if apm else 60.0),
-            fence_enabled=int(cfg.fence_enabled), fence_alt_max_m=cfg.fence_alt_max_m,
+            fence_enabled=int(cfg.fence_enabled), fence_type=self.personality.default_fence_type,
+            fence_alt_max_m=cfg.fence_alt_max_m,
             fence_radius_m=cfg.fence_radius_m, fence_action=1 if apm else 3,
             gcs_failsafe=0 if cfg.link_loss_action == "none" else (1 if apm else 2),
             link_loss_timeout_wall_s=cfg.link_loss_timeout_wall_s,

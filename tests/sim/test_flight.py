@@ -185,10 +185,21 @@ async def test_geofence_refuses_mission_and_stops_breach(autopilot, base_port):
             await d.mission.upload_mission(photo_mission(v.home, autopilot, too_high))
             await d.action.arm()
             await d.action.takeoff()
-            with pytest.raises(MissionRawError):
+            if autopilot == "px4":
+                # PX4's mission feasibility check refuses it (FeasibilityChecker::checkGeofence)
+                with pytest.raises(MissionRawError):
+                    await d.mission.start_mission()
+                assert v.mode_name != "AUTO.MISSION"
+                assert "Geofence violation for waypoint 1" in v.statustexts  # the take-off to 45 m
+            else:
+                # ArduPilot does not check missions: it flies until the breach, then RTL
                 await d.mission.start_mission()
-            assert v.mode_name not in ("AUTO", "AUTO.MISSION")
-            assert any("fence" in t for t in v.statustexts)
+                await wait_for(lambda: v.mode_name == "RTL", 30.0, "fence RTL in the mission")
+                assert "Max Alt fence breached" in v.statustexts
+                assert v.position[2] < 30.0 + 2.5 ** 2 / (2 * 2.5) + 0.5  # ceiling + braking
+                await wait_for(lambda: v.landed and not v.armed, 30.0, "landing at home")
+                await d.action.arm()
+                await d.action.takeoff()
             # a breach in flight (guided flight beyond the radius) triggers RTL
             await wait_for(lambda: v.position[2] > 1.5, 10.0, "takeoff")
             lat, lon = offset(v.home, 90.0, 0.0)
