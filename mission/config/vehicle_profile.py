@@ -8,6 +8,8 @@ from mission.config.validation import check_bool, check_choice, check_number
 from mission.errors import FieldError
 
 PHOTO_COMMANDS = ("auto", "digicam", "image_start_capture")
+#: How an ArduPilot mission aims the camera at a photo waypoint (see :mod:`mission.formats.dialects`).
+AIM_SCHEMES = ("roi", "heading")
 
 #: MAV_AUTOPILOT of each dialect, written as the .plan ``firmwareType``.
 FIRMWARE_TYPE = {"ardupilot": 3, "px4": 12}
@@ -34,11 +36,35 @@ class VehicleProfile:
         2.5 m/s, WPNAV_SPEED_DN 1.5 m/s).
     land_speed_m_s : final descent speed of NAV_LAND (ArduCopter LAND_SPEED 0.5 m/s).
     accel_m_s2 : horizontal acceleration used for timing (ArduCopter WPNAV_ACCEL 2.5).
-    yaw_rate_deg_s : turn rate asked with CONDITION_YAW.
-    hold_s : hover time at each inspection viewpoint before the photo.
+    yaw_rate_deg_s : the rate the vehicle's heading turns at, for the settle holds
+        (:mod:`mission.paths.settle`) and the rate asked in CONDITION_YAW. ArduCopter turns
+        toward an ROI or a CONDITION_YAW heading at ATC_SLEW_YAW (cdeg/s, so this is
+        ATC_SLEW_YAW / 100; default 6000 on 3.4+ and 4.x, i.e. 60 deg/s; 4.x caps a
+        CONDITION_YAW rate at it: ``AutoYaw::set_fixed_yaw``, 3.3-3.5 ignore the asked
+        rate); PX4 turns at MPC_YAWRAUTO_MAX (deg/s, default 45). ``fly-mission`` warns
+        when a vehicle's own rate is slower. Default 30: slower than both defaults, so
+        the holds are long enough on a vehicle left at its defaults.
+    hold_s : hover time at each photo waypoint once the heading and the gimbal have
+        settled; the settle time (the turn left on arrival at ``yaw_rate_deg_s``, the
+        gimbal's at ``gimbal_rate_deg_s``) is computed per waypoint and added
+        (:mod:`mission.paths.settle`); the total is rounded up to whole seconds (ArduCopter
+        stores NAV_WAYPOINT's hold as an integer: ``ModeAuto::verify_nav_wp``).
     gimbal_pitch_min_deg, gimbal_pitch_max_deg : the gimbal's pitch range (Solo gimbal:
         -90 straight down .. 0 horizontal); a look vector outside is clamped and reported.
-    gimbal_yaw : False for the Solo gimbal (pitch only: the vehicle yaws to aim).
+    gimbal_yaw : False for the Solo gimbal (pitch only: the vehicle yaws to aim; ArduPilot
+        ``AP_Mount_Backend::has_pan_control()`` false, so an ROI yaws the vehicle).
+    gimbal_rate_deg_s : how fast the gimbal slews (for the settle holds). ArduPilot's mount
+        drivers pass angle targets straight to the gimbal (no ArduPilot parameter limits
+        it); 60 deg/s is a conservative figure for a Solo-class gimbal.
+    has_mount : the autopilot drives a camera mount (ArduPilot MNT1_TYPE / MNT_TYPE != 0).
+        False: no mount items are written (an ROI still yaws the vehicle: without a mount
+        ArduCopter's ``AutoYaw::set_roi`` always turns the vehicle) and the gimbal pitch is
+        whatever the camera is fixed at.
+    aim : how an ArduPilot mission aims the camera at each photo waypoint (PX4 ignores it):
+        'roi' (default) a DO_SET_ROI at a point on the planned optical axis, which every
+        ArduCopter version keeps across waypoint starts and which also aims the mount;
+        'heading' CONDITION_YAW and DO_MOUNT_CONTROL re-issued before every photo
+        waypoint. :mod:`mission.formats.dialects` compares the two.
     endurance_s : usable flight time of a full battery (Solo with gimbal + GoPro: about
         20 minutes).
     reserve_fraction : fraction of ``endurance_s`` kept in reserve; each sortie must fit
@@ -59,6 +85,9 @@ class VehicleProfile:
     gimbal_pitch_min_deg: float = -90.0
     gimbal_pitch_max_deg: float = 0.0
     gimbal_yaw: bool = False
+    gimbal_rate_deg_s: float = 60.0
+    has_mount: bool = True
+    aim: str = "roi"
     endurance_s: float = 1200.0
     reserve_fraction: float = 0.25
 
@@ -82,6 +111,9 @@ class VehicleProfile:
         check_number("gimbal_pitch_min_deg", self.gimbal_pitch_min_deg, lo=-180, hi=90)
         check_number("gimbal_pitch_max_deg", self.gimbal_pitch_max_deg, lo=self.gimbal_pitch_min_deg, hi=90)
         check_bool("gimbal_yaw", self.gimbal_yaw)
+        check_number("gimbal_rate_deg_s", self.gimbal_rate_deg_s, lo=0, hi=720, lo_open=True)
+        check_bool("has_mount", self.has_mount)
+        check_choice("aim", self.aim, AIM_SCHEMES)
         check_number("endurance_s", self.endurance_s, lo=0, lo_open=True)
         check_number("reserve_fraction", self.reserve_fraction, lo=0, hi=1, hi_open=True)
 

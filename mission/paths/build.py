@@ -271,9 +271,10 @@ def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario) -> Sorties:
     surface = SurfaceIndex(plan.mesh, mp.clearance_step_m, rng=rng)
     transit = TransitRouter(router, mp.safety_margin_m) if mp.route_over and router is not None else None
     obstacles = ObstacleTops(surface.points, mp.safety_margin_m) if mp.route_over and transit is None else None
+    camera = getattr(plan.formation, "camera", None)
     sorties, endurance = split_sorties(
         seq.points_m, seq.yaw_rad, seq.pitch_deg, launch.launch_m, mp, prof, obstacles=obstacles, seq_vp=seq.vp,
-        transit=transit, leader_m=seq.leader_m,
+        transit=transit, leader_m=seq.leader_m, aim_distance_m=None if camera is None else camera.distance_m,
     )
     if len(sorties) > 1:
         log.warning("endurance: the mission needs %d sorties (budget %.0f s each)", len(sorties), endurance["budget_s"])

@@ -29,17 +29,20 @@ its own take-off, transit, return and landing. All drones split at the same view
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mission.errors import CheckError, MissionError
+from mission.paths.settle import AimPlan, aim_plan
 from mission.paths.sync import LegTiming, sync_from_profile
 from mission.paths.transit import TransitRouter, formup_leader, transit_legs
+from planner.formation import Camera
 
 log = logging.getLogger(__name__)
 
+#: Working distance of the ROI points when the caller gives none (the default camera's d).
+DEFAULT_AIM_DISTANCE_M = Camera().distance_m
 #: Below this height ArduCopter's NAV_LAND descends at LAND_SPEED (LAND_ALT_LOW, 10 m).
 LAND_ALT_LOW_M = 10.0
 
@@ -59,7 +62,8 @@ class SortiePath:
     gimbal_pitch_deg : (m,) float, commanded gimbal pitch (0 = forward on transit).
     photo : (m,) bool.
     timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
-    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
+    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold: the
+        slowest drone's settle time plus ``VehicleProfile.hold_s``, :mod:`mission.paths.settle`).
     wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
     routed_in, routed_out : the approach / return was flown in formation around the
@@ -68,6 +72,8 @@ class SortiePath:
         reaches the viewpoint itself (a pocket): the formation then flies a route to the
         roadmap node next to it (:meth:`TransitRouter.route_near`) or the direct legs,
         whichever stays farther from the structure; the clearance check reports the rest.
+    aim : how each camera is aimed at each waypoint and the settle times
+        (:class:`mission.paths.settle.AimPlan`; None only for sorties built by hand).
     """
 
     index: int
@@ -88,6 +94,7 @@ class SortiePath:
     routed_in: bool = False
     routed_out: bool = False
     unroutable: tuple[str, ...] = ()
+    aim: AimPlan | None = None
 
     @property
     def time_s(self) -> float:
@@ -116,6 +123,7 @@ def build_sortie(
     seq_vp: np.ndarray | None = None,
     transit: TransitRouter | None = None,
     leader_m: np.ndarray | None = None,
+    aim_distance_m: float | None = None,
 ) -> SortiePath:
     """Assemble one sortie over the viewpoints ``start:stop``.
 
@@ -148,6 +156,9 @@ def build_sortie(
     leader_m : (n, 3) float or None
         The virtual leader along the inspection sequence (the routed legs are the
         leader's plus each drone's offset); None: the mean of the drones' waypoints.
+    aim_distance_m : float or None
+        The camera's working distance d, where the ROI points lie
+        (:func:`mission.paths.settle.roi_points`); None: the default camera's.
 
     Returns
     -------
@@ -231,7 +242,14 @@ def build_sortie(
     hold[:, 1:-1] = np.maximum(wait, 0.0)
     hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
     waits = hold.copy()
-    hold[:, photo] += math.ceil(profile.hold_s)
+    aim = aim_plan(pts, yaw, pitch, photo, kinds, timing, profile,
+                   distance_m=DEFAULT_AIM_DISTANCE_M if aim_distance_m is None else aim_distance_m)
+    # each drone's hold timer starts on its own arrival and its sync wait is part of it,
+    # so a drone needs max(0, settle - wait) more; the formation leaves together, so
+    # every drone holds the largest of these, plus hold_s, in whole seconds
+    shot = photo.any(axis=0) if photo.ndim == 2 else photo
+    extra = np.maximum(aim.settle_s - waits, 0.0).max(axis=0)
+    hold[:, shot] += np.ceil(extra[shot] + profile.hold_s - 1e-9)
     flight = arrival.sum(axis=1) + hold.sum(axis=1)
     dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     return SortiePath(
@@ -253,6 +271,7 @@ def build_sortie(
         routed_in=routed_in,
         routed_out=routed_out,
         unroutable=tuple(w for w, bad in (("in", bad_in), ("out", bad_out)) if bad),
+        aim=aim,
     )
 
 
@@ -282,6 +301,7 @@ def split_sorties(
     seq_vp: np.ndarray | None = None,
     transit: TransitRouter | None = None,
     leader_m: np.ndarray | None = None,
+    aim_distance_m: float | None = None,
 ) -> tuple[list[SortiePath], dict]:
     """Split the inspection into sorties that each fit the battery budget.
 
@@ -306,7 +326,7 @@ def split_sorties(
     is_vp = vp_all >= 0
     vp_idx = np.flatnonzero(is_vp)  # sorties start and end on viewpoints
     budget = profile.sortie_budget_s
-    kw = dict(seq_vp=vp_all, leader_m=leader_m)
+    kw = dict(seq_vp=vp_all, leader_m=leader_m, aim_distance_m=aim_distance_m)
     if transit is not None:
         # the trial sorties below start and end on every viewpoint: route the leader's
         # approach / return of each at once (one batch instead of one search per trial)

@@ -51,6 +51,23 @@ def speed_for_time(dist_m: np.ndarray, time_s: np.ndarray, accel_m_s2: float) ->
     return np.where(d <= 0.0, 0.0, v)
 
 
+def trapezoid_fraction(tau: np.ndarray, ramp: np.ndarray) -> np.ndarray:
+    """Fraction of a rest-to-rest leg flown at the fraction ``tau`` of its time.
+
+    ``ramp`` is the fraction of the leg's time spent accelerating (the same braking at
+    the end; 0 = constant speed, 0.5 = the triangular profile); the speed is constant in
+    between. ``tau``, ``ramp`` : arrays, broadcast; ``tau`` in [0, 1] -> fraction in [0, 1].
+    """
+    t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
+    r = np.clip(np.asarray(ramp, dtype=np.float64), 0.0, 0.5)
+    u = 1.0 / (1.0 - r)  # top speed, in leg lengths per leg time
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(r > 0, 0.5 * u * t * t / r, u * t)
+        down = np.where(r > 0, 1.0 - 0.5 * u * (1.0 - t) ** 2 / r, u * t)
+    mid = 0.5 * u * r + u * (t - r)
+    return np.clip(np.where(t < r, up, np.where(t > 1.0 - r, down, mid)), 0.0, 1.0)
+
+
 def vertical_time_s(dz_m: np.ndarray, climb_rate_m_s: float, descent_rate_m_s: float) -> np.ndarray:
     """Time the vertical part of a leg needs at the climb/descent rate limits."""
     dz = np.asarray(dz_m, dtype=np.float64)
@@ -147,9 +164,10 @@ def sync_from_profile(points_m: np.ndarray, profile) -> LegTiming:
 __all__ = [
     "HORIZ_EPS_M",
     "LegTiming",
-    "trapezoid_time_s",
     "speed_for_time",
-    "vertical_time_s",
-    "sync_legs",
     "sync_from_profile",
+    "sync_legs",
+    "trapezoid_fraction",
+    "trapezoid_time_s",
+    "vertical_time_s",
 ]
