@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log", type=Path, default=None, metavar="FLIGHT.mcap",
                     help="flight log (default OUT/flight-<time>.mcap)")
     ap.add_argument("--force", action="store_true", help="take off although pre-flight checks failed")
+    ap.add_argument("--set-fence", action="store_true",
+                    help="raise each vehicle's fence limits (FENCE_ALT_MAX/FENCE_RADIUS, GF_MAX_*) to what the plan "
+                         "needs instead of refusing to fly")
     ap.add_argument("--min-battery", type=float, default=FlightParams.min_battery_percent, metavar="PERCENT")
     ap.add_argument("--on-stop", choices=("hold", "return", "land"), default="return",
                     help="without an operator at a terminal: what the fleet does when a drone stops")
@@ -110,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"--speedup must be > 0, got {args.speedup}")
     try:
         mission = load_fleet_mission(args.out)
-        params = FlightParams(min_battery_percent=args.min_battery, force=args.force,
+        params = FlightParams(min_battery_percent=args.min_battery, force=args.force, set_fence=args.set_fence,
                               time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop)
     except MissionError as e:
         return _fail(str(e))

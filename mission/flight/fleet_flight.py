@@ -42,8 +42,8 @@ from mission.flight.params import FlightParams
 from mission.flight.preflight import (
     ask_position_rate,
     connect_all,
+    preflight_all,
     preflight_problems,
-    wait_preflight,
 )
 from mission.flight.recorder import FlightRecorder
 from mission.flight.upload import upload_verified
@@ -53,6 +53,10 @@ from mission.flight.watch import SortieWatch
 log = logging.getLogger(__name__)
 
 MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+#: A vehicle's STATUSTEXT severity (MAVSDK StatusTextType) -> the event level it is shown at:
+#: NOTICE and worse explain refusals and failsafes ("Max Alt fence breached" is a NOTICE).
+STATUS_LEVELS = {"DEBUG": "DEBUG", "INFO": "INFO", "NOTICE": "WARNING", "WARNING": "WARNING", "ERROR": "ERROR",
+                 "CRITICAL": "ERROR", "ALERT": "ERROR", "EMERGENCY": "ERROR"}
 #: Take-off altitude without a NAV_TAKEOFF item: the first waypoint's, at least this.
 MIN_TAKEOFF_ALT_M = 2.5
 #: Take-off altitude of a sortie with neither a NAV_TAKEOFF item nor waypoints.
@@ -143,6 +147,10 @@ class FleetFlight:
 
     def _listen(self, run: DroneRun) -> None:
         def on_telemetry(v: Vehicle, kind: str, payload: Any) -> None:
+            if kind == "status":  # every STATUSTEXT: the log's /events, the live view, the terminal
+                severity = getattr(getattr(payload, "type", None), "name", "INFO")
+                self.event(STATUS_LEVELS.get(severity, "INFO"), f"{v.name}: {getattr(payload, 'text', payload)}")
+                return
             if self.recorder is None:
                 return
             if kind == "connected":
@@ -169,8 +177,11 @@ class FleetFlight:
         return preflight_problems(run, self.params)
 
     async def preflight(self) -> None:
-        """Wait for every vehicle to pass the checks; CheckError naming the failing ones."""
-        await wait_preflight(self.runs, self.params, event=self.event, refresh=self._refresh)
+        """Wait for every vehicle to pass the checks, its fence to fit the plan; CheckError
+        naming the failing ones (:func:`mission.flight.preflight.preflight_all`)."""
+        await preflight_all(self.runs, self.params, autopilot=self.mission.autopilot,
+                            yaw_rate_deg_s=self.mission.vehicle.yaw_rate_deg_s, event=self.event,
+                            refresh=self._refresh)
 
     async def upload_verified(self, run: DroneRun, sortie: Sortie) -> int:
         """Upload one sortie and verify it by downloading it back; returns the uploads used."""

@@ -37,6 +37,8 @@ class FlightParams:
         ``decision_timeout_s`` then returns; 'return' all return home; 'land' all land.
     decision_timeout_s : wall seconds the operator has to answer before ``on_stop``.
     force : take off although pre-flight checks failed.
+    set_fence : raise each vehicle's fence limits to what the plan needs instead of
+        refusing to fly (:mod:`mission.flight.fence`; ``fly-mission --set-fence``).
     live_interval_s : wall seconds between live-view refreshes on a terminal.
 
     A bad value raises :class:`FlightParamError` naming the field.
@@ -57,6 +59,7 @@ class FlightParams:
     on_stop: str = "return"
     decision_timeout_s: float = 30.0
     force: bool = False
+    set_fence: bool = False
     live_interval_s: float = 0.5
 
     def __post_init__(self) -> None:

@@ -8,6 +8,10 @@ position, valid home, battery above ``min_battery_percent``, home within
 ``max_home_offset_m`` of the planned launch point, not yet armed or in the air.
 :func:`wait_preflight` waits up to ``check_timeout_s`` for every vehicle to pass, then
 names the failing ones; nothing takes off unless all pass or ``force``.
+:func:`preflight_all` is the whole pre-flight of a sortie: :func:`wait_preflight`, then
+the vehicles' fences and yaw rates against the plan and the plan's geofence upload
+(:func:`mission.flight.fence.check_vehicle_limits`; ``FlightParams.set_fence`` raises
+the limits instead of refusing).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from typing import Callable, Sequence
 
 from mission.errors import CheckError, FlightError
 from mission.flight.drone_run import DroneRun
+from mission.flight.fence import check_vehicle_limits
 from mission.flight.frames import horizontal_distance_m
 from mission.flight.params import FlightParams
 
@@ -101,3 +106,11 @@ async def wait_preflight(runs: Sequence[DroneRun], params: FlightParams, *,
         else:
             event("ERROR", msg + "; nothing took off")
             raise CheckError(msg)
+
+
+async def preflight_all(runs: Sequence[DroneRun], params: FlightParams, *, autopilot: str, yaw_rate_deg_s: float,
+                        event: Callable[[str, str], None], refresh: Callable[[], None]) -> None:
+    """The pre-flight of a sortie (module docstring); :class:`CheckError` names what fails."""
+    await wait_preflight(runs, params, event=event, refresh=refresh)
+    await check_vehicle_limits(runs, autopilot, yaw_rate_deg_s, set_fence=params.set_fence, force=params.force,
+                               event=event)

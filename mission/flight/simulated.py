@@ -19,18 +19,25 @@ VehicleProfile                             sim.VehicleConfig
 ``gimbal_pitch_min_deg`` / ``_max_deg``    the same fields (Solo: -90..0; sim default -90..30)
 ``gimbal_yaw`` False (pitch-only gimbal)   ``gimbal_yaw_min_deg = gimbal_yaw_max_deg = 0``;
                                            True keeps the simulator's -180..180
-``yaw_rate_deg_s`` (30)                    not mapped (see below)
+``yaw_rate_deg_s`` (30)                    ``yaw_rate_deg_s``: the vehicle's ATC_SLEW_YAW /
+                                           MPC_YAWRAUTO_MAX, the rate the plan's settle holds
+                                           assume (sim default 90)
+``gimbal_rate_deg_s`` (60)                 ``gimbal_rate_deg_s`` (sim default 90)
+``has_mount``                              ``mount``
 =========================================  ==================================================
 
-Yaw rate: the profile's ``yaw_rate_deg_s`` is the turn rate the *mission* asks for, in
-each CONDITION_YAW item (ArduPilot dialect, :mod:`mission.formats.dialects`); the
-simulator turns at the rate an item asks, as ArduCopter does. The simulator's own
-``yaw_rate_deg_s`` (90) is the airframe's limit (ATC_SLEW_YAW / MPC_YAWRAUTO_MAX), used
-where nothing asks for a rate (PX4's yaw in NAV_WAYPOINT, RTL, guided moves); the
-profile does not know it, so it stays the simulator's. The profile's mission-side
-fields (``min_speed_m_s``, ``hold_s``, ``photo_command``) reach the vehicle through the
-items as well; ``endurance_s`` and ``reserve_fraction`` are the planner's budget, while
-the simulated battery keeps its own model.
+The simulated vehicles turn exactly as fast as the plan assumes, so the settle holds
+(:mod:`mission.paths.settle`) are flown at their tightest. The profile's mission-side
+fields (``min_speed_m_s``, ``hold_s``, ``photo_command``, ``aim``) reach the vehicle
+through the items; ``endurance_s`` and ``reserve_fraction`` are the planner's budget,
+while the simulated battery keeps its own model.
+
+Fence: a vehicle set up for the plan, as an operator would (:func:`plan_fence_fields`):
+the simulator's default fence (120 m altitude, 500 m radius) is raised to what each
+drone's plan needs plus twice :data:`mission.flight.fence.FENCE_MARGIN_M` where too low
+(the Turtle Tower climbs to 251 m, the twin tower to 690 m), so ``fly-mission --sim``
+flies every shipped scenario, and the pre-flight fence check
+(:mod:`mission.flight.fence`) sees a vehicle that fits.
 
 The simulator may override the envelope: ``overrides`` are :class:`sim.VehicleConfig`
 fields applied last (e.g. a slower vehicle in a test). Errors of the simulator are
@@ -42,10 +49,12 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from typing import Any, Mapping
 
 from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FlightError
+from mission.flight.fence import FENCE_MARGIN_M, fence_needs
 from mission.flight.fleet_mission import FleetMission
 from mission.flight.params import FlightParamError
 from sim import ConfigError, SimError, SimFleet, SimVehicle, VehicleConfig
@@ -54,7 +63,8 @@ log = logging.getLogger(__name__)
 
 #: VehicleProfile fields copied to the VehicleConfig field of the same name.
 SAME_NAME_FIELDS = ("cruise_speed_m_s", "max_speed_m_s", "climb_rate_m_s", "descent_rate_m_s",
-                    "land_speed_m_s", "accel_m_s2", "gimbal_pitch_min_deg", "gimbal_pitch_max_deg")
+                    "land_speed_m_s", "accel_m_s2", "gimbal_pitch_min_deg", "gimbal_pitch_max_deg",
+                    "yaw_rate_deg_s", "gimbal_rate_deg_s")
 _CONFIG_FIELDS = frozenset(f.name for f in dataclasses.fields(VehicleConfig))
 
 
@@ -62,16 +72,30 @@ def envelope_fields(profile: VehicleProfile) -> dict[str, Any]:
     """The :class:`sim.VehicleConfig` fields the profile sets (see the module docstring)."""
     out: dict[str, Any] = {name: getattr(profile, name) for name in SAME_NAME_FIELDS}
     out["autopilot"] = profile.autopilot
+    out["mount"] = profile.has_mount
     if not profile.gimbal_yaw:
         out["gimbal_yaw_min_deg"] = out["gimbal_yaw_max_deg"] = 0.0
     return out
 
 
+def plan_fence_fields(mission: FleetMission) -> dict[str, Any]:
+    """The :class:`sim.VehicleConfig` fence fields that fit every drone's plan: the
+    simulator's defaults, raised to the plan's needs plus the margin where too low."""
+    default = VehicleConfig()
+    alt = max((fence_needs(d).alt_m for d in mission.drones), default=0.0)
+    radius = max((fence_needs(d).radius_m for d in mission.drones), default=0.0)
+    return {"fence_alt_max_m": max(default.fence_alt_max_m, float(math.ceil(alt + 2 * FENCE_MARGIN_M))),
+            "fence_radius_m": max(default.fence_radius_m, float(math.ceil(radius + 2 * FENCE_MARGIN_M)))}
+
+
 def sim_vehicle_config(profile: VehicleProfile, *, speedup: float = 1.0,
-                       overrides: Mapping[str, Any] | None = None) -> VehicleConfig:
-    """The simulated vehicle flying ``profile``, at ``speedup``, with ``overrides``
-    (VehicleConfig fields) applied last. Raises :class:`FlightParamError`."""
+                       overrides: Mapping[str, Any] | None = None,
+                       fence: Mapping[str, Any] | None = None) -> VehicleConfig:
+    """The simulated vehicle flying ``profile``, at ``speedup``, with its fence set to
+    ``fence`` (:func:`plan_fence_fields`) and ``overrides`` (VehicleConfig fields)
+    applied last. Raises :class:`FlightParamError`."""
     fields = envelope_fields(profile)
+    fields.update(fence or {})
     fields["speedup"] = speedup
     unknown = sorted(set(overrides or {}) - _CONFIG_FIELDS)
     if unknown:
@@ -100,7 +124,8 @@ class SimulatedFleet:
     def __init__(self, mission: FleetMission, *, speedup: float = 1.0, base_port: int = 14540,
                  drop: float = 0.0, seed: int = 0, overrides: Mapping[str, Any] | None = None) -> None:
         self.mission = mission
-        self.config = sim_vehicle_config(mission.vehicle, speedup=speedup, overrides=overrides)
+        self.config = sim_vehicle_config(mission.vehicle, speedup=speedup, overrides=overrides,
+                                         fence=plan_fence_fields(mission))
         self._index = {d.drone_id: i for i, d in enumerate(mission.drones)}
         try:
             self.fleet = SimFleet(n=len(mission.drones), autopilot=self.config.autopilot, speedup=speedup,
@@ -112,9 +137,10 @@ class SimulatedFleet:
             raise FlightError(f"the simulated fleet cannot start: {e}") from e
         c = self.config
         log.info("simulated fleet: %d %s vehicles at speedup %g; envelope: cruise %g m/s, max %g m/s, "
-                 "climb %g m/s, descent %g m/s, gimbal pitch %g..%g deg", len(mission.drones), c.autopilot,
-                 c.speedup, c.cruise_speed_m_s, c.max_speed_m_s, c.climb_rate_m_s, c.descent_rate_m_s,
-                 c.gimbal_pitch_min_deg, c.gimbal_pitch_max_deg)
+                 "climb %g m/s, descent %g m/s, yaw %g deg/s, gimbal pitch %g..%g deg; fence %g m up, %g m out",
+                 len(mission.drones), c.autopilot, c.speedup, c.cruise_speed_m_s, c.max_speed_m_s,
+                 c.climb_rate_m_s, c.descent_rate_m_s, c.yaw_rate_deg_s, c.gimbal_pitch_min_deg,
+                 c.gimbal_pitch_max_deg, c.fence_alt_max_m, c.fence_radius_m)
 
     @property
     def vehicles(self) -> list[SimVehicle]:

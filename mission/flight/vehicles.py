@@ -40,6 +40,7 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.exceptions import MavsdkError
 
@@ -49,6 +50,8 @@ from mission.formats.plan_items import PlanItem
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
 
+#: STATUSTEXTs kept per vehicle (:attr:`Vehicle.status_texts`).
+STATUS_TEXTS_KEPT = 50
 #: Flight modes (MAVSDK names) in which ``arm()`` must not be called (see module doc).
 NO_ARM_MODES = ("MISSION", "RETURN_TO_LAUNCH")
 
@@ -226,6 +229,9 @@ class Vehicle:
         self._mission: MissionRawAsync | None = None
         self._telemetry: TelemetryAsync | None = None
         self._direct: MavlinkDirectAsync | None = None
+        self._param: ParamAsync | None = None
+        #: every STATUSTEXT received: (time.monotonic(), severity name, text), oldest first
+        self.status_texts: list[tuple[float, str, str]] = []
         self._tasks: list[asyncio.Task] = []
         self.sysid: int | None = None
 
@@ -272,6 +278,7 @@ class Vehicle:
         self._mission = MissionRawAsync(system)
         self._telemetry = TelemetryAsync(system)
         self._direct = MavlinkDirectAsync(system)
+        self._param = ParamAsync(system)
         self.state.connected = True
         self._start_tasks()
         log.info("%s: connected on %s (system id %s)", self.name, self.url, self.sysid)
@@ -365,6 +372,9 @@ class Vehicle:
 
         def on_status(s: Any) -> None:
             st.status_text = str(getattr(s, "text", ""))
+            kind = getattr(s, "type", None)
+            self.status_texts.append((time.monotonic(), getattr(kind, "name", str(kind)), st.status_text))
+            del self.status_texts[:-STATUS_TEXTS_KEPT]
             self._emit("status", s)
 
         streams += [
@@ -547,3 +557,39 @@ class Vehicle:
         if self.state.flight_mode in NO_ARM_MODES:  # re-check after the wait
             raise FlightError(f"{self.name}: refusing to arm in {self.state.flight_mode}")
         await self._call("arm", self._action.arm)
+
+    # -- parameters, geofence, status texts -------------------------------------------------
+    def status_texts_since(self, t_monotonic: float) -> list[str]:
+        """The STATUSTEXTs received since ``t_monotonic`` (``time.monotonic()``), oldest first."""
+        return [text for t, _, text in self.status_texts if t >= t_monotonic]
+
+    async def get_param(self, name: str, kind: str, *, timeout_s: float = 10.0) -> float:
+        """Read one parameter (MAVSDK Param); ``kind`` 'int' or 'float', its type on the
+        vehicle (a parameter of the other type is read as that one)."""
+        first, second = (self._param.get_param_int, self._param.get_param_float) if kind == "int" else \
+            (self._param.get_param_float, self._param.get_param_int)
+
+        async def read() -> float:
+            try:
+                return float(await first(name))
+            except MavsdkError as e:
+                if "WRONG_TYPE" not in str(e):
+                    raise
+                return float(await second(name))
+
+        return await self._call(f"read parameter {name}", read, timeout_s=timeout_s)
+
+    async def set_param(self, name: str, value: float, kind: str, *, timeout_s: float = 10.0) -> None:
+        """Write one parameter (MAVSDK Param), as an integer when ``kind`` is 'int'."""
+        if kind == "int":
+            await self._call(f"set parameter {name}", lambda: self._param.set_param_int(name, int(round(value))),
+                             timeout_s=timeout_s)
+        else:
+            await self._call(f"set parameter {name}", lambda: self._param.set_param_float(name, float(value)),
+                             timeout_s=timeout_s)
+
+    async def upload_geofence(self, items: Sequence[PlanItem], *, timeout_s: float = 30.0) -> None:
+        """Upload a geofence (MissionRaw, MAV_MISSION_TYPE_FENCE items)."""
+        raw = [to_mavsdk_item(i) for i in items]
+        await self._call("geofence upload", lambda: self._mission.upload_geofence(raw), UploadError,
+                         timeout_s=timeout_s)

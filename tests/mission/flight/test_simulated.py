@@ -54,9 +54,11 @@ def test_the_default_profile_sets_the_simulated_envelope():
     # the Solo gimbal: -90..0 pitch, no yaw
     assert (cfg.gimbal_pitch_min_deg, cfg.gimbal_pitch_max_deg) == (-90.0, 0.0)
     assert (cfg.gimbal_yaw_min_deg, cfg.gimbal_yaw_max_deg) == (0.0, 0.0)
-    # the airframe's yaw limit stays the simulator's; the profile's 30 deg/s is asked by
-    # the mission's CONDITION_YAW items
-    assert cfg.yaw_rate_deg_s == VehicleConfig().yaw_rate_deg_s != p.yaw_rate_deg_s
+    # the vehicle turns (ATC_SLEW_YAW) and slews its gimbal as fast as the plan's settle
+    # holds assume, not at the simulator's own 90 deg/s
+    assert (cfg.yaw_rate_deg_s, cfg.gimbal_rate_deg_s) == (p.yaw_rate_deg_s, p.gimbal_rate_deg_s) == (30.0, 60.0)
+    assert cfg.yaw_rate_deg_s != VehicleConfig().yaw_rate_deg_s
+    assert cfg.mount is p.has_mount is True
 
 
 def test_a_profile_with_a_yawing_gimbal_keeps_the_simulators_yaw_range():
