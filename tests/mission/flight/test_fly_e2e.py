@@ -1,7 +1,13 @@
 """End to end: the default scenario planned (plan-mission), flown on four simulated
 vehicles with time warp (real MAVSDK, real simulator, UDP loopback), logged to MCAP and
 replayed. Once on ArduCopter through the Python API (to compare with the simulator's
-ground truth), once on PX4 through the ``fly-mission`` and ``replay-flight`` CLIs.
+ground truth), once on PX4 through the ``fly-mission`` and ``replay-flight`` CLIs (the
+real simulator fleet recorded by a subclass, for its ground truth).
+
+Camera aim (issue 13): every planned photo is taken, and at every wall photo the camera
+bearing (vehicle heading + gimbal yaw, from the simulator's photo records) is within
+``_camera_aim.AIM_BEARING_TOL_DEG`` of the plan's, the gimbal pitch within
+``AIM_PITCH_TOL_DEG`` at every photo (``_camera_aim.check_camera_aim``).
 """
 
 from __future__ import annotations
@@ -15,10 +21,12 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
+from _camera_aim import RecordingSimFleet, check_camera_aim
 
 from mission.cli.fly import main as fly_main
 from mission.cli.plan import main as plan_main
 from mission.cli.replay import main as replay_main
+from mission.flight import simulated
 from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParams
@@ -133,7 +141,7 @@ def _horizontal_deviation(extra, drone_id: int) -> float:
     p = next(p for p in extra["planned"] if p.drone_id == drone_id)
     poly = np.vstack([p.launch_enu] + [s.enu for s in p.sorties])
     pts = tr["enu"][tr["in_air"]]
-    flat = lambda a: np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])  # noqa: E731
+    flat = lambda a: np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])
     return float(point_polyline_distance(flat(pts), flat(poly)).max())
 
 
@@ -185,6 +193,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     assert flight.outcome == "completed"
     assert all(landed)
 
+    aim = check_camera_aim(mj, sim_photos)
     # the simulator's ground truth: a photo at every photo waypoint, gimbal as planned
     lat0, lon0, alt0, _ = mission.origin
     for d, photos in zip(mj["drones"], sim_photos):
@@ -207,13 +216,15 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     table = capsys.readouterr().out
     with capsys.disabled():
         print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n"
-              f"{summary}\n{table}")
+              f"{summary}\n{aim}\n{table}")
 
 
 @pytest.mark.timeout(120)
-def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port):
+def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port, monkeypatch):
     log_path = tmp_path / "px4.mcap"
     png = tmp_path / "px4.png"
+    RecordingSimFleet.made.clear()
+    monkeypatch.setattr(simulated, "SimFleet", RecordingSimFleet)
     t0 = time.monotonic()
     rc = fly_main([str(px4_out), "--sim", "--speedup", f"{SPEEDUP:g}", "--base-port", str(udp_base_port(4)),
                    "--log", str(log_path), "--no-live"])
@@ -230,5 +241,7 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     rep, extra = analyse_flight(flog)  # the plan attached to the log
     assert rep.to_dict() == out
     summary = _check_report(rep, extra, mj, flog)
+    (fleet,) = RecordingSimFleet.made
+    aim = check_camera_aim(mj, [list(v.photos) for v in fleet.vehicles])
     with capsys.disabled():
-        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}")
+        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}\n{aim}")
