@@ -17,9 +17,12 @@ hold targets in any mode):
   on 4.x, and resets every other mode to WP_YAW_BEHAVIOR's default (3.x
   ``Copter::auto_wp_start``, master ``ModeAuto::wp_start``).
 
-While a region of interest is set the mount points at it (GPS-point mode: pitch, and
-yaw when it has a yaw axis, every step, at its slew rate; ``AP_Mount_Backend::
-calc_angle_to_location``). Every
+The AUTO yaw modes steer ArduCopter in AUTO and GUIDED only (the modes that run
+``auto_yaw``); LOITER / BRAKE hold the heading. While a region of interest is set the
+mount points at it (GPS-point mode: pitch, and yaw when it has a yaw axis, every step, at
+its slew rate; ``AP_Mount_Backend::calc_angle_to_location``); leaving AUTO returns the
+mount to its default mode, which holds its angles (``ModeAuto::exit``,
+``camera_mount.set_mode_to_default``). Every
 ``sim_dt_s`` of simulated time ``_step`` runs the mission (in AUTO), turns the target
 into a point-mass step (speed, climb, descent, acceleration and yaw-rate limits, wind),
 steps the gimbal and the battery, touches down (LAND/RTL: disarm), ends a PX4
@@ -57,6 +60,7 @@ class GuidanceMixin:
     _mount_mode: str = "default"
     _yaw_angle: float | None = None
     _heading_target: float | None = None
+    _mode_seen: str = ""
 
     def _default_yaw_mode(self) -> str:
         """WP_YAW_BEHAVIOR's yaw mode (``AutoYaw::default_mode``; 3 look-ahead flies as next_wp)."""
@@ -186,7 +190,12 @@ class GuidanceMixin:
                 target = (hx, hy, -10.0)
                 descent = s.descent_rate_m_s if self.pm.u_m - hu > 10.0 else s.land_speed_m_s
         yaw_rate = s.yaw_rate_deg_s
-        if kind in ("goto", "hold") and g.get("yaw") is None:
+        if self.personality.name == "ardupilot":
+            if self._mode_seen == "AUTO" and self.mode != "AUTO" and self._mount_mode != "default":
+                self._mount_mode = "default"  # leaving AUTO: the mount to its default mode (ModeAuto::exit)
+            self._mode_seen = self.mode
+        auto_yaw = self.mode in ("AUTO", "GUIDED") or self.personality.name != "ardupilot"
+        if kind in ("goto", "hold") and g.get("yaw") is None and auto_yaw:
             if self._yaw_mode == "fixed" and self._yaw_fixed is not None:
                 heading_target = self._yaw_fixed
                 yaw_rate = self._yaw_rate_override or s.yaw_rate_deg_s

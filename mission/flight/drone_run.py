@@ -22,6 +22,7 @@ import numpy as np
 from mission.errors import MissionError
 from mission.flight.fleet_mission import DroneMission, Sortie
 from mission.flight.frames import geodetic_to_enu
+from mission.flight.reaim import reaim
 from mission.flight.vehicles import Vehicle
 
 log = logging.getLogger(__name__)
@@ -126,6 +127,7 @@ async def command_all(what: str, runs: Sequence[DroneRun], warn: Callable[[str],
                     await v.hold()
             elif what == "resume":
                 await v.start_mission()
+                await reaim(r, warn)  # ArduCopter dropped the waypoint's ROI / heading (mission.flight.reaim)
             elif what == "return":
                 await v.return_to_launch()
             elif what == "land":

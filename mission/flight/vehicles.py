@@ -38,7 +38,7 @@ from typing import Any, Awaitable, Callable, Sequence
 import mavsdk
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkMessage
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
@@ -593,3 +593,15 @@ class Vehicle:
         raw = [to_mavsdk_item(i) for i in items]
         await self._call("geofence upload", lambda: self._mission.upload_geofence(raw), UploadError,
                          timeout_s=timeout_s)
+
+    async def send_command_long(self, command: int, params: Sequence[float], *, timeout_s: float = 10.0) -> int:
+        """Send COMMAND_LONG ``command`` with seven ``params`` (MAVSDK MavlinkDirect) and
+        return its MAV_RESULT."""
+        fields = {"target_system": int(self.sysid or 1), "target_component": 1, "command": int(command),
+                  "confirmation": 0}
+        fields.update({f"param{k + 1}": float(v) for k, v in enumerate(params)})
+        msg = MavlinkMessage(
+            message_name="COMMAND_LONG", system_id=0, component_id=0, target_system_id=int(self.sysid or 1),
+            target_component_id=1, fields_json=json.dumps(fields))
+        ack = await self._call(f"command {command}", lambda: self._direct.send_command(msg), timeout_s=timeout_s)
+        return int(self._fields(ack).get("result", -1))

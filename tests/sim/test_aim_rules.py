@@ -281,3 +281,40 @@ def test_an_ardupilot_hold_counts_whole_seconds(hold):
     assert st_arrived - v2.photos[0].time_s == pytest.approx(int(hold), abs=0.11)
     v.stop()
     v2.stop()
+
+
+# ------------------------------------------------------------------ pause and resume
+def _command_long(v: SimVehicle, command: int, params) -> int:
+    m = mavlink.MAVLink_command_long_message(1, 1, command, 0, *params)
+    m._header = mavlink.MAVLink_header(m.id, srcSystem=255, srcComponent=190)
+    v._command(m, 0.0)
+    return v._cmd_cache[command][0]
+
+
+@pytest.mark.parametrize("version", ARDUPILOT_VERSIONS)
+@pytest.mark.parametrize("resend", [False, True])
+def test_a_resume_drops_the_roi_unless_it_is_sent_again(version, resend):
+    """Paused mid-leg and resumed: re-entering AUTO clears the ROI and restarts the leg's
+    NAV item (its waypoint start: WP_YAW_BEHAVIOR's default, face the waypoint), and the
+    mount left GPS-point mode on leaving AUTO; the DO items already run are not run again
+    (AP_Mission::resume). The ROI sent again as a command (mission.flight.reaim) restores it."""
+    v = vehicle([takeoff(20.0), wp(0.0, 0.0, 20.0, hold=2), speed(), roi(60.0, 40.0, 0.0),
+                 wp(60.0, 0.0, 20.0, hold=4), photo()], version=version)
+    start(v)
+    while not (v.executor.current == 5 and v.pm.n_m > 25.0):
+        step(v, DT)
+    assert v.set_mode("LOITER") == mavlink.MAV_RESULT_ACCEPTED
+    step(v, 2.0)
+    assert v.set_mode("AUTO") == mavlink.MAV_RESULT_ACCEPTED
+    if resend:
+        lat, lon = offset(HOME, 60.0, 40.0)
+        assert _command_long(v, ROI, (3, 0, 0, 0, lat, lon, 0.0)) == mavlink.MAV_RESULT_ACCEPTED
+    run_to_end(v)
+    (ph,) = v.photos
+    want_heading = 90.0  # from (60, 0) toward (60, 40): east
+    want_pitch = -math.degrees(math.atan2(20.0, 40.0))
+    if resend:
+        assert abs(wrap_deg(ph.heading_deg - want_heading)) < 0.5
+        assert ph.gimbal_pitch_deg == pytest.approx(want_pitch, abs=0.5)
+    else:
+        assert abs(wrap_deg(ph.heading_deg - want_heading)) > 20.0  # facing the leg flown (north)
