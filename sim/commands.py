@@ -8,7 +8,8 @@ x/y and a frame; COMMAND_LONG degrees in p5/p6 (AMSL altitude in p7 for DO_REPOS
 Known: arm/disarm (force with p2 21196), DO_SET_MODE, NAV_TAKEOFF (ArduPilot: GUIDED,
 on the ground; PX4: switches to AUTO.TAKEOFF), NAV_LAND, NAV_RETURN_TO_LAUNCH,
 MISSION_START, DO_SET_MISSION_CURRENT, DO_REPOSITION, CONDITION_YAW, the payload DO
-commands and the ROI commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates, at most 50 Hz),
+commands and the ROI commands (``sim.payload``), SET_MESSAGE_INTERVAL (wall-clock rates,
+at most 50 Hz),
 REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_SET_HOME and
 PREFLIGHT_REBOOT_SHUTDOWN (accepted, and ignored, when disarmed).
 """

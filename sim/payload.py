@@ -33,9 +33,17 @@ import time
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sim.camera import Photo
-from sim.executor import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
-                          DO_MOUNT_CONTROL, DO_SET_ROI, DO_SET_ROI_LOCATION, DO_SET_ROI_NONE,
-                          IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE)
+from sim.executor import (
+    DO_CHANGE_SPEED,
+    DO_DIGICAM_CONTROL,
+    DO_GIMBAL_MANAGER_PITCHYAW,
+    DO_MOUNT_CONTROL,
+    DO_SET_ROI,
+    DO_SET_ROI_LOCATION,
+    DO_SET_ROI_NONE,
+    IMAGE_START_CAPTURE,
+    IMAGE_STOP_CAPTURE,
+)
 from sim.local_frame import q_from_euler
 from sim.mission_item import AMSL_FRAMES
 from sim.results import ACCEPTED, UNSUPPORTED
@@ -59,7 +67,7 @@ class PayloadMixin:
         ``p`` : (p1, p2, p3, p4, x, y, z); ``int_coords``: x/y are degE7 (mission items,
         COMMAND_INT), else degrees (COMMAND_LONG); ``frame`` : the MAV_FRAME of z.
         """
-        p1, p2, p3, p4 = p[0], p[1], p[2], p[3]
+        p1, p2, p3 = p[0], p[1], p[2]
         if cmd == DO_CHANGE_SPEED:
             if p2 > 0:
                 self._speed_m_s = min(float(p2), self.settings.max_speed_m_s)

@@ -44,9 +44,10 @@ sim.pointmass, sim.battery):
 - failsafes are enabled by default (real defaults are often off): GCS heartbeat lost
   for ``link_loss_timeout_wall_s`` (5 s wall) while flying -> RTL; battery below
   ``low_battery_percent`` (20 %) while flying -> RTL (once); geofence (max altitude
-  above home, max horizontal distance from home) -> a mission start that would leave
-  it is refused (MAV_RESULT_DENIED, with a STATUSTEXT), a breach in flight -> RTL (the
-  vehicle overshoots by its braking distance, v^2 / 2a, about 5 m at 5 m/s); an empty
+  above home, max horizontal distance from home, uploaded inclusion polygons; see
+  ``sim.failsafes``): PX4 refuses a mission start that would leave it (MAV_RESULT_DENIED,
+  with its STATUSTEXT), ArduPilot flies it; a breach in flight -> RTL (the vehicle
+  overshoots by its braking distance, v^2 / 2a, about 5 m at 5 m/s); an empty
   battery -> LAND where it is;
 - RTL climbs to RTL altitude (15 m ArduCopter, 60 m PX4 by default), flies home,
   descends and lands, then disarms; LAND descends at the descent rate above 10 m and

@@ -147,13 +147,19 @@ class SortieWatch:
             for r in laggards:
                 r.status = "behind"
             self.paused_by = {r.name for r in laggards}
-        elif self.paused_by and not laggards:
+        elif self.paused_by and (not laggards or self._held_for_caught_up(idx, active)):
             paused = [r for r in active if r.status == "paused" and not r.finished()]
             self.event("INFO", f"{', '.join(sorted(self.paused_by))} caught up; resuming")
             await self._command("resume", paused)
             for r in active:
                 r.status = "flying"
             self.paused_by.clear()
+
+    def _held_for_caught_up(self, idx: dict[str, int], active) -> bool:
+        """The drones the others hold for reached the held ones (they may pass them between
+        two looks at a high time warp: the held ones then look behind, yet must go on)."""
+        held = [idx[r.name] for r in active if r.status == "paused"]
+        return bool(held) and all(idx.get(n, 0) >= min(held) for n in self.paused_by)
 
     async def _bring_home(self) -> None:
         """Drones that flew the sortie: sent home if needed, then landed or lost."""

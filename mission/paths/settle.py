@@ -176,7 +176,7 @@ def aim_plan(points_m: np.ndarray, yaw_rad: np.ndarray, pitch_deg: np.ndarray, p
     AimPlan
     """
     pts = np.asarray(points_m, dtype=np.float64)
-    n, m = pts.shape[:2]
+    n = pts.shape[0]
     yaw = per_drone(np.asarray(yaw_rad, dtype=np.float64), n)
     pitch = per_drone(np.asarray(pitch_deg, dtype=np.float64), n)
     shot = per_drone(np.asarray(photo, dtype=bool), n)
