@@ -12,16 +12,20 @@ alone, the photo at the end of the resumed leg would face the direction of trave
 :func:`reaim` sends the aim items of the waypoint being flown again, as commands
 (COMMAND_LONG, which every ArduCopter version handles for these: DO_SET_ROI with the
 location in p5/p6 degrees and p7 metres above home, DO_MOUNT_CONTROL, CONDITION_YAW), in
-the order the mission has them, right after the resume. PX4 needs nothing: its heading
-is in the NAV item itself.
+the order the mission has them, right after the resume and again once the mission runs
+(:func:`reaim`). PX4 needs nothing: its heading is in the NAV item itself. An ROI keeps
+aiming wherever the drone was paused; a CONDITION_YAW heading (``vehicle.aim: heading``)
+is lost for the moments between the resumed waypoint start and the second copy, and the
+turn back may not end before the photo when the pause was late in the leg.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from typing import Callable, Sequence
 
-from mission.errors import MissionError
+from mission.errors import FlightError, MissionError
 from mission.formats.plan_file import GLOBAL_FRAMES
 from mission.formats.plan_items import PlanItem
 
@@ -33,6 +37,8 @@ AIM_COMMANDS = (201, 205, 115)
 NAV_COMMANDS = (16, 17, 19, 20, 21, 22)
 #: MAV_AUTOPILOT of ArduPilot (the .plan ``firmwareType``).
 ARDUPILOT = 3
+#: Wall seconds after the vehicle reports MISSION again before the aim is sent a second time.
+RESEND_AFTER_S = 0.05
 
 
 def aim_items(items: Sequence[PlanItem], current_seq: int) -> list[PlanItem]:
@@ -60,27 +66,52 @@ def command_params(item: PlanItem) -> list[float]:
     return [item.param1, item.param2, item.param3, item.param4, x, y, item.z]
 
 
-async def reaim(run, warn: Callable[[str], None]) -> int:
-    """Send again the aim of the waypoint ``run``'s vehicle flies (ArduPilot sorties only);
-    returns the number of commands sent. A refusal or a lost command is passed to
-    ``warn``, not raised."""
-    sortie = run.sortie
-    if sortie is None or sortie.plan.firmware_type != ARDUPILOT:
-        return 0
-    items = aim_items(sortie.items, run.vehicle.state.mission_current)
+async def _send(run, items: Sequence[PlanItem], warn: Callable[[str], None]) -> bool:
     for it in items:
         try:
             result = await run.vehicle.send_command_long(it.command, command_params(it))
         except MissionError as e:
             warn(f"{run.name}: aiming again after the resume failed: {e}")
-            return 0
+            return False
         if result != 0:
             warn(f"{run.name}: the vehicle refused command {it.command} aiming again after the resume "
                  f"(MAV_RESULT {result})")
-    if items:
-        log.info("%s: aim of item %d sent again after the resume (%d commands)", run.name,
-                 run.vehicle.state.mission_current, len(items))
-    return len(items)
+    return True
+
+
+async def reaim(run, warn: Callable[[str], None], *, settle_s: float = RESEND_AFTER_S) -> int:
+    """Send again the aim of the waypoint ``run``'s vehicle flies (ArduPilot sorties only);
+    returns the number of commands sent. A refusal or a lost command is passed to
+    ``warn``, not raised.
+
+    The items are sent at once (an ROI survives the resumed waypoint start whenever it
+    arrives), and again once the vehicle reports MISSION mode and ``settle_s`` later: after
+    the waypoint start that would reset a CONDITION_YAW heading (the resumed NAV item starts
+    in the vehicle's next loop after the mode change; the first copy may arrive before it),
+    and for the item the vehicle reports then (the progress known at the resume may be a
+    moment old).
+    """
+    sortie = run.sortie
+    if sortie is None or sortie.plan.firmware_type != ARDUPILOT:
+        return 0
+    v = run.vehicle
+    current = v.state.mission_current
+    items = aim_items(sortie.items, current)
+    if not items or not await _send(run, items, warn):
+        return 0
+    try:
+        await v.wait_for(lambda s: s.flight_mode == "MISSION", timeout_s=5.0, what="the resumed mission")
+    except FlightError:
+        warn(f"{run.name}: the mission did not resume within 5 s; its aim was sent once")
+        return len(items)
+    await asyncio.sleep(settle_s)
+    # the item flown as reported now (the first copy used what was known at the resume)
+    fresh = aim_items(sortie.items, v.state.mission_current)
+    if fresh:
+        await _send(run, fresh, warn)
+    log.info("%s: aim of item %d sent again after the resume (%d commands)", run.name, v.state.mission_current,
+             len(fresh or items))
+    return len(items) + len(fresh)
 
 
 __all__ = ["AIM_COMMANDS", "aim_items", "command_params", "reaim"]
