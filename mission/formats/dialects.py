@@ -84,11 +84,18 @@ Firmware behaviour relied on (ArduCopter 3.3-3.5, the Solo's generation; 4.x; ma
   counted in whole seconds from arrival (``ModeAuto::verify_nav_wp``:
   ``(millis() - loiter_time) / 1000 >= loiter_time_max``); the settle hold is rounded up.
 
-Compared on the simulator's photo records (``bench/aim_heading.py``; ArduCopter 4.5
-behaviour, the simulator's default): the heading scheme is correct too on 3.x and master,
-but on 3.6-4.5 every pitch change costs a turn from north, so its holds are longer; the
-ROI keeps the aim through any waypoint start without relying on item order, and it also
-aims the mount, so it is the default.
+Compared on the simulator's photo records (``bench/aim_heading.py``, speedup 40, on the
+built-in scenario and the Turtle Tower, each on the simulated ArduCopter 3.5, 4.5 and
+master): both schemes take every photo within 0.4 deg of the planned bearing when the
+flight runs through, and the Turtle Tower's flight is 7 s shorter with the ROI (its
+steep and roof looks need no mount command, which on 3.6-4.5 costs a turn from north).
+They differ when the fleet pauses and resumes a drone (it ran ahead): ArduCopter then
+drops the aim of the waypoint being flown, and :mod:`mission.flight.reaim` sends it again;
+an ROI keeps aiming from wherever the drone is, whenever the copy arrives, while a
+CONDITION_YAW heading copied before the resumed waypoint start is reset by it. Measured
+before that second copy: 1-3 Turtle Tower photos up to 160 deg off in the heading
+scheme, against 0-1 with the ROI. The ROI is the default; ``vehicle.aim: heading``
+stays for comparison.
 
 PX4 (``firmwareType`` 12)::
 

@@ -141,7 +141,7 @@ def _horizontal_deviation(extra, drone_id: int) -> float:
     p = next(p for p in extra["planned"] if p.drone_id == drone_id)
     poly = np.vstack([p.launch_enu] + [s.enu for s in p.sorties])
     pts = tr["enu"][tr["in_air"]]
-    flat = lambda a: np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])
+    flat = lambda a: np.column_stack([a[:, 0], a[:, 1], np.zeros(len(a))])  # noqa: E731
     return float(point_polyline_distance(flat(pts), flat(poly)).max())
 
 
