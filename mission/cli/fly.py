@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--accept-edited", action="store_true",
                     help="fly the .plan files in OUT as they are, although they differ from the plan set "
                          "plan-mission sealed (no fleet sync; the items are still checked)")
+    ap.add_argument("--set-fence", action="store_true",
+                    help="raise each vehicle's fence limits (FENCE_ALT_MAX/FENCE_RADIUS, GF_MAX_*) to what the plan "
+                         "needs instead of refusing to fly")
     ap.add_argument("--min-battery", type=float, default=FlightParams.min_battery_percent, metavar="PERCENT")
     ap.add_argument("--on-stop", choices=("hold", "return", "land"), default="return",
                     help="without an operator at a terminal: what the fleet does when a drone stops")
@@ -207,7 +210,7 @@ def _main(args: argparse.Namespace) -> int:
         return _fail(f"--speedup must be > 0, got {args.speedup}")
     try:
         mission, notes = guarded_mission(args.out, accept_edited=args.accept_edited)
-        params = FlightParams(min_battery_percent=args.min_battery, force=args.force,
+        params = FlightParams(min_battery_percent=args.min_battery, force=args.force, set_fence=args.set_fence,
                               time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop)
     except (PlanRejected, PlanFileError, MissionError) as e:
         return _fail(str(e))

@@ -372,9 +372,11 @@ def sortie_stage(seq: DroneSequence, launch: Launch, plan, scenario, surface: Su
                              min_separation_m=mp.min_separation_m)
                if mp.route_over and router is not None else None)
     obstacles = ObstacleTops(surface.points, mp.safety_margin_m) if mp.route_over and transit is None else None
+    camera = getattr(plan.formation, "camera", None)
     sorties, endurance = split_sorties(
         seq.points_m, seq.yaw_rad, seq.pitch_deg, launch.launch_m, mp, prof, obstacles=obstacles, seq_vp=seq.vp,
         transit=transit, leader_m=seq.leader_m, gimbal_yaw_deg=seq.gimbal_yaw_deg, photo=seq.photo,
+        aim_distance_m=None if camera is None else camera.distance_m,
     )
     if len(sorties) > 1:
         log.warning("endurance: the mission needs %d sorties (budget %.0f s each)", len(sorties), endurance["budget_s"])

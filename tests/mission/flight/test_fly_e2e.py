@@ -2,11 +2,15 @@
 vehicles with time warp (real MAVSDK, real simulator, UDP loopback), logged to MCAP and
 replayed. Once on ArduCopter through the Python API (to compare with the simulator's
 ground truth), once on PX4 through the ``fly-mission`` and ``replay-flight`` CLIs (the
-simulator's ground truth taken as its fleet closes).
+real simulator fleet recorded by a subclass, for its ground truth).
 
-Issue 13 part C (helpers below ``check_logged_attitude`` / ``check_flown_coverage``):
-the log's attitude against the simulator's truth (every attitude sample, every pose,
-every photo) and the flown coverage of ``replay-flight`` against the plan's estimate.
+Camera aim (issue 13): every planned photo is taken, and at every wall photo the camera
+bearing (vehicle heading + gimbal yaw, from the simulator's photo records) is within
+``_camera_aim.AIM_BEARING_TOL_DEG`` of the plan's, the gimbal pitch within
+``AIM_PITCH_TOL_DEG`` at every photo (``_camera_aim.check_camera_aim``). The log's
+attitude against the simulator's truth (every attitude sample, every pose, every photo:
+``check_logged_attitude``) and the flown coverage of ``replay-flight`` against the plan's
+estimate (``check_flown_coverage``).
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
+from _camera_aim import RecordingSimFleet, check_camera_aim
 
 from mission.cli.fly import main as fly_main
 from mission.cli.plan import main as plan_main
 from mission.cli.replay import main as replay_main
+from mission.flight import simulated
 from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParams
@@ -125,11 +131,7 @@ FLOWN_COVERAGE_TOL_POINTS = 2.0
 #: Autopilots whose flown coverage is known not to reach the plan's estimate yet, and
 #: why. The check then asserts the gap is still there (so that the entry is removed,
 #: and the 2-point assert applies, as soon as the fix lands): not a silent xfail.
-KNOWN_COVERAGE_GAP = {
-    "ardupilot": "issue 13 part A: ArduCopter resets the heading to WP_YAW_BEHAVIOR at every waypoint start "
-                 "(ModeAuto::wp_start), so wall photos are taken up to 90 deg off the planned bearing "
-                 "(measured: flown 81.8 % vs planned 96.1 % overall)",
-}
+KNOWN_COVERAGE_GAP: dict[str, str] = {}
 
 
 def _truth_at(times_s: np.ndarray, samples, t_s: float):
@@ -296,6 +298,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     assert flight.outcome == "completed"
     assert all(landed)
 
+    aim = check_camera_aim(mj, sim_photos)
     # the simulator's ground truth: a photo at every photo waypoint, gimbal as planned
     lat0, lon0, alt0, _ = mission.origin
     for d, photos in zip(mj["drones"], sim_photos):
@@ -320,24 +323,15 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     table = capsys.readouterr().out
     with capsys.disabled():
         print(f"\n[e2e ardupilot] fly (connect to landed, logged) wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n"
-              f"{summary}\n{attitude}\n{coverage}\n{table}")
+              f"{summary}\n{aim}\n{attitude}\n{coverage}\n{table}")
 
 
 @pytest.mark.timeout(120)
 def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys, udp_base_port, monkeypatch):
     log_path = tmp_path / "px4.mcap"
     png = tmp_path / "px4.png"
-    # the simulator's ground truth, taken as fly-mission's simulated fleet closes (a spy:
-    # the fleet runs unchanged)
-    truth: dict = {}
-    close = SimulatedFleet.__exit__
-
-    def keep_truth(self, *exc):
-        truth["photos"] = [list(v.photos) for v in self.vehicles]
-        truth["samples"] = [v.truth.samples() for v in self.vehicles]
-        return close(self, *exc)
-
-    monkeypatch.setattr(SimulatedFleet, "__exit__", keep_truth)
+    RecordingSimFleet.made.clear()
+    monkeypatch.setattr(simulated, "SimFleet", RecordingSimFleet)
     t0 = time.monotonic()
     rc = fly_main([str(px4_out), "--sim", "--speedup", f"{SPEEDUP:g}", "--base-port", str(udp_base_port(4)),
                    "--log", str(log_path), "--no-live"])
@@ -354,9 +348,12 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     rep, extra = analyse_flight(flog)  # the plan attached to the log
     assert rep.to_dict() == out
     summary = _check_report(rep, extra, mj, flog)
-    attitude = check_logged_attitude(flog, truth["samples"], truth["photos"])
+    (fleet,) = RecordingSimFleet.made
+    photos = [list(v.photos) for v in fleet.vehicles]
+    aim = check_camera_aim(mj, photos)
+    attitude = check_logged_attitude(flog, [v.truth.samples() for v in fleet.vehicles], photos)
     coverage = check_flown_coverage(rep, "px4")
     assert out["coverage"] == rep.to_dict()["coverage"]
     with capsys.disabled():
-        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}\n{attitude}\n"
-              f"{coverage}")
+        print(f"\n[e2e px4] fly-mission wall time: {wall_s:.1f} s at speedup {SPEEDUP:g}\n{summary}\n{aim}\n"
+              f"{attitude}\n{coverage}")
