@@ -159,7 +159,8 @@ def sortie_aim(sortie, profile) -> AimPlan:
     if getattr(sortie, "aim", None) is not None:
         return sortie.aim
     return aim_plan(sortie.points_m, sortie.yaw_rad, sortie.gimbal_pitch_deg, sortie.photo, sortie.kinds,
-                    sortie.timing, profile, distance_m=DEFAULT_AIM_DISTANCE_M)
+                    sortie.timing, profile, distance_m=DEFAULT_AIM_DISTANCE_M,
+                    gimbal_yaw_deg=getattr(sortie, "gimbal_yaw_deg", None))
 
 
 def sortie_items(

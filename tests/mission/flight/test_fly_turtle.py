@@ -1,13 +1,13 @@
 """The paper's Turtle Tower on four simulated ArduCopters (real MAVSDK, real simulator),
 time-warped: every photo aimed as planned, from the simulator's photo records.
 
-The scenario is ``scenarios/turtle_tower.yaml`` planned with one solver run; it climbs to
-251 m, so the simulated vehicles' fences come from the plan (``fly-mission --sim``'s
+The scenario is ``scenarios/turtle_tower.yaml`` planned with one solver run; it climbs far
+above the simulator's default 120 m fence, so the simulated vehicles' fences come from the plan (``fly-mission --sim``'s
 :func:`mission.flight.simulated.plan_fence_fields`) and the pre-flight fence check reads
-them back. To keep CI short only sortie 2 of the plan's 3 is flown: the second
-contiguous part of the viewpoints in visiting order (49 per drone: walls and roofs, with
-the approach and return around the structure), the one that climbs to the top, 251 m
-above the launch points; ``bench/aim_heading.py turtle`` flies all three.
+them back. To keep CI short only sortie 2 of the plan's sorties is flown: the second
+contiguous part of the viewpoints in visiting order (walls and roofs, with the approach
+and return around the structure), which climbs well above that default fence (about
+190 m above the launch points); ``bench/aim_heading.py turtle`` flies them all.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from mission.flight.fleet_flight import FleetFlight
 from mission.flight.fleet_mission import load_fleet_mission
 from mission.flight.params import FlightParams
 from mission.flight.simulated import SimulatedFleet
+from sim.config import VehicleConfig
 
 REPO = Path(__file__).resolve().parents[3]
 SPEEDUP = 40.0
@@ -61,7 +62,8 @@ def test_turtle_tower_sortie_on_four_arducopters(turtle_out, capsys, udp_base_po
         landed = [v.landed and not v.armed for v in fleet.vehicles]
     wall_s = time.monotonic() - t0
     assert flight.outcome == "completed" and all(landed)
-    assert highest > 200.0  # far above the simulator's default 120 m fence: the plan's fence was flown
+    # far above the simulator's default fence: the plan's fence was flown
+    assert highest > VehicleConfig().fence_alt_max_m + 30.0
     aim = check_camera_aim(mj, photos)
     with capsys.disabled():
         print(f"\n[turtle ardupilot] sortie {SORTIE} of {n_sorties}, up to {highest:.0f} m: fly wall time "

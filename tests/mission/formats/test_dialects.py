@@ -72,9 +72,10 @@ def test_no_aim_item_is_the_first_do_item_after_a_nav_item(vehicle):
                          ids=["pitch-only", "pan", "no-mount"])
 def test_every_photo_waypoint_is_aimed_by_an_roi_on_the_planned_axis(vehicle):
     for sc, s, i, plan, nav_seq, geo in plans(vehicle):
-        bearing = model_yaw_to_bearing_deg(s.yaw_rad, sc.origin)
+        # the ROI lies on the camera's axis: the heading turned by the gimbal yaw (clockwise)
+        bearing = model_yaw_to_bearing_deg(s.yaw_rad[i] - np.radians(s.gimbal_yaw_deg[i]), sc.origin)
         photos = 0
-        for w in np.flatnonzero(s.photo):
+        for w in np.flatnonzero(s.photo[i]):
             k = int(nav_seq[w])
             pending = next(p for p, nav in blocks(plan.items) if nav.seq == k)
             rois = [p for p in pending if p.command == ROI]
@@ -87,13 +88,13 @@ def test_every_photo_waypoint_is_aimed_by_an_roi_on_the_planned_axis(vehicle):
                                            geo["rel_alt_m"][w])
             assert ang_diff(math.degrees(math.atan2(e, n)), bearing[w]) < 0.05  # degE7: 1 cm at 20 m
             elev = math.degrees(math.atan2(u, math.hypot(e, n)))
-            assert elev == pytest.approx(max(s.gimbal_pitch_deg[w], -89.0), abs=0.01)
+            assert elev == pytest.approx(max(s.gimbal_pitch_deg[i, w], -89.0), abs=0.01)
             # the photo right after the waypoint, with a hold of whole seconds
             nav = plan.items[k]
             assert plan.items[k + 1].command == DIGICAM and nav.param1 >= sc.vehicle.hold_s
             assert nav.param1 == int(nav.param1)
             photos += 1
-        assert photos == int(s.photo.sum())
+        assert photos == int(s.photo[i].sum())
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES.values(), ids=VEHICLES.keys())
@@ -123,7 +124,9 @@ def test_heading_aimed_waypoints_reissue_condition_yaw_and_clear_a_stale_roi(veh
             if MOUNT in cmds:
                 m = pending[cmds.index(MOUNT)]
                 assert cmds.index(MOUNT) < cmds.index(YAW)
-                assert (m.param1, m.param3, m.z) == (pytest.approx(s.gimbal_pitch_deg[w], abs=1e-3), 0.0, 2.0)
+                gyaw = s.gimbal_yaw_deg[i, w] if vehicle.get("gimbal_yaw") else 0.0  # p3: the pan
+                assert (m.param1, m.param3, m.z) == (pytest.approx(s.gimbal_pitch_deg[i, w], abs=1e-3),
+                                                     pytest.approx(gyaw, abs=1e-3), 2.0)
         if not vehicle.get("has_mount", True):
             assert MOUNT not in [it.command for it in plan.items]
         if vehicle.get("aim") == "heading":
@@ -142,22 +145,22 @@ def test_px4_aims_by_waypoint_yaw_and_the_gimbal_manager():
 
 
 def test_per_drone_arrays_are_read_per_drone():
-    """The dialect reads yaw, pitch and photo flags of shape (n_uav, m) per drone (part B's
-    per-drone aim): drone 2's ROI follows drone 2's own heading."""
+    """The dialect reads each drone's own row of yaw, pitch and photo flags (n_uav, m): drone
+    2's ROI follows drone 2's own heading, drone 1's stays on its own."""
     import dataclasses
 
     sc, (s,) = built({})
-    n = s.points_m.shape[0]
-    yaw = np.repeat(s.yaw_rad[None], n, axis=0)
+    yaw = s.yaw_rad.copy()
     yaw[1] += 0.3
-    s2 = dataclasses.replace(s, yaw_rad=yaw, gimbal_pitch_deg=np.repeat(s.gimbal_pitch_deg[None], n, axis=0),
-                             photo=np.repeat(s.photo[None], n, axis=0), aim=None)
+    s2 = dataclasses.replace(s, yaw_rad=yaw, aim=None)
     for i in (0, 1):
         plan, nav_seq, geo = sortie_items(s2, i, profile=sc.vehicle, origin=sc.origin)
-        w = int(np.flatnonzero(s.photo & (np.abs(s.gimbal_pitch_deg) < 1))[0])
+        w = int(np.flatnonzero(s.photo[i] & (np.abs(s.gimbal_pitch_deg[i]) < 1))[0])
         k = int(nav_seq[w])
         r = next(p for p in next(p for p, nav in blocks(plan.items) if nav.seq == k) if p.command == ROI)
         e, n_, _ = pymap3d.geodetic2enu(r.x / 1e7, r.y / 1e7, r.z, geo["lat_deg"][w], geo["lon_deg"][w],
                                         geo["rel_alt_m"][w])
-        want = model_yaw_to_bearing_deg(yaw[i, w], sc.origin)
+        want = model_yaw_to_bearing_deg(yaw[i, w] - np.radians(s.gimbal_yaw_deg[i, w]), sc.origin)
         assert ang_diff(math.degrees(math.atan2(e, n_)), float(want)) < 0.05
+        unchanged = model_yaw_to_bearing_deg(s.yaw_rad[i, w] - np.radians(s.gimbal_yaw_deg[i, w]), sc.origin)
+        assert (ang_diff(float(want), float(unchanged)) > 10.0) == (i == 1)

@@ -12,10 +12,11 @@ import dataclasses
 import math
 
 import numpy as np
+import pymap3d
 import pytest
 from _mission_box import box_plan, box_scenario
 
-from mission.formats.dialects import CONDITION_YAW, DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, NAV_WAYPOINT
+from mission.formats.dialects import CONDITION_YAW, DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_ROI, NAV_WAYPOINT
 from mission.formats.export import build_missions
 from mission.formats.plan_file import read_plan
 from mission.paths.build import build_paths
@@ -107,21 +108,35 @@ def test_items_and_missions_json_carry_each_drone_heading_and_pitch(box, tmp_pat
             if wp["photo"]:
                 axis = camera_axis(s.yaw_rad[d, w], s.gimbal_pitch_deg[d, w])
                 np.testing.assert_allclose(wp["camera_axis"], axis, atol=1e-3)
-        # the ArduPilot items: the heading (CONDITION_YAW) and pitch (DO_MOUNT_CONTROL) in force at
-        # each photo waypoint are that drone's own
+        # the ArduPilot items: the aim in force at each waypoint is that drone's own: at a photo
+        # waypoint the ROI (DO_SET_ROI) seen from the waypoint lies at its heading and pitch,
+        # elsewhere the heading (CONDITION_YAW) and pitch (DO_MOUNT_CONTROL)
         path = tmp_path / f"uav{d + 1}.plan"
         path.write_text(built.files[f"uav{d + 1}.plan"])
         items = read_plan(path).items
-        yaw = pitch = None
+        yaw = pitch = roi = None
+        photos = 0
         for it in items:
             if it.command == CONDITION_YAW:
                 yaw = it.param1
             elif it.command == DO_MOUNT_CONTROL:
                 pitch = it.param1
+            elif it.command == DO_SET_ROI:
+                roi = (it.x / 1e7, it.y / 1e7, it.z) if it.x else None
             elif it.command == NAV_WAYPOINT:
                 wp = next(x for x in wps if x["plan_seq"] == it.seq)
-                assert (yaw - wp["heading_deg"] + 180) % 360 - 180 == pytest.approx(0.0, abs=0.01)
-                assert pitch == pytest.approx(wp["gimbal_pitch_deg"], abs=0.01)
+                if roi is not None:
+                    e, n, u = pymap3d.geodetic2enu(*roi, it.x / 1e7, it.y / 1e7, it.z)
+                    heading = math.degrees(math.atan2(e, n)) - wp.get("gimbal_yaw_deg", 0.0)
+                    elev = math.degrees(math.atan2(u, math.hypot(e, n)))
+                    assert elev == pytest.approx(max(wp["gimbal_pitch_deg"], -89.0), abs=0.01)
+                    photos += wp["photo"]
+                    tol = 0.05  # the ROI's degE7 position: 1 cm at 20 m
+                else:
+                    heading, tol = yaw, 0.01
+                    assert pitch == pytest.approx(wp["gimbal_pitch_deg"], abs=0.01)
+                assert (heading - wp["heading_deg"] + 180) % 360 - 180 == pytest.approx(0.0, abs=tol)
+        assert photos == sum(wp["photo"] for wp in wps) > 0  # every photo aimed by its ROI
 
 
 def test_a_drone_without_structure_in_its_footprint_flies_and_holds_without_a_photo(tmp_path):

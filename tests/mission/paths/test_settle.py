@@ -137,13 +137,15 @@ def test_each_photo_hold_covers_the_slowest_drones_settle_time(vehicle):
     paths = build_paths(plan, sc)
     for s in paths.sorties:
         a = s.aim
-        for w in np.flatnonzero(s.photo):
+        assert s.photo.any() and np.all(s.viewpoint >= s.photo.any(axis=0))
+        for w in np.flatnonzero(s.viewpoint):  # every drone holds at every viewpoint
             photo_hold = s.hold_s[:, w] - s.wait_s[:, w]
             assert np.all(photo_hold == photo_hold[0])  # the formation leaves together
             need = max(0.0, float(np.max(a.settle_s[:, w] - s.wait_s[:, w])))
             assert photo_hold[0] == math.ceil(need + sc.vehicle.hold_s - 1e-9)
-            # every drone is settled before its photo
-            assert np.all(s.hold_s[:, w] >= a.settle_s[:, w] + sc.vehicle.hold_s - 1e-9)
+            # every drone that takes a photo there is settled before it
+            shot = s.photo[:, w]
+            assert np.all(s.hold_s[shot, w] >= a.settle_s[shot, w] + sc.vehicle.hold_s - 1e-9)
         assert np.all(s.hold_s == np.round(s.hold_s))  # whole seconds
 
 
@@ -160,9 +162,11 @@ def test_per_drone_headings_give_each_drone_its_own_roi():
     sc = box_scenario()
     (s,) = build_paths(plan, sc).sorties
     n = s.points_m.shape[0]
-    yaw = np.repeat(s.yaw_rad[None], n, axis=0) + np.linspace(-0.2, 0.2, n)[:, None]
-    aim = aim_plan(s.points_m, yaw, s.gimbal_pitch_deg, s.photo, s.kinds, s.timing, sc.vehicle, distance_m=20.0)
-    w = int(np.flatnonzero(s.photo & (np.abs(s.gimbal_pitch_deg) < 1))[0])
+    yaw = s.yaw_rad + np.linspace(-0.2, 0.2, n)[:, None]
+    aim = aim_plan(s.points_m, yaw, s.gimbal_pitch_deg, s.photo, s.kinds, s.timing, sc.vehicle, distance_m=20.0,
+                   gimbal_yaw_deg=s.gimbal_yaw_deg)
+    w = int(np.flatnonzero(s.photo.all(axis=0) & (np.abs(s.gimbal_pitch_deg) < 1).all(axis=0))[0])
     d = aim.roi_m[:, w] - s.points_m[:, w]
-    np.testing.assert_allclose(np.arctan2(d[:, 1], d[:, 0]), (yaw[:, w] + np.pi) % (2 * np.pi) - np.pi, atol=1e-9)
+    cam = yaw[:, w] - np.radians(s.gimbal_yaw_deg[:, w])
+    np.testing.assert_allclose(np.arctan2(d[:, 1], d[:, 0]), (cam + np.pi) % (2 * np.pi) - np.pi, atol=1e-9)
     assert dataclasses.is_dataclass(aim)
