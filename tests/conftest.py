@@ -8,6 +8,12 @@ it skip with a clear reason, except under CI (``CI=true``), where its absence fa
 UDP ports free at the time of the call, for tests that start simulated vehicles (the
 tests of several engineers or CI jobs may run at once on one machine: fixed ports such
 as PX4's 14540 would cross their traffic).
+
+Under pytest-xdist (``.ci/run`` runs two workers on the two cores), every test of
+``tests/sim`` and ``tests/mission/flight`` (the ones that start simulated vehicles) is in
+one group, ``vehicles``, run by one worker one test at a time: the time-warped flights
+keep a core to themselves while the other worker runs the planner and file tests. A
+plain ``pytest`` run ignores the group.
 """
 
 from __future__ import annotations
@@ -24,6 +30,17 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("COLONY_SHARED", REPO.parent / "shared"))
 DATA = Path(__file__).resolve().parent / "data"
+
+
+#: Test folders whose tests start simulated vehicles (see the module docstring).
+VEHICLE_DIRS = (Path(__file__).resolve().parent / "sim", Path(__file__).resolve().parent / "mission" / "flight")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        path = Path(str(item.path)).resolve()
+        if any(path.is_relative_to(d) for d in VEHICLE_DIRS):
+            item.add_marker(pytest.mark.xdist_group("vehicles"))
 
 
 @pytest.fixture(scope="session")

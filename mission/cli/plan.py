@@ -59,7 +59,7 @@ from mission.formats.export import write_files
 from mission.formats.kml import missions_kml
 from mission.formats.manifest import seal_plan_set
 from mission.formats.mission_view import mission_view
-from mission.formats.outputs import staged_output, write_json, write_leader_csv
+from mission.formats.outputs import check_output_folder, staged_output, write_json, write_leader_csv
 from mission.formats.plan_clearance import ClearanceRefused
 from mission.formats.plan_file import write_atomic
 from mission.formats.safe_export import build_safe_missions
@@ -458,6 +458,7 @@ def run(args: argparse.Namespace) -> int:
         raise MissionError(f"--{e.field}: {e.reason}") from e
     scenario = dataclasses.replace(scenario, solver=solver)
     out = output_dir(args.out, scenario)
+    check_output_folder(out)  # an unwritable OUT is said now, not after the planning
     names = list(SOLVERS) if args.compare else [solver.name] + ([] if solver.name == "baf" else ["baf"])
     seeds = [solver.seed + i for i in range(solver.runs)]
 

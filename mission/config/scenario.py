@@ -189,6 +189,11 @@ def scenario_from_dict(data: Any, *, source: str, base_dir: Path | None = None) 
             if not p.is_absolute():
                 section_data = {**section_data, "path": str((base_dir / p).resolve())}
         sections[name] = build_section(cls, section_data, name, source)
+    # checked now, not after the planning: one launch point per drone of the formation
+    launch, form = sections["mission"].launch_points_m, sections["formation"]
+    if launch is not None and len(launch) != form.rows * form.cols:
+        raise ScenarioError(f"{source}: mission.launch_points_m: must give {form.rows * form.cols} points [x, y, z] "
+                            f"(one per drone), got {len(launch)}")
     scenario_name = data.get("name", Path(source).stem)
     problem = name_problem(scenario_name)
     if problem:

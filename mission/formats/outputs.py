@@ -265,6 +265,32 @@ def _carry_over(out: Path, stage: Path, keep: Sequence[str]) -> list[str]:
     return carried
 
 
+def check_output_folder(out_dir: str | Path) -> None:
+    """Fail now, before any work, if :func:`staged_output` could not create OUT's staging
+    folder (the same checks and the same message); leaves nothing behind.
+
+    Raises :class:`OutputError`.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    parent = out.parent
+    missing = []
+    p = parent
+    while not p.exists():
+        missing.append(p)
+        p = p.parent
+    created: list[Path] = []
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        created.extend(reversed(missing))
+        Path(tempfile.mkdtemp(prefix=f"{staging_prefix(out)}{os.getpid()}-probe-", dir=parent)).rmdir()
+    except OSError as e:
+        raise OutputError(f"{out}: cannot create the output folder: {e.strerror or e}") from e
+    finally:
+        _remove_dirs(created)
+
+
 @contextlib.contextmanager
 def staged_output(out_dir: str | Path, *, seal: Callable[[Path], None] | None = None,
                   keep: Sequence[str] = KEEP) -> Iterator[Path]:
