@@ -265,13 +265,12 @@ def _carry_over(out: Path, stage: Path, keep: Sequence[str]) -> list[str]:
     return carried
 
 
-def check_output_folder(out_dir: str | Path) -> None:
-    """Fail now, before any work, if :func:`staged_output` could not create OUT's staging
-    folder (the same checks and the same message); leaves nothing behind.
+def _new_stage(out: Path, *, probe: bool = False) -> tuple[Path, list[Path]]:
+    """Create OUT's parent folders and a staging folder in it: (stage, the parent folders
+    created, deepest last). ``probe``: name it as a probe (see :func:`check_output_folder`).
 
-    Raises :class:`OutputError`.
+    Raises :class:`OutputError` (nothing created is left behind then).
     """
-    out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
     parent = out.parent
@@ -284,11 +283,28 @@ def check_output_folder(out_dir: str | Path) -> None:
     try:
         parent.mkdir(parents=True, exist_ok=True)
         created.extend(reversed(missing))
-        Path(tempfile.mkdtemp(prefix=f"{staging_prefix(out)}{os.getpid()}-probe-", dir=parent)).rmdir()
+        if not probe:
+            clean_litter(out)
+        tag = "probe-" if probe else ""
+        stage = Path(tempfile.mkdtemp(prefix=f"{staging_prefix(out)}{os.getpid()}-{tag}", dir=parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(stage, 0o777 & ~umask)  # mkdtemp makes it 0700; OUT gets the usual mode
     except OSError as e:
-        raise OutputError(f"{out}: cannot create the output folder: {e.strerror or e}") from e
-    finally:
         _remove_dirs(created)
+        raise OutputError(f"{out}: cannot create the output folder: {e.strerror or e}") from e
+    return stage, created
+
+
+def check_output_folder(out_dir: str | Path) -> None:
+    """Fail now, before any work, if :func:`staged_output` could not create OUT's staging
+    folder (the same checks and the same message); leaves nothing behind.
+
+    Raises :class:`OutputError`.
+    """
+    stage, created = _new_stage(Path(out_dir), probe=True)
+    stage.rmdir()
+    _remove_dirs(created)
 
 
 @contextlib.contextmanager
@@ -301,26 +317,7 @@ def staged_output(out_dir: str | Path, *, seal: Callable[[Path], None] | None = 
     Raises :class:`OutputError` when OUT cannot be created or replaced.
     """
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
-    created: list[Path] = []
-    parent = out.parent
-    missing = []
-    p = parent
-    while not p.exists():
-        missing.append(p)
-        p = p.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        created.extend(reversed(missing))
-        clean_litter(out)
-        stage = Path(tempfile.mkdtemp(prefix=f"{staging_prefix(out)}{os.getpid()}-", dir=parent))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(stage, 0o777 & ~umask)  # mkdtemp makes it 0700; OUT gets the usual mode
-    except OSError as e:
-        _remove_dirs(created)
-        raise OutputError(f"{out}: cannot create the output folder: {e.strerror or e}") from e
+    stage, created = _new_stage(out)
     with _ACTIVE_LOCK:
         _ACTIVE.add(str(stage))
     try:
@@ -334,7 +331,7 @@ def staged_output(out_dir: str | Path, *, seal: Callable[[Path], None] | None = 
             carried = _carry_over(out, stage, keep)
             fsync_tree(stage)
             previous = swap_in(stage, out)
-            _fsync_path(parent, directory=True)
+            _fsync_path(out.parent, directory=True)
         except OSError as e:
             raise OutputError(f"{out}: cannot replace the output folder: {e.strerror or e}") from e
     except BaseException:
