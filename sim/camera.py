@@ -1,7 +1,9 @@
 """The camera: records every photo the vehicle takes.
 
-A photo is taken instantly (no exposure or storage delay) and reported with
-CAMERA_IMAGE_CAPTURED; the vehicle keeps the full list in ``SimVehicle.photos``.
+A photo is taken instantly (no exposure or storage delay) and reported as the
+personality's firmware does (PX4: CAMERA_IMAGE_CAPTURED; ArduCopter: CAMERA_FEEDBACK,
+which carries the vehicle's attitude, not the camera's: :mod:`sim.personality`); the
+vehicle keeps the full list in ``SimVehicle.photos``, the ground truth.
 
 CAMERA_IMAGE_CAPTURED.q is the camera's attitude in the earth frame: the rotation from
 the camera body frame (x along the optical axis, y right, z down) to NED, w x y z

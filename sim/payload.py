@@ -7,8 +7,10 @@ yaw lock flag in p5), DO_DIGICAM_CONTROL (a photo when p5 "shoot" is set),
 IMAGE_START_CAPTURE (one photo, or one every p2 simulated seconds, p3 of them or until
 IMAGE_STOP_CAPTURE) and IMAGE_STOP_CAPTURE. Other DO commands (servo, relay...) are
 accepted and ignored. Every photo is recorded by the camera (``SimVehicle.photos``: the
-true position, heading and gimbal angles at the shutter) and announced with
-CAMERA_IMAGE_CAPTURED.
+true position, heading and gimbal angles at the shutter, the ground truth) and announced
+once, as the personality's firmware does (``Personality.photo_message``,
+:mod:`sim.personality`; the message is built in :mod:`sim.telemetry`): ArduCopter with
+CAMERA_FEEDBACK, PX4 with CAMERA_IMAGE_CAPTURED.
 
 ArduCopter (the personality's version, :mod:`sim.personality`):
 
@@ -28,7 +30,6 @@ PX4: ROI commands are accepted and ignored (the PX4 dialect aims by heading).
 from __future__ import annotations
 
 import math
-import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -138,11 +139,7 @@ class PayloadMixin:
                    index=self._photo_index, seq=seq)
         self._photo_index += 1
         self.camera.record(ph)
-        q = ph.camera_q_wxyz  # the camera's earth-frame attitude (sim.camera)
-        self._send(self._mav.camera_image_captured_encode(
-            self._boot_ms(), int(time.time() * 1e6), 0, int(round(lat * 1e7)),
-            int(round(lon * 1e7)), int(round(alt * 1000)), int(round(ph.rel_alt * 1000)), q,
-            ph.index, 1, b""))
+        self._send_photo(ph)  # sim.telemetry: the personality's photo message
         return ph
 
     def _capture_step(self) -> None:

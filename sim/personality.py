@@ -39,6 +39,42 @@ it is right on all three, :mod:`mission.formats.dialects`):
 ``"master"`` as 4.5, but DO_MOUNT_CONTROL's yaw is a body-frame offset to the current yaw
             target (PR 27071, ``set_yaw_angle_offset_deg``); AUTOPILOT_VERSION 4.7.0 dev
 ==========  ==================================================================================
+
+Photo and gimbal reports (:attr:`Personality.photo_message`,
+:attr:`Personality.gimbal_messages`; the senders are in :mod:`sim.payload` and
+:mod:`sim.telemetry`):
+
+* ArduCopter reports a photo with CAMERA_FEEDBACK (180), every generation, and never
+  with CAMERA_IMAGE_CAPTURED (only a separate MAVLink camera component sends that one,
+  e.g. behind ``AP_Camera_MAVLinkCamV2``). 3.3-3.5: ``Copter::do_take_picture`` /
+  ``Copter::do_digicam_control`` -> ``Copter::log_picture`` ->
+  ``gcs_send_message(MSG_CAMERA_FEEDBACK)`` (ArduCopter/commands_logic.cpp), which
+  ``GCS_MAVLINK_Copter::try_send_message`` answers with ``AP_Camera::send_feedback(chan,
+  gps, ahrs, current_loc)`` (libraries/AP_Camera/AP_Camera.cpp): time_usec
+  ``gps.time_epoch_usec()``, cam_idx 0, img_idx ``_image_index`` (counted from 1 by
+  ``trigger_pic``), lat/lng, alt MSL and relative in metres, the **vehicle's**
+  ``ahrs.roll_sensor / pitch_sensor / yaw_sensor`` / 100 (yaw in [0, 360)), focal length
+  0, flags CAMERA_FEEDBACK_PHOTO. 4.x and master: ``AP_Camera_Backend::take_picture`` ->
+  ``log_picture`` -> ``prep_mavlink_msg_camera_feedback(AP::gps().time_epoch_usec())``
+  (libraries/AP_Camera/AP_Camera_Backend.cpp) stores the AHRS location and
+  ``get_roll_deg / get_pitch_deg / get_yaw_deg`` (yaw in (-180, 180]) at the shot and
+  ``GCS_SEND_MESSAGE(MSG_CAMERA_FEEDBACK)``; ``send_camera_feedback`` sends them with
+  cam_idx the camera instance (0), img_idx ``image_index`` (from 1) and
+  completed_captures the feedback-pin count (0 without a feedback pin). Either way it is
+  sent once per photo, queued on every active channel; it is in no SRn stream group
+  (``STREAM_EXTRA3_msgs`` lists SYSTEM_TIME and the gimbal status, not the camera).
+* PX4 reports a photo with CAMERA_IMAGE_CAPTURED: the camera_feedback module publishes
+  ``camera_capture`` for each trigger (src/modules/camera_feedback/CameraFeedback.cpp),
+  and the mavlink stream src/modules/mavlink/streams/CAMERA_IMAGE_CAPTURED.hpp sends one
+  message per ``camera_capture`` update (v1.14-v1.15).
+* The gimbal's attitude: ArduCopter 3.x streams MOUNT_STATUS (SRn_EXTRA3,
+  ``GCS_MAVLINK_Copter::data_stream_send``: ``send_message(MSG_MOUNT_STATUS)``; the
+  Solo gimbal's ``AP_Mount_SoloGimbal::send_mount_status``, centidegrees);
+  4.3 and later stream GIMBAL_DEVICE_ATTITUDE_STATUS instead
+  (``STREAM_EXTRA3_msgs``: MSG_GIMBAL_DEVICE_ATTITUDE_STATUS;
+  ``AP_Mount_Backend::send_gimbal_device_attitude_status``; ArduPilot PR 21243 "all
+  backends send gimbal-device-attitude-status" replaced MOUNT_STATUS, July 2022).
+  PX4 sends GIMBAL_DEVICE_ATTITUDE_STATUS.
 """
 
 from __future__ import annotations
@@ -177,6 +213,10 @@ class Personality:
     boot_mode = "STABILIZE"
     params: dict = {}
     not_armable: tuple[str, ...] = ()
+    #: the message that announces a photo (module docstring)
+    photo_message = "CAMERA_IMAGE_CAPTURED"
+    #: the messages that stream the gimbal's attitude (module docstring)
+    gimbal_messages: tuple[str, ...] = ("GIMBAL_DEVICE_ATTITUDE_STATUS",)
 
     def custom_mode(self, mode: str) -> int:
         raise NotImplementedError
@@ -212,6 +252,7 @@ class ArduCopter(Personality):
     boot_mode = "STABILIZE"
     params = APM_PARAMS
     not_armable = ("AUTO", "RTL", "LAND")
+    photo_message = "CAMERA_FEEDBACK"
 
     def __init__(self, version: str = "4.5") -> None:
         check_choice("ardupilot_version", version, ARDUPILOT_VERSIONS)
@@ -219,6 +260,16 @@ class ArduCopter(Personality):
         major, minor, patch, kind = _APM_SW_VERSION[version]
         self.flight_sw_version = (major << 24) | (minor << 16) | (patch << 8) | kind
         self.default_fence_type = _APM_FENCE_TYPE[version]
+
+    @property
+    def gimbal_messages(self) -> tuple[str, ...]:
+        """MOUNT_STATUS on 3.x, GIMBAL_DEVICE_ATTITUDE_STATUS from 4.3 (module docstring)."""
+        return ("MOUNT_STATUS",) if self.version == "3.5" else ("GIMBAL_DEVICE_ATTITUDE_STATUS",)
+
+    @property
+    def yaw_0_360(self) -> bool:
+        """CAMERA_FEEDBACK.yaw in [0, 360) (3.x: yaw_sensor / 100), else (-180, 180]."""
+        return self.version == "3.5"
 
     @property
     def wp_start_keeps_fixed_yaw(self) -> bool:

@@ -32,6 +32,23 @@ and yaw as ATTITUDE) follows each autopilot's default:
 
 ``repr_offset_q`` is sent as [0, 0, 0, 0] ("field not supported", common.xml).
 
+Photos and the gimbal (which message each personality sends, and the firmware sources:
+:mod:`sim.personality`). A photo is announced once, at the shutter
+(:meth:`TelemetryMixin._send_photo`): ArduCopter sends CAMERA_FEEDBACK (the vehicle's
+roll, pitch and yaw at the shot, not the camera's; yaw in [0, 360) on 3.x, (-180, 180]
+on 4.x), PX4 CAMERA_IMAGE_CAPTURED (q the camera's earth-frame attitude,
+:mod:`sim.camera`). The gimbal's status streams at ``status_rate_hz``: MOUNT_STATUS
+(centidegrees, truncated as the firmware's float -> int32 conversion does) on ArduCopter
+3.5, GIMBAL_DEVICE_ATTITUDE_STATUS (body-frame quaternion, ``time_boot_ms``) on 4.5,
+master and PX4.
+
+Clocks. ``time_boot_ms`` is the simulated time since boot; the simulated GPS/UTC clock
+(``_utc_us``: CAMERA_FEEDBACK.time_usec, which both firmware generations fill with
+``gps.time_epoch_usec()``, CAMERA_IMAGE_CAPTURED.time_utc and SYSTEM_TIME.time_unix_usec)
+is the wall time at boot plus the simulated time, so SYSTEM_TIME (streamed at
+``status_rate_hz``, as ArduCopter's SRn_EXTRA3 and PX4's SYSTEM_TIME stream do) relates
+the two exactly.
+
 Truth. Every tick records the true position and attitude in ``truth``
 (:class:`sim.truth.TruthTrack`), at the simulated time that tick's telemetry reports.
 """
@@ -68,6 +85,7 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILIT
 KNOWN_STREAMS = {  # message id -> default wall rate key
     33: "pos", 30: "pos", 31: "pos", 74: "status", 24: "status", 1: "status", 245: "status",
     147: "batt", 242: "home", 42: "mission", 285: "status", 158: "status", 32: "status",
+    2: "status",
 }
 ATTITUDE_QUATERNION_ID = 31
 #: Streams an autopilot sends only when asked (SET_MESSAGE_INTERVAL): see the module doc.
@@ -95,6 +113,15 @@ class TelemetryMixin:
 
     def _boot_ms(self) -> int:
         return int(self.sim_time_s * 1000) & 0xFFFFFFFF
+
+    #: the simulated UTC at boot, microseconds (set by the first :meth:`_utc_us`)
+    _utc_boot_us: int | None = None
+
+    def _utc_us(self) -> int:
+        """The simulated GPS/UTC time in microseconds since the Unix epoch."""
+        if self._utc_boot_us is None:
+            self._utc_boot_us = int(time.time() * 1e6) - int(self.sim_time_s * 1e6)
+        return self._utc_boot_us + int(round(self.sim_time_s * 1e6))
 
     def _due(self, key: str, rate_hz: float, now: float) -> bool:
         if rate_hz <= 0:
@@ -154,8 +181,11 @@ class TelemetryMixin:
             self._send_battery()
         if self._due("home", self._rate(242), now):
             self._send_home()
-        if self._due("gimbal", self._rate(285), now):
+        gimbal_id = 158 if self.personality.gimbal_messages == ("MOUNT_STATUS",) else 285
+        if self._due("gimbal", self._rate(gimbal_id), now):
             self._send_gimbal()
+        if self._due("systime", self._rate(2), now):
+            self._send_system_time()
         if self._next_send.pop("mission_now", None) is not None \
                 or self._due("mis", self._rate(42), now):
             self._send_mission_current()
@@ -225,16 +255,37 @@ class TelemetryMixin:
             [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.sim_time_s * 1e6)))
 
     def _send_gimbal(self) -> None:
+        """The gimbal's status, in the personality's message(s) (module docstring)."""
         gb = self.gimbal
-        q = q_from_euler(0.0, gb.pitch_deg, gb.yaw_deg)  # body-frame (yaw relative)
-        flags = M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
-        self._send(self._mav.gimbal_device_attitude_status_encode(
-            0, 0, self._boot_ms(), flags, q, 0.0, 0.0, 0.0, 0,
-            math.radians(self.pm.heading_deg), 0.0, 1))
-        if self.personality.name == "ardupilot":
+        sends = self.personality.gimbal_messages
+        if "GIMBAL_DEVICE_ATTITUDE_STATUS" in sends:
+            q = q_from_euler(0.0, gb.pitch_deg, gb.yaw_deg)  # body-frame (yaw relative)
+            flags = M.GIMBAL_DEVICE_FLAGS_ROLL_LOCK | M.GIMBAL_DEVICE_FLAGS_PITCH_LOCK
+            self._send(self._mav.gimbal_device_attitude_status_encode(
+                0, 0, self._boot_ms(), flags, q, 0.0, 0.0, 0.0, 0,
+                math.radians(self.pm.heading_deg), 0.0, 1))
+        if "MOUNT_STATUS" in sends:
             self._send(self._mav.mount_status_encode(
                 0, 0, int(gb.pitch_deg * 100), 0, int(gb.yaw_deg * 100),
                 M.MAV_MOUNT_MODE_MAVLINK_TARGETING))
+
+    def _send_system_time(self) -> None:
+        self._send(self._mav.system_time_encode(self._utc_us(), self._boot_ms()))
+
+    def _send_photo(self, ph) -> None:
+        """Announce the photo ``ph`` (a :class:`sim.camera.Photo`) once, as the
+        personality's firmware does (module docstring)."""
+        lat, lon = int(round(ph.lat * 1e7)), int(round(ph.lon * 1e7))
+        if self.personality.photo_message == "CAMERA_FEEDBACK":
+            roll, pitch = self.pm.tilt_deg()
+            yaw = ph.heading_deg % 360.0 if self.personality.yaw_0_360 else wrap_deg(ph.heading_deg)
+            self._send(self._mav.camera_feedback_encode(
+                self._utc_us(), 0, 0, ph.index + 1, lat, lon, ph.alt, ph.rel_alt, roll, pitch, yaw,
+                0.0, M.CAMERA_FEEDBACK_PHOTO, 0))
+            return
+        self._send(self._mav.camera_image_captured_encode(
+            self._boot_ms(), self._utc_us(), 0, lat, lon, int(round(ph.alt * 1000)),
+            int(round(ph.rel_alt * 1000)), ph.camera_q_wxyz, ph.index, 1, b""))
 
     def _send_mission_current(self) -> None:
         ex = self.executor
@@ -258,7 +309,7 @@ class TelemetryMixin:
         senders = {
             148: self._send_autopilot_version, 242: self._send_home, 33: self._send_position,
             147: self._send_battery, 42: self._send_mission_current, 0: self._send_heartbeat,
-            285: self._send_gimbal, 30: self._send_attitude,
+            285: self._send_gimbal, 30: self._send_attitude, 2: self._send_system_time,
             ATTITUDE_QUATERNION_ID: self._send_attitude_quaternion,
         }
         fn = senders.get(msg_id)

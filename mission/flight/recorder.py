@@ -15,8 +15,10 @@ autopilot's ATTITUDE_QUATERNION, else ATTITUDE, else its heading) goes to
 ``/uavN/attitude`` with its source and the autopilot's timestamp, and every
 ``/uavN/pose`` carries the latest one, body FLU -> ENU around the plan's origin
 (:func:`mission.telemetry.attitude.enu_from_ned`); before the first sample the pose's
-orientation is the identity. A photo carries the camera's earth-frame attitude of its
-CAMERA_IMAGE_CAPTURED (:mod:`mission.flight.camera_capture`).
+orientation is the identity. A photo carries the camera's earth-frame attitude and the
+message it came from: CAMERA_IMAGE_CAPTURED (PX4) or CAMERA_FEEDBACK (ArduPilot; the
+camera's attitude built from the vehicle's yaw and the gimbal status,
+:mod:`mission.flight.camera_capture`).
 """
 
 from __future__ import annotations
@@ -128,7 +130,7 @@ class FlightRecorder:
                     relative_alt_m=p.rel_alt_m, gimbal_pitch_deg=p.gimbal_pitch_deg,
                     gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success, camera_q_ned=p.camera_q_ned,
                     camera_heading_deg=p.camera_heading_deg, camera_pitch_deg=p.camera_pitch_deg,
-                    camera_roll_deg=p.camera_roll_deg, vehicle_time_s=p.vehicle_time_s)
+                    camera_roll_deg=p.camera_roll_deg, vehicle_time_s=p.vehicle_time_s, source=p.source)
 
     def close(self) -> None:
         self.writer.close()

@@ -58,9 +58,9 @@ from mavsdk.exceptions import MavsdkError
 
 from mission.errors import FlightError, UploadError
 from mission.flight.attitude_feed import SOURCES, Attitude, AttitudeFeed
-from mission.flight.camera_capture import PendingCaptures, Photo, photo_from_capture
+from mission.flight.camera_capture import Photo, gimbal_from_status
+from mission.flight.photo_feed import PhotoFeed
 from mission.formats.plan_items import PlanItem
-from mission.telemetry.attitude import euler_deg_from_quat, wrap180
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
@@ -69,6 +69,12 @@ mavsdk_log = logging.getLogger("mavsdk")
 STATUS_TEXTS_KEPT = 50
 #: Flight modes (MAVSDK names) in which ``arm()`` must not be called (see module doc).
 NO_ARM_MODES = ("MISSION", "RETURN_TO_LAUNCH")
+#: The raw messages of the photo feed (MavlinkDirect): photo reports (PX4:
+#: CAMERA_IMAGE_CAPTURED; ArduPilot: CAMERA_FEEDBACK), SYSTEM_TIME (the GPS clock of
+#: CAMERA_FEEDBACK) and the gimbal status (ArduPilot 4.3+ and PX4:
+#: GIMBAL_DEVICE_ATTITUDE_STATUS; ArduPilot 3.x: MOUNT_STATUS).
+CAMERA_MESSAGES = ("CAMERA_IMAGE_CAPTURED", "CAMERA_FEEDBACK", "SYSTEM_TIME", "GIMBAL_DEVICE_ATTITUDE_STATUS",
+                   "MOUNT_STATUS")
 #: Commands an inhibited vehicle refuses (:meth:`Vehicle.inhibit`).
 INHIBITED_COMMANDS = frozenset({"arm", "takeoff", "mission start", "mission upload", "set current mission item"})
 
@@ -191,10 +197,6 @@ class VehicleState:
 Listener = Callable[["Vehicle", str, Any], None]
 
 
-def _wrap(a: float) -> float:
-    return float(wrap180(a))
-
-
 def _settle(task: asyncio.Future) -> None:
     """Retrieve the outcome of a command task nobody awaits any more (no asyncio warning)."""
     if not task.cancelled():
@@ -230,9 +232,10 @@ class Vehicle:
         self.expected_sysid = expected_sysid
         self.command_timeout_s = command_timeout_s
         self.state = VehicleState()
-        self.photos: list[Photo] = []
         self.attitude = AttitudeFeed()
-        self._captures = PendingCaptures()
+        self._photo_feed = PhotoFeed()
+        #: the photo records, in order (:mod:`mission.flight.photo_feed`)
+        self.photos: list[Photo] = self._photo_feed.photos
         self._listeners: list[Listener] = []
         self._lock = asyncio.Lock()
         self._mavsdk: Mavsdk | None = None
@@ -424,10 +427,9 @@ class Vehicle:
             ("status", tel.subscribe_status_text, on_status),
             ("progress", mis.subscribe_mission_progress, on_progress),
             ("connected", sys_.is_connected_state, on_connected),
-            ("photo", lambda: direct.subscribe_message("CAMERA_IMAGE_CAPTURED"), self._on_image),
-            ("gimbal", lambda: direct.subscribe_message("GIMBAL_DEVICE_ATTITUDE_STATUS"), self._on_gimbal_device),
-            ("mount", lambda: direct.subscribe_message("MOUNT_STATUS"), self._on_mount_status),
         ]
+        streams += [(name, lambda name=name: direct.subscribe_message(name), self._on_camera_message)
+                    for name in CAMERA_MESSAGES]
         for name, sub, handler in streams:
             self._tasks.append(asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}"))
         # the worse attitude sources: listened to while no better one speaks
@@ -479,51 +481,38 @@ class Vehicle:
         if sample.source != SOURCES[-1]:
             self._tend_attitude_streams()
 
-    def _on_image(self, msg: Any) -> None:
+    def _on_camera_message(self, msg: Any) -> None:
+        """A photo report, SYSTEM_TIME or gimbal status (:data:`CAMERA_MESSAGES`) for the
+        photo feed (:mod:`mission.flight.photo_feed`); a gimbal status also updates the state."""
         f = self._fields(msg)
-        if not f:
+        name = f.get("message_name")
+        now = time.monotonic()
+        if name in ("GIMBAL_DEVICE_ATTITUDE_STATUS", "MOUNT_STATUS"):
+            g = gimbal_from_status(f, vehicle_yaw_deg=self.state.yaw_deg)
+            if g is None:
+                return
+            st = self.state
+            st.gimbal_roll_deg, st.gimbal_pitch_deg, st.gimbal_yaw_deg, vehicle_time_s = g
+            self._photo_feed.on_gimbal(g[1], g[2], vehicle_time_s=vehicle_time_s, now_s=now)
+            self._emit("gimbal", g[:3])
+        elif name == "CAMERA_IMAGE_CAPTURED":
+            self._photo_feed.on_captured(f, now)
+        elif name == "CAMERA_FEEDBACK":
+            self._photo_feed.on_feedback(f, now)
+        elif name == "SYSTEM_TIME":
+            self._photo_feed.on_system_time(f)
             return
-        self._captures.add(f, time.monotonic())
         self._release_photos()
 
     def _release_photos(self, *, flush: bool = False) -> None:
-        """Decode and emit the captures whose attitude has come (:class:`PendingCaptures`)."""
-        if not len(self._captures):
+        """Decode and emit the photo reports that are ready (:class:`PhotoFeed`)."""
+        if not self._photo_feed.pending():
             return
         st = self.state
-        for f in self._captures.due(self.attitude, time.monotonic(), flush=flush):
-            photo = photo_from_capture(f, feed=self.attitude, gimbal_pitch_deg=st.gimbal_pitch_deg,
-                                       gimbal_yaw_deg=st.gimbal_yaw_deg, default_index=len(self.photos))
-            if any(p.index == photo.index for p in self.photos[-8:]):
-                continue  # a repeated message
-            self.photos.append(photo)
+        for photo in self._photo_feed.release(self.attitude, time.monotonic(), gimbal_pitch_deg=st.gimbal_pitch_deg,
+                                              gimbal_yaw_deg=st.gimbal_yaw_deg, flush=flush):
             st.photos = len(self.photos)
             self._emit("photo", photo)
-
-    def _on_gimbal_device(self, msg: Any) -> None:
-        f = self._fields(msg)
-        q = f.get("q")
-        if not q or len(q) != 4 or any(v is None or not math.isfinite(float(v)) for v in q):
-            return
-        roll, pitch, yaw = (float(a) for a in euler_deg_from_quat([float(v) for v in q]))
-        flags = int(f.get("flags", 0))
-        # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME (2048) or YAW_LOCK (16) without
-        # YAW_IN_VEHICLE_FRAME (1024): yaw is relative to north; make it vehicle-relative.
-        if (flags & 2048 or (flags & 16 and not flags & 1024)) and math.isfinite(self.state.yaw_deg):
-            yaw = yaw - self.state.yaw_deg
-        self._set_gimbal(roll, pitch, _wrap(yaw))
-
-    def _on_mount_status(self, msg: Any) -> None:
-        f = self._fields(msg)
-        if "pointing_a" not in f:
-            return
-        # MOUNT_STATUS: pointing_a pitch, pointing_b roll, pointing_c yaw, in centidegrees.
-        self._set_gimbal(float(f.get("pointing_b", 0)) / 100, float(f["pointing_a"]) / 100, _wrap(float(f.get("pointing_c", 0)) / 100))
-
-    def _set_gimbal(self, roll: float, pitch: float, yaw: float) -> None:
-        st = self.state
-        st.gimbal_roll_deg, st.gimbal_pitch_deg, st.gimbal_yaw_deg = roll, pitch, yaw
-        self._emit("gimbal", (roll, pitch, yaw))
 
     async def wait_for(self, predicate: Callable[[VehicleState], bool], *, timeout_s: float, what: str) -> None:
         """Wait until ``predicate(state)`` holds; FlightError naming ``what`` on timeout."""

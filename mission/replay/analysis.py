@@ -18,7 +18,8 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
   ``missions.json`` (yaw is not compared for photos looking within 5 deg of straight
   down, where it is undefined);
 * where each camera looked: the k-th photo's camera bearing (its earth-frame attitude,
-  CAMERA_IMAGE_CAPTURED.q) against the k-th photo waypoint's planned bearing (heading +
+  ``camera_q_ned`` of either source: CAMERA_IMAGE_CAPTURED.q, or built from
+  CAMERA_FEEDBACK and the gimbal status) against the k-th photo waypoint's planned bearing (heading +
   gimbal yaw): the largest error, and the photos more than ``OFF_AIM_DEG`` (10 deg) off
   (photos looking within 5 deg of straight down have no bearing and are not compared);
 * the largest deviation from the planned path: the distance of every position sample

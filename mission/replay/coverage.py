@@ -2,7 +2,10 @@
 (:func:`flown_coverage`).
 
 Every successful photo of ``/uavN/photo`` with the camera's attitude
-(``camera_q_ned``, CAMERA_IMAGE_CAPTURED.q) is a camera: at the photo's position
+(``camera_q_ned``: CAMERA_IMAGE_CAPTURED.q, or for an ArduPilot photo
+(``source`` camera_feedback) the vehicle's yaw of CAMERA_FEEDBACK with the gimbal's
+angles, :mod:`mission.flight.camera_capture`; the same for either source here) is a
+camera: at the photo's position
 (its latitude, longitude and altitude, where the autopilot says it took it), looking
 along the earth-frame attitude of the record, with the plan's field of view alpha x
 beta. The model is ``model.ply`` in the planning frame (attached to the log, or OUT's);

@@ -246,16 +246,25 @@ ATTITUDE = _colony(
 PHOTO_NAME = "colony.Photo"
 PHOTO = _colony(
     PHOTO_NAME,
-    "A photo the camera reported (MAVLink CAMERA_IMAGE_CAPTURED). latitude, longitude, "
-    "altitude (AMSL): where it was taken. camera_q_ned: the camera's attitude in the earth "
-    "frame from CAMERA_IMAGE_CAPTURED.q, [w, x, y, z] rotating the camera frame (x the "
+    "A photo the autopilot reported. source: the MAVLink message it came from, "
+    "camera_image_captured (CAMERA_IMAGE_CAPTURED: PX4, or a MAVLink camera component) or "
+    "camera_feedback (CAMERA_FEEDBACK: ArduPilot's own camera library, e.g. the 3DR Solo). "
+    "latitude, longitude, altitude (AMSL): where it was taken. camera_q_ned: the camera's "
+    "attitude in the earth frame, [w, x, y, z] rotating the camera frame (x the "
     "optical axis, y right, z down) into north-east-down; [1, 0, 0, 0] is a level camera "
-    "looking north; null if the camera sent none. camera_heading_deg (compass bearing of "
+    "looking north; from CAMERA_IMAGE_CAPTURED.q (null if the camera sent none), or, for "
+    "camera_feedback, built from the vehicle's yaw in CAMERA_FEEDBACK plus the gimbal's yaw "
+    "relative to the nose, the gimbal's pitch and roll 0 (the gimbal status nearest the "
+    "shot; the vehicle's own attitude without a gimbal). camera_heading_deg (compass bearing of "
     "the optical axis, [0, 360); straight down: of the image's top edge), camera_pitch_deg "
     "(elevation of the optical axis, negative down) and camera_roll_deg derive from it. "
     "gimbal_pitch_deg / gimbal_yaw_deg: the gimbal relative to the vehicle's nose. "
-    "vehicle_time_s: the autopilot's timestamp of the shot (time_boot_ms, seconds)",
+    "vehicle_time_s: the autopilot's boot-clock time of the shot, seconds "
+    "(CAMERA_IMAGE_CAPTURED.time_boot_ms; for CAMERA_FEEDBACK its GPS time_usec through "
+    "SYSTEM_TIME; null when unknown). index: the message's image index (CAMERA_FEEDBACK "
+    "counts from 1)",
     {
+        "source": {"enum": ["camera_image_captured", "camera_feedback"]},
         "index": {"type": "integer"},
         "latitude": _NUM,
         "longitude": _NUM,

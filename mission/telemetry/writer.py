@@ -285,9 +285,11 @@ class FlightLogWriter:
         camera_pitch_deg: float | None = None,
         camera_roll_deg: float | None = None,
         vehicle_time_s: float | None = None,
+        source: str = "camera_image_captured",
     ) -> None:
-        """One photo (``colony.Photo``): ``camera_q_ned`` is CAMERA_IMAGE_CAPTURED.q
-        (camera FRD -> NED, w x y z), the angles derive from it (see the schema)."""
+        """One photo (``colony.Photo``): ``camera_q_ned`` is the camera's earth-frame
+        attitude (camera FRD -> NED, w x y z), the angles derive from it; ``source`` the
+        message it came from (see the schema)."""
         q = None
         if camera_q_ned is not None:
             q = [_num(c) for c in camera_q_ned]
@@ -296,6 +298,7 @@ class FlightLogWriter:
         heading = _num(camera_heading_deg)
         self._drone(drone_id, "photo", t_ns, {
             "drone_id": drone_id,
+            "source": source,
             "index": int(index),
             "latitude": float(lat_deg),
             "longitude": float(lon_deg),
