@@ -37,13 +37,22 @@ built from it: heading = the vehicle's yaw (from the message) + the gimbal's yaw
 relative to the nose, pitch = the gimbal's pitch, roll 0 (the gimbal holds roll and
 pitch in the earth frame, as the Solo's gimbal and ArduPilot's stabilised mounts do;
 for the Solo's pitch-only gimbal the gimbal yaw is 0 and the camera's bearing is the
-vehicle's heading). The gimbal's angles are those of the gimbal status nearest the
-shot (:class:`GimbalHistory`): by the autopilot's clock when both have it
+vehicle's heading). The gimbal's angles at the shot are those of the latest gimbal
+status at or before the shot (:meth:`GimbalHistory.at`; the nearest after it when none
+came in the second before): by the autopilot's clock when both have it
 (GIMBAL_DEVICE_ATTITUDE_STATUS.time_boot_ms; the shot's boot time from time_usec and
 SYSTEM_TIME, :class:`BootClock`), else by arrival (MOUNT_STATUS, ArduCopter 3.x, has no
 timestamp). Without any gimbal status the camera is taken as fixed to the body, the
 vehicle's attitude as the message gives it. ``vehicle_time_s`` is the shot's boot time
 (None before the first SYSTEM_TIME).
+
+Why the status before the shot, not the nearest: a photo is taken at the end of a hold
+at its waypoint, with the gimbal settled, and the mission's next items (the next ROI or
+DO_MOUNT_CONTROL) start moving it at once, so a status after the shot shows the gimbal
+already on its way to the next camera. Measured on the default scenario at time warp
+20 (56 photos, statuses 0.4 flight seconds apart): the nearest status was up to 2.9 deg
+off the simulator's gimbal at the shot, interpolating between the two up to 2.2 deg, the
+latest before it (this rule) 0.02 deg.
 
 A capture arrives before the attitude sample that follows the shot (the autopilot
 sends both, in that order, at the end of its cycle), so :class:`PendingCaptures` holds
@@ -77,7 +86,7 @@ STEEP_PITCH_DEG = 85.0
 CAPTURE_WAIT_S = 0.5
 #: The messages a photo record can come from (:attr:`Photo.source`).
 PHOTO_SOURCES = ("camera_image_captured", "camera_feedback")
-#: Gimbal status samples kept for :meth:`GimbalHistory.nearest`.
+#: Gimbal status samples kept for :meth:`GimbalHistory.at`.
 GIMBAL_HISTORY = 64
 
 
@@ -198,7 +207,7 @@ class GimbalSample:
 
 
 class GimbalHistory:
-    """The last gimbal statuses, to find the one nearest a shot (module docstring)."""
+    """The last gimbal statuses, to find the gimbal at a shot (module docstring)."""
 
     def __init__(self, *, size: int = GIMBAL_HISTORY) -> None:
         self._samples: deque[GimbalSample] = deque(maxlen=int(size))
@@ -222,18 +231,23 @@ class GimbalHistory:
             return last.vehicle_time_s >= vehicle_time_s
         return last.received_s > received_s
 
-    def nearest(self, vehicle_time_s: float | None, received_s: float) -> GimbalSample | None:
-        """The status nearest the shot: by the autopilot's clock when the shot and the
-        statuses have it, else by arrival. None without any status."""
+    def at(self, vehicle_time_s: float | None, received_s: float, *, max_gap_s: float = 1.0) -> GimbalSample | None:
+        """The gimbal at the shot: the latest status at or before it, if within
+        ``max_gap_s`` (flight seconds) of it, else the nearest status (module
+        docstring); by the autopilot's clock when the shot and the statuses have it,
+        else by arrival (no gap limit). None without any status."""
         timed = [g for g in self._samples if g.vehicle_time_s is not None]
         if vehicle_time_s is not None and timed:
-            return min(timed, key=lambda g: abs(g.vehicle_time_s - vehicle_time_s))
-        if not self._samples:
+            key, t, pool = (lambda g: g.vehicle_time_s), vehicle_time_s, timed
+        elif self._samples:
+            key, t, pool, max_gap_s = (lambda g: g.received_s), received_s, list(self._samples), math.inf
+        else:
             return None
-        times = [g.received_s for g in self._samples]
-        i = bisect.bisect_left(times, received_s)
-        near = [self._samples[j] for j in (i - 1, i) if 0 <= j < len(times)]
-        return min(near, key=lambda g: abs(g.received_s - received_s))
+        i = bisect.bisect_right([key(g) for g in pool], t)
+        if i > 0 and t - key(pool[i - 1]) <= max_gap_s:
+            return pool[i - 1]
+        near = [pool[j] for j in (i - 1, i) if 0 <= j < len(pool)]
+        return min(near, key=lambda g: abs(key(g) - t))
 
 
 class BootClock:
@@ -262,8 +276,8 @@ def photo_from_feedback(f: dict[str, Any], *, gimbal: GimbalSample | None,
                         vehicle_time_s: float | None, default_index: int) -> Photo:
     """The photo of a decoded CAMERA_FEEDBACK (``f``: its fields by name).
 
-    ``gimbal`` : the gimbal status nearest the shot (None: no gimbal, the camera is
-    fixed to the body); ``vehicle_time_s`` : the shot's boot time (:class:`BootClock`).
+    ``gimbal`` : the gimbal at the shot (:meth:`GimbalHistory.at`; None: no gimbal,
+    the camera is fixed to the body); ``vehicle_time_s`` : the shot's boot time (:class:`BootClock`).
     The camera's attitude: heading = vehicle yaw + gimbal yaw, pitch = gimbal pitch,
     roll 0 (module docstring)."""
     yaw = float(f.get("yaw", math.nan))

@@ -9,10 +9,11 @@ sends what, are in :mod:`mission.flight.camera_capture`).
 Waiting. A CAMERA_IMAGE_CAPTURED waits for the attitude sample at or after the shot
 (:class:`mission.flight.camera_capture.PendingCaptures`, at most ``CAPTURE_WAIT_S``
 wall seconds). A CAMERA_FEEDBACK waits for the gimbal status at or after the shot, so
-that the status nearest the shot can be chosen from both sides of it, for at most
+that a shot with no status in the second before it gets the nearest one after it, for at most
 ``FEEDBACK_WAIT_S`` wall seconds (ArduPilot streams the gimbal status in SRn_EXTRA3,
-typically 1-4 Hz; the simulator at 2 Hz of wall time), and not at all on a vehicle that
-has never sent a gimbal status.
+typically 1-4 Hz; the simulator at 2 Hz of wall time; fly-mission asks for
+``mission.flight.preflight.GIMBAL_RATE_FLIGHT_HZ`` of flight time), and not at all on a
+vehicle that has never sent a gimbal status.
 
 Duplicates. A vehicle with a MAVLink camera component behind ArduPilot can send both
 messages for one photo (the autopilot's CAMERA_FEEDBACK and the camera's
@@ -103,7 +104,7 @@ class PhotoFeed:
             if not ready:
                 break
             self._feedback.pop(0)
-            photo = photo_from_feedback(fields, gimbal=self.gimbal.nearest(shot_s, received),
+            photo = photo_from_feedback(fields, gimbal=self.gimbal.at(shot_s, received),
                                         vehicle_time_s=shot_s, default_index=len(self.photos) + 1)
             self._keep(photo, received, out)
         return out

@@ -34,6 +34,11 @@ log = logging.getLogger(__name__)
 POSITION_RATE_FLIGHT_HZ = 10.0
 #: ... but at most this many Hz of wall time.
 POSITION_RATE_MAX_WALL_HZ = 50.0
+#: Gimbal status asked for, Hz of flight time: GIMBAL_DEVICE_ATTITUDE_STATUS (ArduPilot
+#: 4.3+, PX4) and MOUNT_STATUS (ArduPilot 3.x). An ArduPilot photo (CAMERA_FEEDBACK) has
+#: the vehicle's attitude only; its camera pitch is the gimbal status nearest the shot.
+GIMBAL_RATE_FLIGHT_HZ = 5.0
+GIMBAL_STATUS_IDS = (285, 158)
 
 
 async def connect_all(runs: Sequence[DroneRun], *, timeout_s: float = 30.0) -> None:
@@ -47,8 +52,10 @@ async def connect_all(runs: Sequence[DroneRun], *, timeout_s: float = 30.0) -> N
 async def ask_position_rate(runs: Sequence[DroneRun], *, time_scale: float) -> None:
     """Ask every vehicle for :data:`POSITION_RATE_FLIGHT_HZ` of flight time, of position
     and of attitude (the logged pose; ArduPilot sends ATTITUDE_QUATERNION only when
-    asked); a vehicle that refuses keeps its default rate."""
+    asked), and :data:`GIMBAL_RATE_FLIGHT_HZ` of the gimbal status; a vehicle that
+    refuses keeps its default rate."""
     rate = min(POSITION_RATE_MAX_WALL_HZ, POSITION_RATE_FLIGHT_HZ * time_scale)
+    gimbal_rate = min(POSITION_RATE_MAX_WALL_HZ, GIMBAL_RATE_FLIGHT_HZ * time_scale)
 
     async def ask_rate(r: DroneRun) -> None:
         try:
@@ -59,6 +66,11 @@ async def ask_position_rate(runs: Sequence[DroneRun], *, time_scale: float) -> N
             await r.vehicle.set_attitude_rate(rate)
         except FlightError as e:
             log.info("%s: %s (logging the attitude it sends)", r.name, e)
+        for msg_id in GIMBAL_STATUS_IDS:  # an ArduPilot photo's camera pitch (mission.flight.photo_feed)
+            try:
+                await r.vehicle.set_message_rate(msg_id, gimbal_rate)
+            except FlightError as e:
+                log.info("%s: gimbal status %d: %s (its default rate)", r.name, msg_id, e)
 
     await asyncio.gather(*(ask_rate(r) for r in runs))
 

@@ -484,14 +484,11 @@ class Vehicle:
     def _on_camera_message(self, msg: Any) -> None:
         """A photo report, SYSTEM_TIME or gimbal status (:data:`CAMERA_MESSAGES`) for the
         photo feed (:mod:`mission.flight.photo_feed`); a gimbal status also updates the state."""
-        f = self._fields(msg)
+        f, st, now = self._fields(msg), self.state, time.monotonic()
         name = f.get("message_name")
-        now = time.monotonic()
         if name in ("GIMBAL_DEVICE_ATTITUDE_STATUS", "MOUNT_STATUS"):
-            g = gimbal_from_status(f, vehicle_yaw_deg=self.state.yaw_deg)
-            if g is None:
+            if (g := gimbal_from_status(f, vehicle_yaw_deg=st.yaw_deg)) is None:
                 return
-            st = self.state
             st.gimbal_roll_deg, st.gimbal_pitch_deg, st.gimbal_yaw_deg, vehicle_time_s = g
             self._photo_feed.on_gimbal(g[1], g[2], vehicle_time_s=vehicle_time_s, now_s=now)
             self._emit("gimbal", g[:3])
@@ -621,6 +618,12 @@ class Vehicle:
         await self._call("set attitude rate", lambda: self._telemetry.set_rate_attitude_euler(float(rate_hz)))
         await self._call("set attitude quaternion rate",
                          lambda: self._telemetry.set_rate_attitude_quaternion(float(rate_hz)))
+
+    async def set_message_rate(self, msg_id: int, rate_hz: float) -> int:
+        """SET_MESSAGE_INTERVAL of one message: ``rate_hz`` > 0, 0 the autopilot's default,
+        < 0 off (common.xml); returns the MAV_RESULT."""
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else (0.0 if rate_hz == 0 else -1.0)
+        return await self.send_command_long(511, [float(msg_id), interval_us, 0, 0, 0, 0, 0])
 
     async def set_takeoff_altitude(self, alt_m: float) -> None:
         await self._call("set takeoff altitude", lambda: self._action.set_takeoff_altitude(float(alt_m)))

@@ -9,8 +9,9 @@ bearing (vehicle heading + gimbal yaw, from the simulator's photo records) is wi
 ``_camera_aim.AIM_BEARING_TOL_DEG`` of the plan's, the gimbal pitch within
 ``AIM_PITCH_TOL_DEG`` at every photo (``_camera_aim.check_camera_aim``). The log's
 attitude against the simulator's truth (every attitude sample, every pose, every photo:
-``check_logged_attitude``) and the flown coverage of ``replay-flight`` against the plan's
-estimate (``check_flown_coverage``).
+``check_logged_attitude``; the ArduCopter photo records come from CAMERA_FEEDBACK, the
+PX4 ones from CAMERA_IMAGE_CAPTURED, as the firmware sends them) and the flown coverage
+of ``replay-flight`` against the plan's estimate (``check_flown_coverage``).
 """
 
 from __future__ import annotations
@@ -123,9 +124,14 @@ def departure_skew_s(flog, planned) -> float:
 #: The logged heading (attitude samples, poses, the pose at each photo) against the
 #: simulator's true heading at the same instant of the autopilot's clock.
 POSE_HEADING_TOL_DEG = 5.0
-#: A photo record's camera attitude against the simulator's photo record (float32
-#: quaternion in CAMERA_IMAGE_CAPTURED: ~1e-5 deg).
-PHOTO_ATTITUDE_TOL_DEG = 0.01
+#: A photo record's camera attitude against the simulator's photo record, by the
+#: message it came from: PX4's CAMERA_IMAGE_CAPTURED carries the camera's float32
+#: quaternion (~1e-5 deg); ArduPilot's CAMERA_FEEDBACK the vehicle's yaw, the camera's
+#: pitch being the gimbal status before the shot (measured: 0.018 deg at most over the
+#: 56 photos of this flight; mission.flight.camera_capture).
+PHOTO_ATTITUDE_TOL_DEG = {"camera_image_captured": 0.01, "camera_feedback": 0.5}
+#: The photo message of each autopilot (sim.personality).
+PHOTO_SOURCE = {"ardupilot": "camera_feedback", "px4": "camera_image_captured"}
 #: replay-flight's flown coverage against the plan's estimate, percentage points.
 FLOWN_COVERAGE_TOL_POINTS = 2.0
 #: Autopilots whose flown coverage is known not to reach the plan's estimate yet, and
@@ -143,7 +149,7 @@ def _truth_at(times_s: np.ndarray, samples, t_s: float):
     return samples[j]
 
 
-def check_logged_attitude(flog, truth: list, sim_photos: list) -> str:
+def check_logged_attitude(flog, truth: list, sim_photos: list, autopilot: str) -> str:
     """The log's attitude against the simulator's truth, drone by drone (drone i is
     simulated vehicle i): every ``/uavN/attitude`` sample at its autopilot time, every
     ``/uavN/pose`` after the first sample (the latest sample's autopilot time: the pose
@@ -185,14 +191,17 @@ def check_logged_attitude(flog, truth: list, sim_photos: list) -> str:
             assert e <= POSE_HEADING_TOL_DEG, (d, m.data["index"], e)
             worst["pose_at_photo"] = max(worst["pose_at_photo"], e)
             r = m.data
+            assert r["source"] == PHOTO_SOURCE[autopilot], (d, r)
             assert r["vehicle_time_s"] == pytest.approx(ph.time_s, abs=0.002)
-            assert r["camera_q_ned"] == pytest.approx(ph.camera_q_wxyz, abs=1e-5)
+            if r["source"] == "camera_image_captured":
+                assert r["camera_q_ned"] == pytest.approx(ph.camera_q_wxyz, abs=1e-5)
             e = max(abs(float(wrap180(r["camera_heading_deg"] - ph.bearing_deg))),
                     abs(r["camera_pitch_deg"] - ph.gimbal_pitch_deg), abs(r["camera_roll_deg"]))
-            assert e <= PHOTO_ATTITUDE_TOL_DEG, (d, r["index"], e)
+            assert e <= PHOTO_ATTITUDE_TOL_DEG[r["source"]], (d, r["index"], e)
             worst["photo"] = max(worst["photo"], e)
     return ("logged heading vs truth, max: attitude {attitude:.3f}, pose {pose:.3f}, pose at photo "
-            "{pose_at_photo:.3f} deg; photo attitude {photo:.4f} deg; sources ".format(**worst)
+            "{pose_at_photo:.3f} deg; photo attitude ({src}) {photo:.4f} deg; sources ".format(
+                src=PHOTO_SOURCE[autopilot], **worst)
             + ", ".join(f"{k} {v}" for k, v in sorted(sources.items())))
 
 
@@ -317,7 +326,7 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
 
     rep, extra = analyse_flight(flog, plan_dir=ardupilot_out)
     summary = _check_report(rep, extra, mj, flog)
-    attitude = check_logged_attitude(flog, sim_truth, sim_photos)
+    attitude = check_logged_attitude(flog, sim_truth, sim_photos, "ardupilot")
     coverage = check_flown_coverage(rep, "ardupilot")
     assert replay_main([str(log_path), "--plan", str(ardupilot_out)]) == 0
     table = capsys.readouterr().out
@@ -351,7 +360,7 @@ def test_default_scenario_on_four_px4_through_the_clis(px4_out, tmp_path, capsys
     (fleet,) = RecordingSimFleet.made
     photos = [list(v.photos) for v in fleet.vehicles]
     aim = check_camera_aim(mj, photos)
-    attitude = check_logged_attitude(flog, [v.truth.samples() for v in fleet.vehicles], photos)
+    attitude = check_logged_attitude(flog, [v.truth.samples() for v in fleet.vehicles], photos, "px4")
     coverage = check_flown_coverage(rep, "px4")
     assert out["coverage"] == rep.to_dict()["coverage"]
     with capsys.disabled():
