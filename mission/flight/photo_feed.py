@@ -50,6 +50,8 @@ DUPLICATE_LOOKBACK = 8
 SAME_SHOT_S = 0.05
 #: ... or, without that clock, arriving this close in wall time.
 SAME_SHOT_WALL_S = 0.1
+#: The arrival time stored with a pending CAMERA_IMAGE_CAPTURED's fields.
+ARRIVAL_KEY = "_received_s"
 
 
 class PhotoFeed:
@@ -70,7 +72,7 @@ class PhotoFeed:
     # -- reports --------------------------------------------------------------------
     def on_captured(self, fields: dict[str, Any], now_s: float) -> None:
         """A decoded CAMERA_IMAGE_CAPTURED that arrived at ``now_s`` (monotonic)."""
-        self._captures.add(fields, now_s)
+        self._captures.add({**fields, ARRIVAL_KEY: now_s}, now_s)
 
     def on_feedback(self, fields: dict[str, Any], now_s: float) -> None:
         """A decoded CAMERA_FEEDBACK that arrived at ``now_s`` (monotonic)."""
@@ -95,7 +97,7 @@ class PhotoFeed:
         for f in self._captures.due(feed, now_s, flush=flush):
             photo = photo_from_capture(f, feed=feed, gimbal_pitch_deg=gimbal_pitch_deg,
                                        gimbal_yaw_deg=gimbal_yaw_deg, default_index=len(self.photos))
-            self._keep(photo, now_s, out)
+            self._keep(photo, f.get(ARRIVAL_KEY, now_s), out)
         while self._feedback:
             fields, received = self._feedback[0]
             shot_s = self.clock.boot_s(fields.get("time_usec"))

@@ -11,10 +11,10 @@ import math
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from sim_testkit import BareGcs, next_base_port
 
 from sim.config import VehicleConfig
 from sim.vehicle import SimVehicle
-from sim_testkit import BareGcs, next_base_port
 
 M = mavlink
 pytestmark = pytest.mark.timeout(30)

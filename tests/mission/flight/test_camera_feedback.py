@@ -133,6 +133,13 @@ def test_a_feedback_waits_for_the_gimbal_after_the_shot_and_a_second_report_is_d
     (ph,) = feed.release(att, 102.1, **kw)
     assert (ph.index, ph.camera_pitch_deg) == (4, pytest.approx(-35.0))
     assert len(feed.photos) == 2
+    # without the boot clock, a camera's report of the same shot is matched by arrival
+    feed2 = PhotoFeed()
+    feed2.on_feedback({**FEEDBACK, "img_idx": 1}, now_s=5.0)
+    feed2.on_captured({"time_boot_ms": 0, "image_index": 0, "q": q}, 5.02)
+    feed2.on_captured({"time_boot_ms": 0, "image_index": 1, "q": q}, 9.0)  # a later shot
+    got = feed2.release(att, 9.6, flush=True, **kw)
+    assert [(p.source, p.index) for p in got] == [("camera_image_captured", 0), ("camera_image_captured", 1)]
 
 
 # --- flown: the real MAVSDK against the simulated ArduCopter -----------------------------
@@ -143,7 +150,7 @@ ATTITUDE_TOL_DEG = 0.5
 
 def _item(seq: int, command: int, *, frame: int = 3, p=(0.0, 0.0, 0.0, 0.0), lat=0.0, lon=0.0, z=0.0) -> PlanItem:
     return PlanItem(seq=seq, frame=frame, command=command, current=int(seq == 0), param1=float(p[0]), param2=float(p[1]),
-                    param3=float(p[2]), param4=float(p[3]), x=int(round(lat * 1e7)), y=int(round(lon * 1e7)),
+                    param3=float(p[2]), param4=float(p[3]), x=round(lat * 1e7), y=round(lon * 1e7),
                     z=float(z))
 
 
