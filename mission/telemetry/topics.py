@@ -18,7 +18,9 @@ topic                       schema                      content
 ``/uavN/gimbal``            ``colony.GimbalAttitude``   gimbal pitch / yaw
 ``/uavN/photo``             ``colony.Photo``            every photo the camera reported,
                                                         with the camera's earth-frame
-                                                        attitude (CAMERA_IMAGE_CAPTURED.q)
+                                                        attitude (CAMERA_IMAGE_CAPTURED.q,
+                                                        or built from CAMERA_FEEDBACK
+                                                        and the gimbal status; ``source``)
 ``/events``                 ``foxglove.Log``            fleet events: pauses, link loss, ...
 ==========================  ==========================  ===================================
 
