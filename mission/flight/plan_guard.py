@@ -287,6 +287,22 @@ def sortie_problems(name: str, sortie: Sortie, launch: tuple[float, float, float
     return out
 
 
+#: Ray directions of the inside test (fixed: the same plan gets the same verdict).
+CONTAINS_DIRECTIONS = ((0.4395064455, 0.617598629942, 0.652231566745), (-0.6, 0.0, 0.8), (0.0, -0.8, 0.6))
+
+
+def _contains(mesh, points_m: np.ndarray) -> np.ndarray:
+    """(k,) bool: points inside a watertight mesh, by a majority of three ray-parity tests
+    in fixed directions. ``trimesh.Trimesh.contains`` re-casts a point whose two rays
+    disagree in a direction drawn from the global random state, so the same plan could be
+    refused once in a few calls (seen on the Turtle Tower)."""
+    from trimesh.ray.ray_util import contains_points
+
+    votes = sum(contains_points(mesh.ray, points_m, check_direction=np.array(d)).astype(int)
+                for d in CONTAINS_DIRECTIONS)
+    return votes >= 2
+
+
 def _clearance_problems(name: str, positions: list, launch: tuple[float, float, float],
                         limits: PlanLimits) -> list[str]:
     s = limits.structure
@@ -296,7 +312,7 @@ def _clearance_problems(name: str, positions: list, launch: tuple[float, float, 
     pts = np.asarray(geodetic_to_model(lat, lon, alt, limits.origin), dtype=float).reshape(-1, 3)
     out = []
     if s.mesh.is_watertight:
-        inside = s.mesh.contains(pts[1:])
+        inside = _contains(s.mesh, pts[1:])
         for (k, *_), bad in zip(positions, inside):
             if bad:
                 out.append(f"{name}: item {k}: waypoint inside the structure (model.ply)")
