@@ -11,6 +11,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mission.cli.fly import main as fly_main
@@ -141,3 +142,19 @@ def test_fly_mission_refuses_before_starting_anything(planned, tmp_path, capsys)
 def test_an_unedited_plan_passes(planned):
     mission, notes = guarded_mission(planned)
     assert mission.synchronised and notes == [] and len(mission.drones) == 4
+
+
+def test_the_inside_test_gives_the_same_verdict_every_time():
+    """Waypoints inside a watertight model.ply are found by a vote of fixed ray directions:
+    points on an edge or a face, where trimesh's own test draws a random direction, get one
+    verdict in every call."""
+    import trimesh
+
+    from mission.flight.plan_guard import _contains
+
+    box = trimesh.creation.box((10.0, 10.0, 10.0))
+    pts = np.array([[0.0, 0.0, 0.0], [4.9, 0.0, 0.0], [5.1, 0.0, 0.0], [0.0, 0.0, 20.0],
+                    [5.0, 5.0, 0.0], [5.0, 0.0, 0.0], [5.0, 5.0, 5.0]])
+    verdicts = {tuple(_contains(box, pts).tolist()) for _ in range(6)}
+    assert len(verdicts) == 1
+    assert next(iter(verdicts))[:4] == (True, True, False, False)
