@@ -78,7 +78,8 @@ def mission_files(paths: MissionPaths, scenario) -> tuple[dict[str, str], list[l
             files[f"{stem}.plan"] = dumps_plan(plan_i)
             files[f"{stem}.waypoints"] = dumps_waypoints(plan_i)
             entries.append(sortie_entry(s, i, stem=stem, n_items=len(plan_i.items), nav_seq=nav_seq, geo=geo,
-                                        order=paths.inspection.order, slot=paths.sequence.slot))
+                                        order=paths.inspection.order, slot=paths.sequence.slot,
+                                        min_separation_m=scenario.mission.min_separation_m))
         per_drone.append(entries)
     return files, per_drone
 

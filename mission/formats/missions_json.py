@@ -29,7 +29,7 @@ def _r(v: float, nd: int = 3) -> float:
 
 
 def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq: np.ndarray, geo: dict,
-                 order: np.ndarray, slot: np.ndarray) -> dict[str, Any]:
+                 order: np.ndarray, slot: np.ndarray, min_separation_m: float = 0.0) -> dict[str, Any]:
     """One drone's sortie in missions.json.
 
     ``drone`` : 0-based drone index; ``stem`` : its file stem (``uav1`` or ``uav1_s2``);
@@ -37,7 +37,9 @@ def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq:
     ``lat_deg``, ``lon_deg``, ``alt_amsl_m``, ``rel_alt_m``, ``bearing_deg``) from
     :func:`mission.formats.dialects.sortie_items`; ``order`` : (n,) int, the viewpoint
     at each visiting-order position; ``slot`` : (s, n_uav) int, each drone's slot along
-    the inspection sequence.
+    the inspection sequence; ``min_separation_m`` : the scenario's, for ``hold_safe``
+    (a drone may be made to wait there: :func:`mission.paths.separation.hold_clearance`).
+    ``arrive_s`` / ``depart_s`` are the planned clock (:mod:`mission.paths.timeline`).
     """
     i = drone
     wps = []
@@ -67,6 +69,12 @@ def sortie_entry(s: SortiePath, drone: int, *, stem: str, n_items: int, nav_seq:
                 "plan_seq": int(nav_seq[w]),
             }
         )
+        if s.schedule is not None:
+            # the planned clock (mission.paths.timeline), s after the mission start
+            wps[-1]["arrive_s"] = _r(s.schedule.arrive_s[i, w], 2)
+            wps[-1]["depart_s"] = _r(s.schedule.depart_s[i, w], 2)
+        if s.hold_clearance_m is not None:
+            wps[-1]["hold_safe"] = bool(s.hold_clearance_m[i, w] >= min_separation_m)
     return {
         "index": s.index,
         "plan_file": f"{stem}.plan",

@@ -29,6 +29,7 @@ from mission.paths.checks import (
     fence_polygon,
 )
 from mission.paths.geodetic import model_to_geodetic
+from mission.paths.separation import tolerated_skew_s
 from mission.paths.sorties import SortiePath
 
 log = logging.getLogger(__name__)
@@ -106,16 +107,17 @@ def check_mission(
                 sortie=s.index,
             )
         )
-        sep_runs.append(
-            check_separation(
-                s.points_m,
-                s.timing.leg_time_s,
-                s.timing.arrival_s,
-                min_separation_m=mp.min_separation_m,
-                kinds=s.kinds,
-                sortie=s.index,
-            )
-        )
+        sep = check_separation(s.points_m, s.timing.leg_time_s, s.timing.arrival_s,
+                               min_separation_m=mp.min_separation_m, schedule=s.schedule, kinds=s.kinds,
+                               sortie=s.index)
+        if s.schedule is not None:
+            sep["tolerated_skew_s"] = tolerated_skew_s(s.points_m, s.schedule, min_separation_m=mp.min_separation_m)
+        if s.hold_clearance_m is not None:
+            inner = s.hold_clearance_m[:, 1:-1]
+            sep["hold_points"] = int(inner.size)
+            sep["hold_safe_points"] = int((inner >= mp.min_separation_m).sum())
+        sep["waits_moved"] = [dict(v, sortie=s.index) for v in s.waits_moved]
+        sep_runs.append(sep)
     all_pts = np.concatenate([s.points_m for s in sorties], axis=1)
     all_kinds = tuple(k for s in sorties for k in s.kinds)
     altitude = check_altitude(all_pts, all_kinds, launch[:, 2], max_alt_m=mp.max_alt_m, min_alt_m=mp.min_alt_m)
@@ -204,11 +206,18 @@ def _merge_clearance(runs: list[dict], margin: float) -> dict:
 def _merge_separation(runs: list[dict], required: float) -> dict:
     best = min((r for r in runs if r["min_separation_m"] is not None), key=lambda r: r["min_separation_m"], default=None)
     viol = [v for r in runs for v in r["violations"]]
+    skews = [r["tolerated_skew_s"] for r in runs if "tolerated_skew_s" in r]
     return {
         "required_m": required,
         "min_separation_m": None if best is None else best["min_separation_m"],
         "pair": None if best is None else best["pair"],
         "violations": viol,
+        # the largest skew of the planned clock at which every sortie keeps the
+        # required separation (mission.paths.separation.tolerated_skew_s)
+        "tolerated_skew_s": min(skews) if skews else None,
+        "hold_points": sum(r.get("hold_points", 0) for r in runs),
+        "hold_safe_points": sum(r.get("hold_safe_points", 0) for r in runs),
+        "waits_moved": [v for r in runs for v in r.get("waits_moved", [])],
         "pass": not viol,
     }
 
@@ -223,7 +232,13 @@ def _sync_report(sorties: list[SortiePath]) -> dict:
         for j in range(legs - 1):  # the landing leg is not synchronised
             spreads.append(float(t.spread_s[j]))
             unsynced.append(float(t.unsynced_spread_s[j]))
-            done = t.arrival_s[:, j] + wait[:, j]
+            if s.schedule is not None:
+                # when each drone's own hold runs out, against the planned departure (a
+                # wait moved to an earlier waypoint leaves that one later)
+                d = s.schedule.depart_s
+                done = d[:, j] + t.arrival_s[:, j] + s.hold_s[:, j + 1] - d[:, j + 1]
+            else:
+                done = t.arrival_s[:, j] + wait[:, j]
             residual.append(float(done.max() - done.min()))
             if kinds[j] == "inspect" and kinds[j + 1] == "inspect":
                 formation.append(float(t.spread_s[j]))

@@ -15,10 +15,8 @@ Clearance
     the ground (take-off, landing) are checked only above ``min_alt_m`` so that a model
     with a ground plate does not flag every landing.
 Separation
-    Between two drones on the same leg both move linearly in time (synchronised speeds,
-    each drone stopping on arrival and waiting), so their distance is minimised in
-    closed form on each piece between arrival times. That is exact for the timing model
-    of :mod:`mission.paths.sync`.
+    :mod:`mission.paths.separation` (re-exported here): exact on the planned clock,
+    under a skew of that clock, and at the points where a drone may wait.
 Altitude
     Paths are straight between waypoints, so the waypoints' altitudes above the drone's
     own launch point bound the flight: highest vs ``max_alt_m``; lowest away from
@@ -30,12 +28,13 @@ Geofence
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 from matplotlib.path import Path as MplPath
 from scipy.spatial import ConvexHull, cKDTree
+
+from mission.paths.separation import check_separation
 
 #: Most surface samples drawn for the clearance KD-tree.
 MAX_SURFACE_SAMPLES = 200_000
@@ -287,95 +286,6 @@ class ObstacleTops:
         a = np.asarray(a_xy, dtype=np.float64).reshape(-1, 2)
         b = np.asarray(b_xy, dtype=np.float64).reshape(-1, 2)
         return max(self.top_between(x, y) for x, y in zip(a, b)) + margin_m
-
-
-# --------------------------------------------------------------------------- separation
-def _min_dist_linear(r0: np.ndarray, r1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Min over s in [0, 1] of |r0 + (r1 - r0) s| for (k, 3) arrays -> (dist, s)."""
-    dr = r1 - r0
-    den = np.einsum("ij,ij->i", dr, dr)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(den > 1e-18, -np.einsum("ij,ij->i", r0, dr) / den, 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    return np.linalg.norm(r0 + dr * s[:, None], axis=1), s
-
-
-def check_separation(
-    paths_m: np.ndarray,
-    leg_time_s: np.ndarray,
-    arrival_s: np.ndarray,
-    *,
-    min_separation_m: float,
-    kinds: tuple[str, ...] | None = None,
-    drone_ids: np.ndarray | None = None,
-    sortie: int = 1,
-) -> dict:
-    """Smallest distance between any two drones over time.
-
-    Parameters
-    ----------
-    paths_m : (n_uav, m, 3) float
-    leg_time_s : (m-1,) float
-        Time every drone is given per leg (drones wait at the waypoint for the rest).
-    arrival_s : (n_uav, m-1) float
-        Each drone's own time for each leg.
-    min_separation_m : float
-    kinds, drone_ids, sortie : labels for the report.
-
-    Returns
-    -------
-    dict
-        ``min_separation_m`` (the found figure), ``required_m``, ``pair`` of the minimum,
-        ``violations`` (per leg and pair), ``pass``.
-    """
-    p = np.asarray(paths_m, dtype=np.float64)
-    n_uav, m = p.shape[:2]
-    ids = np.arange(1, n_uav + 1) if drone_ids is None else np.asarray(drone_ids)
-    T = np.asarray(leg_time_s, dtype=np.float64)
-    arr = np.minimum(np.asarray(arrival_s, dtype=np.float64), T[None, :])
-    best = (math.inf, None, None)
-    violations = []
-    for i, j in itertools.combinations(range(n_uav), 2):
-        leg_min = np.full(m - 1, np.inf)
-        # breakpoints of the piecewise-linear motion: 0, a_i, a_j, T (as fractions of T)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fi = np.where(T > 0, arr[i] / T, 1.0)
-            fj = np.where(T > 0, arr[j] / T, 1.0)
-        bps = np.sort(np.stack([np.zeros(m - 1), fi, fj, np.ones(m - 1)], axis=1), axis=1)
-
-        def pos(k: int, frac: np.ndarray) -> np.ndarray:
-            f = np.where(k == i, fi, fj)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = np.where(f > 0, np.clip(frac / f, 0.0, 1.0), 1.0)
-            return p[k, :-1] + (p[k, 1:] - p[k, :-1]) * u[:, None]
-
-        for c in range(3):
-            lo, hi = bps[:, c], bps[:, c + 1]
-            r0 = pos(i, lo) - pos(j, lo)
-            r1 = pos(i, hi) - pos(j, hi)
-            d, _ = _min_dist_linear(r0, r1)
-            leg_min = np.minimum(leg_min, d)
-        k = int(np.argmin(leg_min)) if m > 1 else 0
-        if m > 1 and leg_min[k] < best[0]:
-            best = (float(leg_min[k]), (int(ids[i]), int(ids[j])), k)
-        for leg in np.flatnonzero(leg_min < min_separation_m):
-            violations.append(
-                {
-                    "drones": [int(ids[i]), int(ids[j])],
-                    "sortie": int(sortie),
-                    "leg": int(leg),
-                    "to": kinds[leg + 1] if kinds else None,
-                    "min_distance_m": round(float(leg_min[leg]), 3),
-                }
-            )
-    return {
-        "required_m": float(min_separation_m),
-        "min_separation_m": None if best[1] is None else best[0],
-        "pair": None if best[1] is None else list(best[1]),
-        "leg": best[2],
-        "violations": violations,
-        "pass": not violations,
-    }
 
 
 # --------------------------------------------------------------------------- altitude

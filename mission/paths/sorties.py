@@ -35,7 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.errors import CheckError, MissionError
+from mission.paths.separation import check_separation, hold_clearance
 from mission.paths.sync import LegTiming, sync_from_profile
+from mission.paths.timeline import Schedule, fleet_schedule
 from mission.paths.transit import TransitRouter, formup_leader, transit_legs
 
 log = logging.getLogger(__name__)
@@ -68,6 +70,12 @@ class SortiePath:
         reaches the viewpoint itself (a pocket): the formation then flies a route to the
         roadmap node next to it (:meth:`TransitRouter.route_near`) or the direct legs,
         whichever stays farther from the structure; the clearance check reports the rest.
+    schedule : the planned clock (:func:`mission.paths.timeline.fleet_schedule`, with the
+        moved waits of :func:`place_waits`).
+    hold_clearance_m : (n_uav, m) float, :func:`mission.paths.separation.hold_clearance`:
+        a drone may be made to wait at waypoint w where it is at least the required
+        separation (``hold_safe``).
+    waits_moved : the sync waits :func:`place_waits` moved, one dict each.
     """
 
     index: int
@@ -88,6 +96,9 @@ class SortiePath:
     routed_in: bool = False
     routed_out: bool = False
     unroutable: tuple[str, ...] = ()
+    schedule: Schedule | None = None
+    hold_clearance_m: np.ndarray | None = None
+    waits_moved: tuple[dict, ...] = ()
 
     @property
     def time_s(self) -> float:
@@ -232,6 +243,10 @@ def build_sortie(
     hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
     waits = hold.copy()
     hold[:, photo] += math.ceil(profile.hold_s)
+    schedule = fleet_schedule(leg_t, arrival, hold, hold[0] - waits[0])
+    clear = hold_clearance(pts)
+    hold, waits, schedule, moved = place_waits(pts, hold, waits, schedule, clear,
+                                               min_separation_m=params.min_separation_m, kinds=tuple(kinds))
     flight = arrival.sum(axis=1) + hold.sum(axis=1)
     dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     return SortiePath(
@@ -253,7 +268,85 @@ def build_sortie(
         routed_in=routed_in,
         routed_out=routed_out,
         unroutable=tuple(w for w, bad in (("in", bad_in), ("out", bad_out)) if bad),
+        schedule=schedule,
+        hold_clearance_m=clear,
+        waits_moved=tuple(moved),
     )
+
+
+def place_waits(
+    points_m: np.ndarray,
+    hold_s: np.ndarray,
+    wait_s: np.ndarray,
+    schedule: Schedule,
+    hold_clearance_m: np.ndarray,
+    *,
+    min_separation_m: float,
+    kinds: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray, Schedule, list[dict]]:
+    """Move the sync waits off the waypoints where a waiting drone would stand in
+    another's path.
+
+    A drone that is early on a leg waits on arrival (:mod:`mission.paths.sync`). Where
+    that waypoint is not hold-safe for it (``hold_clearance_m`` below
+    ``min_separation_m``: another drone's nearby legs pass closer,
+    :func:`mission.paths.separation.hold_clearance`) the wait is moved to the latest
+    earlier waypoint that is hold-safe and can hold (not the take-off: NAV_TAKEOFF has
+    no hold time): the drone then leaves that waypoint the wait later and arrives on
+    time. A move is kept only if the separation on the new clock
+    (:func:`mission.paths.separation.check_separation`) stays at least the required one
+    (or, if the plan already missed it, no smaller). Waits stay whole seconds.
+
+    Parameters
+    ----------
+    points_m : (n_uav, m, 3) float
+    hold_s, wait_s : (n_uav, m) float
+        Each drone's hold at each waypoint and the part of it that is a sync wait.
+    schedule : Schedule
+    hold_clearance_m : (n_uav, m) float
+    min_separation_m : float
+    kinds : (m,) str
+
+    Returns
+    -------
+    hold_s, wait_s, schedule, moved : the new holds, waits and clock, and one dict per
+        move (drone, from_waypoint, to_waypoint, wait_s).
+    """
+    hold = np.array(hold_s, dtype=np.float64)
+    wait = np.array(wait_s, dtype=np.float64)
+    sch = schedule
+    n, m = hold.shape
+    moved: list[dict] = []
+    safe = np.asarray(hold_clearance_m) >= min_separation_m
+    todo = [(i, w) for w in range(2, m - 1) for i in range(n) if wait[i, w] > 0 and not safe[i, w]]
+    if not todo:
+        return hold, wait, sch, moved
+    base = check_separation(points_m, min_separation_m=min_separation_m, schedule=sch)["min_separation_m"]
+    floor = min(min_separation_m, base if base is not None else min_separation_m)
+    for i, w in todo:
+        to = next((v for v in range(w - 1, 1, -1) if safe[i, v] and kinds[v] not in ("takeoff", "land")), None)
+        if to is None:
+            continue
+        W = wait[i, w]
+        depart, arrive = sch.depart_s.copy(), sch.arrive_s.copy()
+        depart[i, to:w] += W
+        arrive[i, to + 1:w + 1] += W
+        trial = Schedule(depart, arrive)
+        sep = check_separation(points_m, min_separation_m=min_separation_m, schedule=trial)["min_separation_m"]
+        if sep is None or sep < floor:
+            continue
+        sch = trial
+        hold[i, to] += W
+        wait[i, to] += W
+        hold[i, w] -= W
+        wait[i, w] -= W
+        moved.append({"drone": i + 1, "from_waypoint": int(w), "to_waypoint": int(to), "wait_s": float(W),
+                      "from_kind": kinds[w], "to_kind": kinds[to]})
+    if moved:
+        log.info("sync waits: %d moved to hold-safe waypoints (%s)", len(moved),
+                 ", ".join(f"uav{d['drone']} {d['wait_s']:g} s wp {d['from_waypoint']}->{d['to_waypoint']}"
+                           for d in moved))
+    return hold, wait, sch, moved
 
 
 def _transit_min_m(transit: TransitRouter, s: SortiePath) -> dict[str, float]:
@@ -385,4 +478,4 @@ def split_sorties(
     return sorties, report
 
 
-__all__ = ["LAND_ALT_LOW_M", "SortiePath", "build_sortie", "land_time_s", "split_sorties"]
+__all__ = ["LAND_ALT_LOW_M", "SortiePath", "build_sortie", "land_time_s", "place_waits", "split_sorties"]
