@@ -35,6 +35,7 @@ from mission.errors import CheckError, FlightError, UploadError
 from mission.flight.clock import FlightClock
 from mission.flight.drone_run import DroneRun, command_all
 from mission.flight.fleet_mission import FleetMission, Sortie
+from mission.flight.formation_keeper import FormationKeeper
 from mission.flight.landing import BatterySwap, swap_batteries
 from mission.flight.live_view import LiveView, live_lines
 from mission.flight.operator import Ask, Operator
@@ -231,7 +232,15 @@ class FleetFlight:
         for r in runs:
             r.status = "flying"
         self.event("INFO", f"sortie {k}: mission started on {len(runs)} drones")
-        watch = SortieWatch(runs, k, self.params, self.operator, event=self.event, refresh=self._refresh)
+        keeper = None
+        if self.params.formation_clock:
+            t0_ns = self.clock.now_ns()
+            keeper = FormationKeeper(runs, self.mission.vehicle, now_s=lambda: (self.clock.now_ns() - t0_ns) / 1e9)
+            if not keeper.enabled:
+                self.event("INFO", f"sortie {k}: the plan has no clock (missions.json arrive_s/depart_s); "
+                                   "flying the synchronised speeds open-loop")
+        watch = SortieWatch(runs, k, self.params, self.operator, event=self.event, refresh=self._refresh,
+                            keeper=keeper)
         try:
             await watch.run()
         except FlightError:

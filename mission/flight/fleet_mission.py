@@ -36,7 +36,10 @@ MAV_CMD_NAV_WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
 @dataclass(frozen=True)
 class Waypoint:
     """A planned waypoint as missions.json lists it (the fields Colony flies by);
-    ``plan_seq`` here is the uploaded MAVLink seq (ArduPilot: the file's index + 1)."""
+    ``plan_seq`` here is the uploaded MAVLink seq (ArduPilot: the file's index + 1).
+    ``speed_m_s`` is the leg's into it, ``arrive_s`` / ``depart_s`` the planned clock
+    (:mod:`mission.paths.timeline`; NaN in files written before it), ``hold_safe``
+    whether the fleet may make the drone wait there (:mod:`mission.paths.separation`)."""
 
     lat_deg: float
     lon_deg: float
@@ -46,6 +49,12 @@ class Waypoint:
     gimbal_pitch_deg: float = math.nan
     gimbal_yaw_deg: float = math.nan
     heading_deg: float = math.nan
+    speed_m_s: float = math.nan
+    hold_s: float = 0.0
+    arrive_s: float = math.nan
+    depart_s: float = math.nan
+    hold_safe: bool = False
+    kind: str = ""
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,8 @@ class FleetMission:
     attachments : the files a flight log carries (missions.json, the .plan files,
         scenario.yaml and report.json when present).
     vehicle : the envelope the plan was made for (the simulator flies it).
+    tolerated_skew_s : the largest skew of the planned clock at which the plan keeps its
+        separation (missions.json ``checks.separation.tolerated_skew_s``; None: unknown).
     """
 
     out_dir: Path
@@ -86,6 +97,7 @@ class FleetMission:
     drones: tuple[DroneMission, ...]
     attachments: tuple[Path, ...]
     vehicle: VehicleProfile = field(default_factory=VehicleProfile)
+    tolerated_skew_s: float | None = None
 
 
 def _waypoints_from_items(items: Sequence[PlanItem]) -> tuple[Waypoint, ...]:
@@ -103,6 +115,8 @@ def _waypoint(w: dict[str, Any], seq_offset: int) -> Waypoint:
         int(w["plan_seq"]) + seq_offset if "plan_seq" in w else -1,
         bool(w.get("photo", False)), float(w.get("gimbal_pitch_deg", math.nan)),
         float(w.get("gimbal_yaw_deg", math.nan)), float(w.get("heading_deg", math.nan)),
+        float(w.get("speed_m_s", math.nan)), float(w.get("hold_s", 0.0)), float(w.get("arrive_s", math.nan)),
+        float(w.get("depart_s", math.nan)), bool(w.get("hold_safe", False)), str(w.get("kind", "")),
     )
 
 
@@ -161,7 +175,11 @@ def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
         raise PlanFileError(f"{mj}: not a readable missions.json: {e}") from e
     if not drones:
         raise PlanFileError(f"{mj}: no drones")
-    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle)
+    checks = doc.get("checks")
+    sep = checks.get("separation") if isinstance(checks, dict) else None
+    skew = sep.get("tolerated_skew_s") if isinstance(sep, dict) else None
+    return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle,
+                        float(skew) if isinstance(skew, (int, float)) else None)
 
 
 def _load_plan_files(out_dir: Path) -> FleetMission:
@@ -195,4 +213,5 @@ def load_fleet_mission(out_dir: Path) -> FleetMission:
     fm = _load_missions_json(out_dir, mj) if mj.is_file() else _load_plan_files(out_dir)
     extras = tuple(out_dir / x for x in ("scenario.yaml", "report.json") if (out_dir / x).is_file())
     drones = tuple(sorted(fm.drones, key=lambda d: d.drone_id))
-    return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle)
+    return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle,
+                        fm.tolerated_skew_s)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mission.config.validation import check_choice, check_number
+from mission.config.validation import check_bool, check_choice, check_number
 from mission.errors import FieldError
 
 #: What the fleet does, without an operator, when a drone stopped.
@@ -38,6 +38,9 @@ class FlightParams:
     decision_timeout_s : wall seconds the operator has to answer before ``on_stop``.
     force : take off although pre-flight checks failed.
     live_interval_s : wall seconds between live-view refreshes on a terminal.
+    formation_clock : keep the drones on the plan's clock with speed commands
+        (:mod:`mission.flight.formation_keeper`); False flies the synchronised speeds
+        open-loop (the lag hold remains).
 
     A bad value raises :class:`FlightParamError` naming the field.
     """
@@ -58,6 +61,7 @@ class FlightParams:
     decision_timeout_s: float = 30.0
     force: bool = False
     live_interval_s: float = 0.5
+    formation_clock: bool = True
 
     def __post_init__(self) -> None:
         check_number("min_battery_percent", self.min_battery_percent, lo=0, hi=100)
@@ -75,3 +79,4 @@ class FlightParams:
         check_choice("on_stop", self.on_stop, ON_STOP)
         check_number("decision_timeout_s", self.decision_timeout_s, lo=0)
         check_number("live_interval_s", self.live_interval_s, lo=0, lo_open=True)
+        check_bool("formation_clock", self.formation_clock)

@@ -520,6 +520,17 @@ class Vehicle:
     async def disarm(self) -> None:
         await self._call("disarm", self._action.disarm)
 
+    async def set_speed(self, speed_m_s: float, *, timeout_s: float = 5.0) -> None:
+        """Fly the current leg at ``speed_m_s`` (horizontal, over the ground):
+        MAV_CMD_DO_CHANGE_SPEED as a command (MAVSDK ``Action.set_current_speed``: speed
+        type 1, throttle -1). ArduCopter (``handle_MAV_CMD_DO_CHANGE_SPEED``) and PX4
+        (Navigator, ``cruising_speed_sp_update``) apply it to the leg being flown; the
+        mission's next DO_CHANGE_SPEED item replaces it. A short timeout: the caller
+        sends a newer speed rather than wait for a stale one."""
+        if not (math.isfinite(speed_m_s) and speed_m_s > 0):
+            raise FlightError(f"{self.name}: speed must be a positive number, got {speed_m_s!r}")
+        await self._call("set speed", lambda: self._action.set_current_speed(float(speed_m_s)), timeout_s=timeout_s)
+
     async def set_position_rate(self, rate_hz: float) -> None:
         """Ask for GLOBAL_POSITION_INT at ``rate_hz`` (SET_MESSAGE_INTERVAL)."""
         await self._call("set position rate", lambda: self._telemetry.set_rate_position(float(rate_hz)))

@@ -7,8 +7,16 @@ Every 50 ms of wall time, until every drone flew its sortie and landed:
 * a drone that stopped (:meth:`mission.flight.drone_run.DroneRun.stopped_reason`: link
   lost, failsafe RTL/LAND, landed mid-mission) makes the others hold, and the operator
   decides (resume is not offered: the stopped drone cannot rejoin);
+* the fleet clock (:class:`mission.flight.formation_keeper.FormationKeeper`, when the
+  plan has a clock and ``FlightParams.formation_clock``) runs beside the watch: it
+  speeds up a drone that is behind the plan's clock and slows the others, the clock
+  itself slowing to the slowest drone;
 * a drone ``lag_waypoints`` waypoints behind the most advanced one makes the drones
-  ahead hold until it caught up, then the fleet resumes;
+  ahead hold until it caught up, then the fleet resumes. With the fleet clock a drone
+  ahead is held only where the plan says it may wait (standing in its hold at a
+  ``hold_safe`` waypoint, :func:`mission.paths.separation.hold_clearance`: no other
+  drone's nearby legs pass within the separation); until it gets to one it flies on at
+  the clock's slowest ratio. Without the clock they hold where they are;
 * a drone that flew its sortie is sent home if its mission does not end with RTL or
   LAND, and counts as landed once on the ground (or lost, if its link goes on the way
   home: its own failsafe brings it back);
@@ -28,6 +36,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mission.errors import FlightError
 from mission.flight.drone_run import ACTIVE, DroneRun, command_all
+from mission.flight.formation_keeper import FormationKeeper
 from mission.flight.landing import wait_landed
 from mission.flight.operator import Operator
 from mission.flight.params import FlightParams
@@ -46,13 +55,15 @@ class SortieWatch:
     """
 
     def __init__(self, runs: Sequence[DroneRun], k: int, params: FlightParams, operator: Operator, *,
-                 event: Callable[[str, str], None], refresh: Callable[[], None]) -> None:
+                 event: Callable[[str, str], None], refresh: Callable[[], None],
+                 keeper: FormationKeeper | None = None) -> None:
         self.runs = list(runs)
         self.k = k
         self.params = params
         self.operator = operator
         self.event = event
         self.refresh = refresh
+        self.keeper = keeper if keeper is not None and keeper.enabled else None
         #: names of the drones the others hold for (they fell behind)
         self.paused_by: set[str] = set()
         self.outcome = ""
@@ -139,14 +150,19 @@ class SortieWatch:
                 behind_since.pop(r.name, None)
         if laggards and not self.paused_by:
             names = ", ".join(f"{r.name} (wp {idx[r.name]}, lead {lead})" for r in laggards)
-            self.event("WARNING", f"{names} fell behind; the others hold until it catches up")
-            ahead = [r for r in active if r not in laggards and r.status == "flying"]
-            await self._command("hold", ahead)
-            for r in ahead:
-                r.status = "paused"
+            where = " at their next hold-safe waypoint" if self.keeper else ""
+            self.event("WARNING", f"{names} fell behind; the others hold{where} until it catches up")
             for r in laggards:
                 r.status = "behind"
             self.paused_by = {r.name for r in laggards}
+        if laggards and self.paused_by:
+            ahead = [r for r in active if r not in laggards and r.status == "flying"]
+            if self.keeper is not None:
+                ahead = [r for r in ahead if self.keeper.at_safe_hold(r)]
+            if ahead:
+                await self._command("hold", ahead)
+                for r in ahead:
+                    r.status = "paused"
         elif self.paused_by and not laggards:
             paused = [r for r in active if r.status == "paused" and not r.finished()]
             self.event("INFO", f"{', '.join(sorted(self.paused_by))} caught up; resuming")
@@ -179,9 +195,22 @@ class SortieWatch:
 
     async def run(self) -> None:
         """Watch until every drone flew its sortie and landed (see the module docstring)."""
-        p = self.params
-        deadline = time.monotonic() + p.sortie_timeout_s
+        deadline = time.monotonic() + self.params.sortie_timeout_s
         behind_since: dict[str, float] = {}
+        clock = asyncio.get_running_loop().create_task(self.keeper.run()) if self.keeper else None
+        try:
+            await self._watch(deadline, behind_since)
+        finally:
+            if clock is not None:
+                clock.cancel()
+                try:
+                    await clock
+                except asyncio.CancelledError:
+                    pass
+                self.event("INFO", f"sortie {self.k}: {self.keeper.summary()}")
+
+    async def _watch(self, deadline: float, behind_since: dict[str, float]) -> None:
+        p = self.params
         aborted = False
         holding = False
         while True:

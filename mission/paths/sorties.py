@@ -36,14 +36,17 @@ import numpy as np
 
 from mission.errors import CheckError, MissionError
 from mission.paths.separation import check_separation, hold_clearance
-from mission.paths.sync import LegTiming, sync_from_profile
-from mission.paths.timeline import Schedule, fleet_schedule
+from mission.paths.sync import MIN_HORIZONTAL_SHARE, LegTiming, absorb_waits, sync_from_profile
+from mission.paths.timeline import Schedule, common_departures, fleet_schedule
 from mission.paths.transit import TransitRouter, formup_leader, transit_legs
 
 log = logging.getLogger(__name__)
 
 #: Below this height ArduCopter's NAV_LAND descends at LAND_SPEED (LAND_ALT_LOW, 10 m).
 LAND_ALT_LOW_M = 10.0
+#: Every drone stops this long (whole seconds, as ArduPilot stores a hold) at a waypoint
+#: before a leg some drone flies (nearly) vertically (see :func:`build_sortie`).
+SETTLE_HOLD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,8 @@ class SortiePath:
     gimbal_pitch_deg : (m,) float, commanded gimbal pitch (0 = forward on transit).
     photo : (m,) bool.
     timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
-    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold).
+    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync wait, photo hold, and
+        :data:`SETTLE_HOLD_S` before a leg some drone flies vertically).
     wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
     routed_in, routed_out : the approach / return was flown in formation around the
@@ -235,15 +239,33 @@ def build_sortie(
         horiz_m=timing.horiz_m,
         dz_m=timing.dz_m,
     )
-    hold = np.zeros((n_uav, m))
+    # the hold every drone makes at a waypoint: the photo's, or a settle
+    common_hold = np.where(photo, float(math.ceil(profile.hold_s)), 0.0)
+    # stop before a leg that some drone flies (nearly) vertically: a waypoint passed
+    # without a hold is left at the acceptance radius, still moving, sooner the faster
+    # the drone came, and no speed command can make that up on a climb
+    horiz_share = timing.horiz_m / np.maximum(np.hypot(timing.horiz_m, timing.dz_m), 1e-9)
+    settle = np.zeros(m, dtype=bool)
+    settle[2:-2] = (horiz_share[:, 2:-1] < MIN_HORIZONTAL_SHARE).any(axis=0) & ~photo[2:-2]
+    common_hold = np.where(settle, SETTLE_HOLD_S, common_hold)
+    depart = common_departures(leg_t, common_hold)
+    free = ~photo & np.array([k not in ("launch", "takeoff", "land") for k in kinds])
+    # a wait right after a leg no speed can shorten (a climb) is flown as a slower
+    # neighbouring leg where one can be slowed: no rounded hold before a photo
+    timing, shift = absorb_waits(pts, timing, depart, common_hold, free, min_speed_m_s=profile.min_speed_m_s,
+                                 accel_m_s2=profile.accel_m_s2, climb_rate_m_s=profile.climb_rate_m_s,
+                                 descent_rate_m_s=profile.descent_rate_m_s)
+    arrival = timing.arrival_s
     # wait for the slowest drone on every leg but the landing (whole seconds: ArduPilot
     # stores NAV_WAYPOINT's hold time as an integer)
-    wait = np.rint(leg_t[None, :-1] - arrival[:, :-1])
+    ready = depart[None, :-2] + shift[:, :-2] + arrival[:, :-1]
+    wait = np.rint(depart[None, 1:-1] + shift[:, 1:-1] - common_hold[None, 1:-1] - ready)
+    hold = np.zeros((n_uav, m))
     hold[:, 1:-1] = np.maximum(wait, 0.0)
     hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
     waits = hold.copy()
-    hold[:, photo] += math.ceil(profile.hold_s)
-    schedule = fleet_schedule(leg_t, arrival, hold, hold[0] - waits[0])
+    hold += common_hold[None, :]
+    schedule = fleet_schedule(leg_t, arrival, hold, common_hold, shift_s=shift)
     clear = hold_clearance(pts)
     hold, waits, schedule, moved = place_waits(pts, hold, waits, schedule, clear,
                                                min_separation_m=params.min_separation_m, kinds=tuple(kinds))

@@ -5,14 +5,20 @@ has a shortest time at the cruise speed. The slowest of them sets the leg time T
 (so nobody flies faster than ``cruise_speed_m_s <= max_speed_m_s``), and every other
 drone gets the horizontal speed that makes it take exactly T_j.
 
-Timing model (ArduCopter's waypoint controller, simplified): the drone starts and
-ends each leg at rest, accelerates at ``accel_m_s2`` up to the commanded horizontal
-speed v (trapezoidal profile, time ``L / v + v / a`` when ``L >= v**2 / a``, else the
-triangular ``2 sqrt(L / a)``), and vertical motion is limited by the climb and
-descent rates. For a leg time T the speed solving ``L / v + v / a = T`` is the
-smaller root of ``v**2 - a T v + a L = 0``. Speeds below ``min_speed_m_s`` are raised
-to it: that drone arrives early, which is the reported arrival spread (the export
-turns it into extra hold time at the waypoint, in whole seconds as ArduPilot stores it).
+Timing model (the way ArduCopter's AC_WPNav and the simulator fly a leg): the drone
+flies the straight 3D line from rest to rest, accelerating at ``accel_m_s2`` up to the
+line speed ``v3``, the largest speed whose horizontal component is within the
+commanded horizontal speed and whose vertical component is within the climb or descent
+rate (AC_WPNav limits the track speed by WPNAV_SPEED, WPNAV_SPEED_UP and _DN projected
+onto the track; :mod:`sim.pointmass` does the same). The time is the trapezoid
+``L / v3 + v3 / a`` on the line's length L when ``L >= v3**2 / a``, else the triangular
+``2 sqrt(L / a)``. For a leg time T the line speed solving ``L / v3 + v3 / a = T`` is
+the smaller root of ``v3**2 - a T v3 + a L = 0``, and the commanded horizontal speed
+is its horizontal component. Where the vertical rate bounds the line speed, no
+horizontal speed makes the drone faster; speeds below ``min_speed_m_s`` are raised to
+it: either way that drone arrives early, which is the reported arrival spread (the
+export turns it into extra hold time at the waypoint, in whole seconds as ArduPilot
+stores it). A leg with no horizontal part is flown at the climb or descent rate.
 """
 
 from __future__ import annotations
@@ -55,6 +61,34 @@ def vertical_time_s(dz_m: np.ndarray, climb_rate_m_s: float, descent_rate_m_s: f
     """Time the vertical part of a leg needs at the climb/descent rate limits."""
     dz = np.asarray(dz_m, dtype=np.float64)
     return np.where(dz >= 0.0, dz / climb_rate_m_s, -dz / descent_rate_m_s)
+
+
+def line_speed_limits(horiz_m: np.ndarray, dz_m: np.ndarray, speed_m_s, min_speed_m_s, climb_rate_m_s: float,
+                      descent_rate_m_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The speed along a leg's 3D line (arrays, broadcast): its largest value with the
+    horizontal component at most ``speed_m_s`` and the vertical one within the climb or
+    descent rate, its value at the horizontal ``min_speed_m_s`` (inf for a vertical
+    leg: no horizontal speed slows it), and the horizontal share ``uh`` of the line
+    (module docstring)."""
+    h = np.asarray(horiz_m, dtype=np.float64)
+    z = np.asarray(dz_m, dtype=np.float64)
+    length = np.hypot(h, z)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uh = np.where(length > 0, h / length, 0.0)
+        uz = np.where(length > 0, np.abs(z) / length, 0.0)
+        rate = np.where(z >= 0.0, climb_rate_m_s, descent_rate_m_s)
+        v_vert = np.where(uz > 1e-9, rate / uz, np.inf)
+        v_horiz = np.where(uh > 1e-9, np.asarray(speed_m_s, dtype=np.float64) / uh, np.inf)
+        v_floor = np.where(uh > 1e-9, np.asarray(min_speed_m_s, dtype=np.float64) / uh, np.inf)
+    return np.minimum(v_horiz, v_vert), v_floor, uh
+
+
+def leg_time_s(horiz_m: np.ndarray, dz_m: np.ndarray, speed_m_s: np.ndarray, *, accel_m_s2: float,
+               climb_rate_m_s: float, descent_rate_m_s: float) -> np.ndarray:
+    """Rest-to-rest time of legs flown at the horizontal speed ``speed_m_s`` (arrays,
+    broadcast; the module docstring's model)."""
+    v3, _, _ = line_speed_limits(horiz_m, dz_m, speed_m_s, 0.0, climb_rate_m_s, descent_rate_m_s)
+    return trapezoid_time_s(np.hypot(horiz_m, dz_m), v3, accel_m_s2)
 
 
 @dataclass(frozen=True)
@@ -108,16 +142,22 @@ def sync_legs(
     if p.ndim != 3 or p.shape[2] != 3:
         raise MissionError(f"points_m must be (n_uav, m, 3), got shape {p.shape}")
     v_top = min(float(cruise_speed_m_s), float(max_speed_m_s))
+    a = float(accel_m_s2)
     d = np.diff(p, axis=1)
     horiz = np.hypot(d[..., 0], d[..., 1])
     horiz = np.where(horiz < HORIZ_EPS_M, 0.0, horiz)
     dz = d[..., 2]
-    t_vert = vertical_time_s(dz, climb_rate_m_s, descent_rate_m_s)
-    t_min = np.maximum(trapezoid_time_s(horiz, v_top, accel_m_s2), t_vert)
+    length = np.hypot(horiz, dz)
+    v3_top, v3_floor, uh = line_speed_limits(horiz, dz, v_top, float(min_speed_m_s), climb_rate_m_s,
+                                             descent_rate_m_s)
+    t_min = trapezoid_time_s(length, v3_top, a)
     leg_t = t_min.max(axis=0) if p.shape[0] else np.zeros(d.shape[1])
-    speed = speed_for_time(horiz, np.broadcast_to(leg_t, horiz.shape), accel_m_s2)
-    speed = np.where(horiz > 0.0, np.clip(speed, min_speed_m_s, v_top), v_top)
-    arrival = np.maximum(trapezoid_time_s(horiz, speed, accel_m_s2), t_vert)
+    v3 = speed_for_time(length, np.broadcast_to(leg_t, length.shape), a)
+    v3 = np.clip(v3, np.minimum(v3_floor, v3_top), v3_top)
+    # the horizontal component of the line speed; where the climb rate bounds the line,
+    # a faster horizontal command changes nothing and the floor is what the item says
+    speed = np.where(horiz > 0.0, np.maximum(v3 * uh, float(min_speed_m_s)), v_top)
+    arrival = trapezoid_time_s(length, v3, a)
     spread = arrival.max(axis=0) - arrival.min(axis=0) if p.shape[0] else np.zeros(d.shape[1])
     unsynced = t_min.max(axis=0) - t_min.min(axis=0) if p.shape[0] else np.zeros(d.shape[1])
     return LegTiming(
@@ -129,6 +169,99 @@ def sync_legs(
         horiz_m=horiz,
         dz_m=dz,
     )
+
+
+#: Waits shorter than this are left to the hold (s).
+WAIT_EPS_S = 0.05
+#: A leg with a smaller horizontal share of its length cannot be slowed.
+MIN_HORIZONTAL_SHARE = 0.1
+
+
+def absorb_waits(
+    points_m: np.ndarray,
+    timing: LegTiming,
+    depart_s: np.ndarray,
+    hold_s: np.ndarray,
+    free: np.ndarray,
+    *,
+    min_speed_m_s: float,
+    accel_m_s2: float,
+    climb_rate_m_s: float,
+    descent_rate_m_s: float,
+) -> tuple[LegTiming, np.ndarray]:
+    """Fly slower instead of waiting where a leg the climb rate bounds ends early.
+
+    A drone that is early at waypoint w waits there (a hold, in whole seconds for
+    ArduPilot: up to half a second off, on a leg no speed command can correct, right
+    before a viewpoint's photo). Where a neighbouring leg can be slowed it takes the
+    wait instead, to the second: *forward*, when w is free (no photo, not take-off or
+    landing) the drone leaves w on arrival and flies leg w -> w + 1 slower to arrive on
+    time; else *backward*, when w - 1 is free it flies leg w - 2 -> w - 1 slower, leaves
+    w - 1 on arrival and gets to w on time. A leg is slowed at most to the
+    horizontal ``min_speed_m_s`` (what is left stays a wait) and only if its horizontal
+    share is at least :data:`MIN_HORIZONTAL_SHARE` of its length.
+
+    Parameters
+    ----------
+    points_m : (n_uav, m, 3) float
+    timing : LegTiming of the m - 1 legs (the last, the landing, is left alone).
+    depart_s, hold_s : (m,) float
+        The formation's common departure from each waypoint and the hold every drone
+        makes there (photo, settle; :mod:`mission.paths.timeline`): a drone must be at w
+        by ``depart_s[w] - hold_s[w]`` (plus its own departure shift at a free one).
+    free : (m,) bool
+        Waypoints a drone may leave at its own time (no photo).
+    min_speed_m_s, accel_m_s2, climb_rate_m_s, descent_rate_m_s : the timing model.
+
+    Returns
+    -------
+    timing : the legs' new times and speeds.
+    shift_s : (n_uav, m) float, when each drone leaves each waypoint less the common
+        departure (negative: earlier).
+    """
+    p = np.asarray(points_m, dtype=np.float64)
+    n, m = p.shape[:2]
+    arr = timing.arrival_s.copy()
+    speed = timing.speed_m_s.copy()
+    horiz, dz = timing.horiz_m, timing.dz_m
+    length = np.hypot(horiz, dz)
+    a = float(accel_m_s2)
+    _, v_floor, uh = line_speed_limits(horiz, dz, np.inf, min_speed_m_s, climb_rate_m_s, descent_rate_m_s)
+    slowable = (uh >= MIN_HORIZONTAL_SHARE) & np.isfinite(v_floor)
+    t_slowest = np.where(slowable, trapezoid_time_s(length, np.where(slowable, v_floor, 1.0), a), 0.0)
+    depart = np.asarray(depart_s, dtype=np.float64)
+    hold = np.asarray(hold_s, dtype=np.float64)
+    due_s = depart - hold
+    shift = np.zeros((n, m))
+
+    def set_leg(i: int, leg: int, t_s: float) -> None:
+        arr[i, leg] = t_s
+        v3 = float(speed_for_time(length[i, leg], t_s, a))
+        speed[i, leg] = max(v3 * uh[i, leg], float(min_speed_m_s))
+
+    for i in range(n):
+        for w in range(2, m - 1):
+            ready = depart[w - 1] + shift[i, w - 1] + arr[i, w - 1]
+            if due_s[w] - ready <= WAIT_EPS_S:
+                continue
+            if free[w - 1] and w - 2 >= 1 and shift[i, w - 1] == 0 and slowable[i, w - 2]:
+                start = depart[w - 2] + shift[i, w - 2]
+                leave = due_s[w] - arr[i, w - 1]  # leave w - 1 then, get to w on time
+                t_new = min(leave - hold[w - 1] - start, t_slowest[i, w - 2])
+                if t_new > arr[i, w - 2] + WAIT_EPS_S:
+                    set_leg(i, w - 2, t_new)
+                    shift[i, w - 1] = start + t_new + hold[w - 1] - depart[w - 1]
+                    continue
+            if free[w] and w < m - 2 and slowable[i, w]:  # m - 2: the landing leg
+                leave = ready + hold[w]
+                t_new = min(due_s[w + 1] - leave, t_slowest[i, w])
+                if t_new > arr[i, w] + WAIT_EPS_S:
+                    set_leg(i, w, t_new)
+                    shift[i, w] = leave - depart[w]
+    out = LegTiming(leg_time_s=timing.leg_time_s, speed_m_s=speed, arrival_s=arr,
+                    spread_s=timing.spread_s, unsynced_spread_s=timing.unsynced_spread_s,
+                    horiz_m=horiz, dz_m=dz)
+    return out, shift
 
 
 def sync_from_profile(points_m: np.ndarray, profile) -> LegTiming:
@@ -146,10 +279,15 @@ def sync_from_profile(points_m: np.ndarray, profile) -> LegTiming:
 
 __all__ = [
     "HORIZ_EPS_M",
+    "MIN_HORIZONTAL_SHARE",
+    "WAIT_EPS_S",
+    "absorb_waits",
     "LegTiming",
-    "trapezoid_time_s",
+    "leg_time_s",
+    "line_speed_limits",
     "speed_for_time",
-    "vertical_time_s",
-    "sync_legs",
     "sync_from_profile",
+    "sync_legs",
+    "trapezoid_time_s",
+    "vertical_time_s",
 ]

@@ -20,8 +20,9 @@ the drone's own leg time, which the in-flight fleet clock absorbs
 reaches the ground after its own NAV_LAND time. The launch point (index 0) is left
 ``leg_time_s[0]`` before the start (the take-off climb).
 
-A wait moved to an earlier waypoint (:func:`mission.paths.sorties.place_waits`) makes
-that drone leave the earlier waypoint later: ``depart_s`` is per drone, ``(n_uav, m)``.
+A wait flown as a slower leg (:func:`mission.paths.sync.absorb_waits`) or moved to an
+earlier waypoint (:func:`mission.paths.sorties.place_waits`) makes that drone leave a
+waypoint without a photo at its own time: ``depart_s`` is per drone, ``(n_uav, m)``.
 
 Motion model between the times (:func:`positions_at`): straight along the leg at
 constant speed from the departure to the target arrival, standing still from the
@@ -30,9 +31,8 @@ check (:func:`mission.paths.checks.check_separation`).
 
 Progress along a leg (:func:`leg_time_fraction`): for the fleet clock, the share of
 the leg's planned time at which a drone that is a share ``f`` of the leg's length along
-it should be there: the rest-to-rest trapezoidal speed profile of the timing model
-(:func:`mission.paths.sync.trapezoid_time_s`), or linear on a leg whose time the climb
-or descent rate sets. :func:`along_path_m` projects flown positions onto a drone's
+it should be there: the rest-to-rest trapezoidal speed profile along the leg's 3D line
+of the timing model (:mod:`mission.paths.sync`). :func:`along_path_m` projects flown positions onto a drone's
 planned polyline, keeping to the order of the legs.
 """
 
@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.errors import MissionError
-from mission.paths.sync import HORIZ_EPS_M, trapezoid_time_s, vertical_time_s
+from mission.paths.sync import HORIZ_EPS_M, line_speed_limits, trapezoid_time_s
 
 
 @dataclass(frozen=True)
@@ -63,8 +63,26 @@ class Schedule:
         return float(self.arrive_s[:, -1].max())
 
 
+def common_departures(leg_time_s: np.ndarray, photo_hold_s: np.ndarray) -> np.ndarray:
+    """(m,) float: when the formation leaves each waypoint (module docstring); the
+    launch ``leg_time_s[0]`` before the start, the landing point at the last drone's
+    touchdown on the slowest landing."""
+    leg_t = np.asarray(leg_time_s, dtype=np.float64)
+    ph = np.asarray(photo_hold_s, dtype=np.float64)
+    m = len(leg_t) + 1
+    d = np.zeros(m)
+    if m < 2:
+        return d
+    d[0] = -leg_t[0]
+    for w in range(2, m - 1):
+        d[w] = d[w - 1] + leg_t[w - 1] + ph[w]
+    if m > 2:
+        d[-1] = d[-2] + leg_t[-1]
+    return d
+
+
 def fleet_schedule(leg_time_s: np.ndarray, arrival_s: np.ndarray, hold_s: np.ndarray,
-                   photo_hold_s: np.ndarray) -> Schedule:
+                   photo_hold_s: np.ndarray, *, shift_s: np.ndarray | None = None) -> Schedule:
     """The common schedule of a sortie (module docstring).
 
     Parameters
@@ -78,6 +96,9 @@ def fleet_schedule(leg_time_s: np.ndarray, arrival_s: np.ndarray, hold_s: np.nda
         Each drone's hold at each waypoint, as in its mission.
     photo_hold_s : (m,) float
         The part of the hold every drone has (the photo hold).
+    shift_s : (n_uav, m) float or None
+        When a drone leaves a waypoint less the formation's departure (a wait flown as
+        a slower leg, :func:`mission.paths.sync.absorb_waits`).
 
     Returns
     -------
@@ -94,11 +115,9 @@ def fleet_schedule(leg_time_s: np.ndarray, arrival_s: np.ndarray, hold_s: np.nda
     if m < 2:
         z = np.zeros((n, m))
         return Schedule(z, z.copy())
-    d = np.zeros(m)
-    d[0] = -leg_t[0]
-    for w in range(2, m - 1):
-        d[w] = d[w - 1] + leg_t[w - 1] + ph[w]
-    depart = np.broadcast_to(d, (n, m)).copy()
+    depart = np.broadcast_to(common_departures(leg_t, ph), (n, m)).copy()
+    if shift_s is not None:
+        depart[:, 2:-1] += np.asarray(shift_s, dtype=np.float64)[:, 2:-1]
     arrive = depart - hold
     arrive[:, 0] = depart[:, 0]
     arrive[:, 1] = depart[:, 1] = 0.0
@@ -137,26 +156,24 @@ def knots(points_m: np.ndarray, depart_s: np.ndarray, arrive_s: np.ndarray) -> t
 def leg_time_fraction(frac: np.ndarray, horiz_m: np.ndarray, dz_m: np.ndarray, speed_m_s: np.ndarray, *,
                       accel_m_s2: float, climb_rate_m_s: float, descent_rate_m_s: float) -> np.ndarray:
     """Share of a rest-to-rest leg's flying time at which the drone is a share ``frac``
-    of the leg's length along it (arrays, broadcast; module docstring).
-
-    The horizontal trapezoid of :func:`mission.paths.sync.trapezoid_time_s` at the leg's
-    commanded ``speed_m_s``, or linear where the vertical rate makes the leg longer.
-    """
+    of the leg's length along it (arrays, broadcast; module docstring): the trapezoid
+    along the leg's 3D line at the line speed of :func:`mission.paths.sync.line_speed_limits`
+    for the commanded horizontal ``speed_m_s``."""
     f = np.clip(np.asarray(frac, dtype=np.float64), 0.0, 1.0)
-    L = np.asarray(horiz_m, dtype=np.float64)
-    v = np.maximum(np.asarray(speed_m_s, dtype=np.float64), 1e-6)
+    L = np.hypot(np.asarray(horiz_m, dtype=np.float64), np.asarray(dz_m, dtype=np.float64))
+    v, _, _ = line_speed_limits(horiz_m, dz_m, speed_m_s, 0.0, climb_rate_m_s, descent_rate_m_s)
+    v = np.maximum(v, 1e-6)
     a = float(accel_m_s2)
-    t_h = trapezoid_time_s(L, v, a)
-    t_v = vertical_time_s(dz_m, climb_rate_m_s, descent_rate_m_s)
+    t_total = trapezoid_time_s(L, v, a)
     s = f * L
     full = L >= v * v / a
     d_acc = np.where(full, v * v / (2 * a), L / 2)
     with np.errstate(invalid="ignore", divide="ignore"):
         t_cruise = v / a + (s - d_acc) / v
         t_s = np.where(s <= d_acc, np.sqrt(2 * s / a),
-                       np.where(s >= L - d_acc, t_h - np.sqrt(2 * np.maximum(L - s, 0.0) / a), t_cruise))
-        share = np.where(t_h > 0, t_s / t_h, f)
-    return np.where((L > HORIZ_EPS_M) & (t_h >= t_v), np.clip(share, 0.0, 1.0), f)
+                       np.where(s >= L - d_acc, t_total - np.sqrt(2 * np.maximum(L - s, 0.0) / a), t_cruise))
+        share = np.where(t_total > 0, t_s / t_total, f)
+    return np.where(L > HORIZ_EPS_M, np.clip(share, 0.0, 1.0), f)
 
 
 def along_path_m(points_m: np.ndarray, poly_m: np.ndarray, *, window: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -201,4 +218,4 @@ def along_path_m(points_m: np.ndarray, poly_m: np.ndarray, *, window: int = 2) -
     return along, off
 
 
-__all__ = ["Schedule", "along_path_m", "fleet_schedule", "knots", "leg_time_fraction", "positions_at"]
+__all__ = ["Schedule", "along_path_m", "common_departures", "fleet_schedule", "knots", "leg_time_fraction", "positions_at"]

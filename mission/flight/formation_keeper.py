@@ -1,0 +1,320 @@
+"""Keeping the formation on the plan's clock in flight (:class:`FormationKeeper`): each
+drone's progress from its telemetry, the fleet clock (:mod:`mission.flight.fleet_clock`)
+and the speed commands it asks for.
+
+Progress (:class:`DroneProgress`). The drone flies to the waypoint after the last one
+its autopilot passed (mission progress, :meth:`mission.flight.drone_run.DroneRun.waypoint_index`).
+Its latest position is projected onto that leg (previous waypoint -> next) and the
+share ``f`` of the leg's length becomes a planned time between the previous
+waypoint's departure and this one's arrival (:func:`mission.paths.timeline.leg_time_fraction`:
+the rest-to-rest speed profile of the plan). Within ``ARRIVE_RADIUS_M`` of the
+waypoint it stands in its hold: its progress is the planned arrival plus the flight time
+since it got there, at most the planned departure. Left out of the clock: a drone
+before its first leg, on its landing leg (not synchronised), or whose position is older
+than ``STALE_WALL_S`` (a lossy or lost link: it flies on at its last speed, and a lost
+link stops the fleet in :mod:`mission.flight.watch`).
+
+Speed commands. A ratio from the clock becomes ``ratio x`` the plan's speed for the leg
+(missions.json ``speed_m_s``), within the vehicle's ``min_speed_m_s`` and
+``max_speed_m_s`` (missions.json ``vehicle``), sent with
+:meth:`mission.flight.vehicles.Vehicle.set_speed` (MAV_CMD_DO_CHANGE_SPEED as a
+COMMAND_LONG). What the autopilots do with it, and why the ratio is re-sent after each
+waypoint: ArduCopter (ArduPilot master, ``ArduCopter/GCS_MAVLink_Copter.cpp``
+``handle_MAV_CMD_DO_CHANGE_SPEED`` -> ``Mode::set_speed_NE_ms`` -> ``AC_WPNav::set_speed_NE_ms``)
+changes the speed of the leg being flown at once (``update_track_with_speed_accel_limits``)
+and keeps it for later legs, but the mission's own DO_CHANGE_SPEED item before the next
+waypoint (``ModeAuto::do_change_speed``, run by AP_Mission when the waypoint completes)
+sets the planned speed again; PX4 (``navigator_main.cpp``, VEHICLE_CMD_DO_CHANGE_SPEED ->
+``Navigator::set_cruising_speed``, applied to the current setpoint by
+``MissionBase::cruising_speed_sp_update``) does the same, and its mission items issue
+the same vehicle command (``MissionBlock::issue_command``). So the ratio is applied on
+top of the plan's leg speed and re-sent after each waypoint; one command at a time per
+vehicle (a second one waits for the first: mavsdk 4.1 crosses the acks of two commands
+in flight to one vehicle), a newer ratio replacing one not yet sent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from mission.config.vehicle_profile import VehicleProfile
+from mission.errors import FlightError
+from mission.flight.drone_run import ACTIVE, DroneRun
+from mission.flight.fleet_clock import ClockParams, DroneInput, FleetClock
+from mission.flight.frames import geodetic_to_enu
+from mission.paths.sync import HORIZ_EPS_M
+from mission.paths.timeline import leg_time_fraction
+
+log = logging.getLogger(__name__)
+
+#: A drone this close to its next waypoint stands in its hold there (m).
+ARRIVE_RADIUS_M = 0.75
+#: A position older than this (wall s) leaves the drone out of the clock.
+STALE_WALL_S = 0.5
+#: Wall seconds between two updates of the clock.
+PERIOD_WALL_S = 0.02
+#: A leg with a smaller horizontal share of its length is left to the climb rate.
+MIN_HORIZONTAL_SHARE = 0.1
+
+
+@dataclass(frozen=True)
+class LegPlan:
+    """One drone's sortie as the clock sees it; arrays have one row per waypoint.
+
+    enu : (n, 3) float, the waypoints (ENU of the flight's origin).
+    speed_m_s : (n,) float, the plan's speed of the leg into each waypoint.
+    arrive_s, depart_s : (n,) float, the planned clock.
+    horiz_m, dz_m : (n,) float, the leg into each waypoint (0 for the first).
+    controllable : (n,) bool, the horizontal speed changes the leg's time (not a
+        vertical leg, not the landing).
+    landing : (n,) bool; hold_safe : (n,) bool.
+    """
+
+    enu: np.ndarray
+    speed_m_s: np.ndarray
+    arrive_s: np.ndarray
+    depart_s: np.ndarray
+    horiz_m: np.ndarray
+    dz_m: np.ndarray
+    controllable: np.ndarray
+    landing: np.ndarray
+    hold_safe: np.ndarray
+
+
+def leg_plan(run: DroneRun, profile: VehicleProfile) -> LegPlan | None:
+    """The clock's view of ``run``'s sortie; None when the plan has no clock (a
+    missions.json written before it) or no waypoints."""
+    s = run.sortie
+    if s is None or not s.waypoints or len(run.wp_enu) != len(s.waypoints):
+        return None
+    wps = s.waypoints
+    arrive = np.array([w.arrive_s for w in wps])
+    depart = np.array([w.depart_s for w in wps])
+    speed = np.array([w.speed_m_s for w in wps])
+    if not (np.isfinite(arrive).all() and np.isfinite(depart).all()):
+        return None
+    enu = np.asarray(run.wp_enu, dtype=np.float64)
+    d = np.diff(enu, axis=0, prepend=enu[:1])
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    dz = d[:, 2]
+    v = np.where(np.isfinite(speed) & (speed > 0), speed, profile.cruise_speed_m_s)
+    landing = np.array([w.kind == "land" for w in wps])
+    # the horizontal speed sets the leg's time unless the leg is (nearly) vertical; on
+    # a leg the climb rate bounds, a faster command does nothing, a slower one does
+    length = np.hypot(horiz, dz)
+    controllable = (horiz > HORIZ_EPS_M) & (horiz >= MIN_HORIZONTAL_SHARE * length) & ~landing
+    controllable[0] = False
+    return LegPlan(enu, v, arrive, depart, horiz, dz, controllable, landing,
+                   np.array([bool(w.hold_safe) for w in wps]))
+
+
+@dataclass
+class DroneProgress:
+    """Where one drone is on the plan's clock (module docstring)."""
+
+    plan: LegPlan
+    profile: VehicleProfile
+    leg: int = -1
+    arrived_at_s: float | None = None
+    last_pos_wall_s: float = -math.inf
+    last_pos_s: float = math.nan
+    pos_enu: np.ndarray | None = None
+
+    def update(self, leg: int, now_s: float, *, rate: float = 1.0) -> tuple[float, bool, bool, bool]:
+        """(progress_s, moving on a controllable leg, takes part in the clock, holding).
+
+        On a leg the position is ``now_s - last_pos_s`` old (telemetry arrives every
+        0.4-0.6 s of flight at a 20-30x time warp): the progress is carried forward by
+        that age times ``rate``, the drone's speed ratio."""
+        p = self.plan
+        n = len(p.enu)
+        if leg != self.leg:
+            self.leg, self.arrived_at_s = leg, None
+        if leg <= 0 or self.pos_enu is None:
+            return 0.0, False, leg <= 0 and self.pos_enu is not None, False
+        if leg >= n:
+            return float(p.depart_s[-1]), False, False, False
+        if p.landing[leg]:
+            return float(p.depart_s[leg - 1]), False, False, False
+        a, b = p.enu[leg - 1], p.enu[leg]
+        x = self.pos_enu
+        if self.arrived_at_s is None and float(np.linalg.norm(x - b)) <= ARRIVE_RADIUS_M:
+            self.arrived_at_s = now_s
+        if self.arrived_at_s is not None:
+            prog = min(float(p.depart_s[leg]), float(p.arrive_s[leg]) + (now_s - self.arrived_at_s))
+            return prog, False, True, True
+        ab = b - a
+        den = float(ab @ ab)
+        f = float(np.clip((x - a) @ ab / den, 0.0, 1.0)) if den > 1e-9 else 1.0
+        g = float(leg_time_fraction(f, p.horiz_m[leg], p.dz_m[leg], p.speed_m_s[leg],
+                                    accel_m_s2=self.profile.accel_m_s2, climb_rate_m_s=self.profile.climb_rate_m_s,
+                                    descent_rate_m_s=self.profile.descent_rate_m_s))
+        t0, t1 = float(p.depart_s[leg - 1]), float(p.arrive_s[leg])
+        age = max(0.0, now_s - self.last_pos_s) if math.isfinite(self.last_pos_s) else 0.0
+        prog = min(t1, t0 + g * (t1 - t0) + age * rate) if g < 1.0 else t1
+        return prog, bool(p.controllable[leg]), True, False
+
+
+@dataclass
+class KeeperStats:
+    """What the keeper did in one sortie: commands sent (and failed) per drone, the
+    largest progress spread and lag seen (planned s)."""
+
+    commands: dict[str, int] = field(default_factory=dict)
+    failed: dict[str, int] = field(default_factory=dict)
+    max_spread_s: float = 0.0
+    max_lag_s: float = 0.0
+
+
+class FormationKeeper:
+    """The fleet clock of one sortie, fed from telemetry, sending speed commands.
+
+    ``runs`` : the sortie's drones; ``profile`` : the vehicle envelope; ``now_s()`` :
+    flight seconds since the mission start; ``active(run)`` : whether the watch lets
+    the clock command it (not paused, not stopped).
+    """
+
+    def __init__(self, runs: Sequence[DroneRun], profile: VehicleProfile, *, now_s: Callable[[], float],
+                 params: ClockParams = ClockParams(),
+                 active: Callable[[DroneRun], bool] = lambda r: r.status in ACTIVE) -> None:
+        self.profile = profile
+        self.now_s = now_s
+        self.active = active
+        self.clock = FleetClock(params)
+        self.stats = KeeperStats()
+        self.drones: dict[str, tuple[DroneRun, DroneProgress]] = {}
+        self.inputs: dict[str, DroneInput] = {}
+        self.holding: set[str] = set()
+        self._pending: dict[str, float] = {}
+        self._sending: set[str] = set()
+        self._tasks: set[asyncio.Task] = set()
+        self._closed = False
+        for r in runs:
+            lp = leg_plan(r, profile)
+            if lp is None:
+                continue
+            prog = DroneProgress(lp, profile)
+            self.drones[r.name] = (r, prog)
+            r.vehicle.add_listener(self._listener(r, prog))
+
+    @property
+    def enabled(self) -> bool:
+        """The plan has a clock for every drone of the sortie."""
+        return bool(self.drones)
+
+    def _listener(self, run: DroneRun, prog: DroneProgress) -> Callable[[Any, str, Any], None]:
+        def on_telemetry(v: Any, kind: str, payload: Any) -> None:
+            if self._closed:  # a keeper of an earlier sortie
+                return
+            st = v.state
+            if kind == "position" and math.isfinite(st.lat_deg):
+                prog.pos_enu = np.array(geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, run.origin))
+                prog.last_pos_wall_s = time.monotonic()
+                prog.last_pos_s = self.now_s()
+        return on_telemetry
+
+    def progress_s(self, run: DroneRun) -> float | None:
+        """The drone's last progress (planned s), None if it takes no part."""
+        d = self.inputs.get(run.name)
+        return None if d is None else d.progress_s
+
+    def at_safe_hold(self, run: DroneRun) -> bool:
+        """The drone stands in its hold at a waypoint the plan marks hold-safe for it."""
+        entry = self.drones.get(run.name)
+        if entry is None:
+            return False
+        _, prog = entry
+        return run.name in self.holding and 0 < prog.leg < len(prog.plan.enu) and bool(prog.plan.hold_safe[prog.leg])
+
+    def step(self) -> dict[str, float]:
+        """One update: progress of every drone, the clock, the commands due (sent in the
+        background). Returns the ratios asked now."""
+        now = self.now_s()
+        wall = time.monotonic()
+        inputs: dict[str, DroneInput] = {}
+        self.holding.clear()
+        for name, (r, prog) in self.drones.items():
+            if r.sortie is None or not self.active(r):
+                continue
+            progress, moving, part, holding = prog.update(r.waypoint_index(), now, rate=self.clock.sent_ratio(name))
+            if holding:
+                self.holding.add(name)
+            if not part or wall - prog.last_pos_wall_s > STALE_WALL_S:
+                continue
+            inputs[name] = DroneInput(progress, moving and r.status in ("flying", "behind"), prog.leg)
+        self.inputs = inputs
+        due = self.clock.update(now, inputs)
+        if len(inputs) >= 2:
+            self.stats.max_spread_s = max(self.stats.max_spread_s, self.clock.spread_s(inputs))
+        for d in inputs.values():
+            self.stats.max_lag_s = max(self.stats.max_lag_s, self.clock.lag_s(d.progress_s))
+        for name, ratio in due.items():
+            self._pending[name] = ratio
+            if name not in self._sending:
+                self._start_send(name)
+        return due
+
+    def _start_send(self, name: str) -> None:
+        self._sending.add(name)
+        t = asyncio.get_running_loop().create_task(self._send(name), name=f"{name}-speed")
+        self._tasks.add(t)
+        t.add_done_callback(self._tasks.discard)
+
+    async def _send(self, name: str) -> None:
+        run, prog = self.drones[name]
+        try:
+            while name in self._pending:
+                ratio = self._pending.pop(name)
+                leg = prog.leg
+                if not (0 < leg < len(prog.plan.enu)):
+                    continue
+                p = self.profile
+                speed = min(p.max_speed_m_s, max(p.min_speed_m_s, float(prog.plan.speed_m_s[leg]) * ratio))
+                try:
+                    await run.vehicle.set_speed(speed)
+                except FlightError as e:
+                    self.stats.failed[name] = self.stats.failed.get(name, 0) + 1
+                    log.debug("%s", e)
+                    continue
+                if prog.leg == leg:
+                    self.clock.sent(name, ratio, self.now_s())
+                self.stats.commands[name] = self.stats.commands.get(name, 0) + 1
+                log.debug("%s: leg %d speed %.2f m/s (ratio %.2f, lag %.2f s)", name, leg, speed, ratio,
+                          self.clock.lag_s(self.inputs[name].progress_s) if name in self.inputs else math.nan)
+        finally:
+            self._sending.discard(name)
+
+    async def run(self) -> None:
+        """Update every :data:`PERIOD_WALL_S` until cancelled; then wait for the
+        commands in flight."""
+        try:
+            while True:
+                self.step()
+                await asyncio.sleep(PERIOD_WALL_S)
+        finally:
+            self._closed = True
+            for t in list(self._tasks):
+                t.cancel()
+            for t in list(self._tasks):
+                try:
+                    await t
+                except (asyncio.CancelledError, Exception):  # noqa: BLE001 - teardown
+                    pass
+
+    def summary(self) -> str:
+        """One line for the log: commands per drone, largest spread and lag."""
+        s = self.stats
+        cmds = ", ".join(f"{n} {s.commands.get(n, 0)}" + (f" ({s.failed[n]} failed)" if s.failed.get(n) else "")
+                         for n in self.drones)
+        return (f"fleet clock: speed commands {cmds}; largest progress spread {s.max_spread_s:.2f} s, "
+                f"largest lag behind the clock {s.max_lag_s:.2f} s")
+
+
+__all__ = ["ARRIVE_RADIUS_M", "DroneProgress", "FormationKeeper", "KeeperStats", "LegPlan", "leg_plan"]
