@@ -24,13 +24,16 @@ OUT folder (``--plan OUT``; :mod:`mission.replay.planned`) — and measures per 
 * the largest telemetry gap: the longest interval between two position samples with the
   drone in the air (a loaded host can stall the logging process for seconds);
 
-and for the fleet: the smallest separation between two drones both in the air, only
-where telemetry is dense enough to know it (:mod:`mission.replay.separation`), and the
-smallest clearance to the structure flown (:mod:`mission.replay.clearance`).
+and for the fleet: the smallest separation between two drones both in the air over the
+whole flight, and the share of the airborne time it covers (:mod:`mission.replay.separation`),
+the largest spread of the drones' departures from one viewpoint
+(:mod:`mission.replay.formation`), and the smallest clearance to the structure flown
+(:mod:`mission.replay.clearance`); ``FlightReport.fleet`` gathers the formation's figures.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -39,10 +42,11 @@ import numpy as np
 
 from mission.replay.clearance import clearances, model_source, structure_enu
 from mission.replay.geometry import nearest_segment, point_polyline_distance
-from mission.replay.planned import PlannedDrone, planned_from_files, planned_from_out
-from mission.replay.report import DroneReport, FlightReport
-from mission.replay.separation import SEPARATION_MAX_GAP_S, fleet_separation
-from mission.replay.tracks import DroneTrack, drone_track
+from mission.replay.formation import departure_skew
+from mission.replay.planned import PlannedDrone, planned_from_files, planned_from_out, required_separation_m
+from mission.replay.report import DroneReport, FlightReport, fleet_figures
+from mission.replay.separation import SEPARATION_ACCEL_M_S2, SEPARATION_MAX_GAP_S, fleet_separation
+from mission.replay.tracks import DroneTrack, drone_track, unqueued_times
 from mission.telemetry.reader import FlightLog, LoggedMessage, read_flight_log
 from mission.telemetry.topics import EVENTS_TOPIC
 
@@ -163,7 +167,7 @@ def analyse_flight(
     *,
     plan_dir: Path | None = None,
     reach_tol_m: float = 3.0,
-    grid_dt_s: float = 0.5,
+    grid_dt_s: float = 0.1,
     air_height_m: float = 0.5,
     max_gap_s: float = SEPARATION_MAX_GAP_S,
 ) -> tuple[FlightReport, dict[str, Any]]:
@@ -182,13 +186,21 @@ def analyse_flight(
     pmap = {p.drone_id: p for p in planned}
     ids = sorted(set(flog.drone_ids()) | set(pmap))
     tracks: dict[int, dict[str, np.ndarray]] = {}
+    drone_tracks: dict[int, DroneTrack] = {}
     reports: list[DroneReport] = []
     for d in ids:
         p = pmap.get(d)
         tr = drone_track(flog, d, origin[:3], launch_up_m=p.launch_enu[2] if p else None, air_height_m=air_height_m)
         tracks[d] = tr.as_dict()
+        drone_tracks[d] = tr
         reports.append(drone_report(flog, tr, d, p, reach_tol_m=reach_tol_m))
-    min_sep, pair, excluded_s = fleet_separation(tracks, ids, grid_dt_s=grid_dt_s, max_gap_s=max_gap_s)
+    # the formation's figures compare drones with each other: on the vehicles' sending
+    # times, the ground station's queueing taken out (mission.replay.tracks.unqueued_times)
+    fleet_tracks = {d: dict(tr, t=unqueued_times(tr["t"])) for d, tr in tracks.items()}
+    accel = max((p.accel_m_s2 for p in planned), default=SEPARATION_ACCEL_M_S2)
+    sep = fleet_separation(fleet_tracks, ids, grid_dt_s=grid_dt_s, max_gap_s=max_gap_s, accel_m_s2=accel)
+    skew = departure_skew({d: dataclasses.replace(tr, t=fleet_tracks[d]["t"]) for d, tr in drone_tracks.items()},
+                          planned)
     model = model_source(flog, plan_dir)
     min_clear = None
     if model is not None:
@@ -197,7 +209,8 @@ def analyse_flight(
             r.min_clearance_m = clear.get(r.drone_id)
         min_clear = min(clear.values()) if clear else None
     events = [m.data.get("message", "") for m in flog.messages.get(EVENTS_TOPIC, [])]
-    report = FlightReport(reports, min_sep, pair, min_clear, flog.truncated, events,
-                          separation_excluded_s=excluded_s, separation_max_gap_s=float(max_gap_s))
+    report = FlightReport(reports, sep.min_m, sep.pair, min_clear, flog.truncated, events,
+                          separation_excluded_s=sep.excluded_s, separation_max_gap_s=float(max_gap_s),
+                          fleet=fleet_figures(sep, skew, required_separation_m(plan_dir, flog)))
     structure = structure_enu(model, origin) if model is not None else None
     return report, {"tracks": tracks, "planned": planned, "structure_enu": structure}

@@ -40,6 +40,9 @@ class PlannedSortie:
     enu : (n, 3) float, the waypoints, ENU around the origin.
     photo_gimbal : planned (pitch_deg, yaw_deg) per photo waypoint, in photo order.
     seqs : uploaded MAVLink seq of each waypoint (empty when unknown).
+    photo, depart_s, speed_m_s : per waypoint (missions.json; empty without it): a photo
+        there, the planned departure (:mod:`mission.paths.timeline`, NaN when the plan
+        has no clock), the plan's speed of the leg into it.
     """
 
     index: int
@@ -48,15 +51,22 @@ class PlannedSortie:
     photo_gimbal: list[tuple[float, float]]
     takeoff_alt_m: float
     seqs: list[int] = field(default_factory=list)
+    photo: list[bool] = field(default_factory=list)
+    depart_s: list[float] = field(default_factory=list)
+    speed_m_s: list[float] = field(default_factory=list)
 
 
 @dataclass
 class PlannedDrone:
-    """One drone's plan: ``launch_enu`` (3,) float, its sorties in order."""
+    """One drone's plan: ``launch_enu`` (3,) float, its sorties in order, and the
+    vehicle's timing envelope (missions.json ``vehicle``; the 3DR Solo's without it)."""
 
     drone_id: int
     launch_enu: np.ndarray
     sorties: list[PlannedSortie]
+    accel_m_s2: float = 2.5
+    climb_rate_m_s: float = 2.5
+    descent_rate_m_s: float = 1.5
 
 
 def _origin_from(missions: dict | None, log_: FlightLog, plans: dict[str, dict]) -> Origin:
@@ -120,8 +130,13 @@ def _from_missions(missions: dict, plans: dict[str, dict], enu) -> list[PlannedD
                 photos = len(gim)
             if not math.isfinite(takeoff):
                 takeoff = float(pts[0, 2] - launch[2]) if len(pts) else DEFAULT_TAKEOFF_ALT_M
-            sorties.append(PlannedSortie(int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs))
-        drones.append(PlannedDrone(int(d["id"]), launch, sorties))
+            sorties.append(PlannedSortie(
+                int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs,
+                [bool(w.get("photo", False)) for w in wps], [float(w.get("depart_s", math.nan)) for w in wps],
+                [float(w.get("speed_m_s", math.nan)) for w in wps]))
+        veh = missions.get("vehicle") if isinstance(missions.get("vehicle"), dict) else {}
+        drones.append(PlannedDrone(int(d["id"]), launch, sorties, float(veh.get("accel_m_s2", 2.5)),
+                                   float(veh.get("climb_rate_m_s", 2.5)), float(veh.get("descent_rate_m_s", 1.5))))
     return drones
 
 
@@ -182,6 +197,21 @@ def planned_from_files(files: dict[str, bytes], log_: FlightLog) -> tuple[list[P
         where = "missions.json" if missions is not None else "the .plan files"
         raise PlanFileError(f"{where}: not a plan replay can read: {_reason(e)}") from e
     return drones, origin
+
+
+def required_separation_m(out_dir: Path | None, log_: FlightLog) -> float | None:
+    """The plan's required separation (missions.json ``checks.separation.required_m``,
+    of ``out_dir`` or attached to the log); None when there is none."""
+    raw = None
+    if out_dir is not None and (Path(out_dir) / "missions.json").is_file():
+        raw = (Path(out_dir) / "missions.json").read_bytes()
+    elif "missions.json" in log_.attachments:
+        raw = log_.attachments["missions.json"]
+    try:
+        v = json.loads(raw)["checks"]["separation"]["required_m"] if raw is not None else None
+    except (ValueError, KeyError, TypeError):
+        return None
+    return float(v) if isinstance(v, (int, float)) else None
 
 
 def planned_from_out(out_dir: Path, log_: FlightLog) -> tuple[list[PlannedDrone], Origin]:

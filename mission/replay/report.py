@@ -1,5 +1,20 @@
 """The figures of a replayed flight (:class:`DroneReport` per drone, :class:`FlightReport`
-for the fleet) and their table (:func:`format_report`)."""
+for the fleet) and their table (:func:`format_report`).
+
+``FlightReport.fleet`` (``--json``'s ``fleet`` key, :func:`fleet_figures`): how the
+formation flew, measured on the logged tracks:
+
+* ``max_departure_skew_s``: the largest spread of the drones' departures from one
+  viewpoint (:mod:`mission.replay.formation`), with ``departure_skew_at`` (sortie,
+  waypoint index) and ``viewpoints_measured`` / ``viewpoints_planned``;
+* ``min_separation_m``: the smallest separation between two drones in the air over the
+  whole flight (straight across telemetry gaps up to 2 s, :mod:`mission.replay.separation`),
+  its ``min_separation_pair``, ``min_separation_lower_bound_m`` (less what the
+  acceleration limit lets a drone stray from the chord of a gap), and the plan's
+  ``required_separation_m``;
+* ``separation_measured_fraction``: the share of the airborne time (two or more drones
+  in the air, ``airborne_s``) over which that separation was measured.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +22,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from mission.replay.separation import SEPARATION_MAX_GAP_S
+from mission.replay.formation import Skew
+from mission.replay.separation import SEPARATION_MAX_GAP_S, Separation
 
 
 @dataclass
@@ -46,7 +62,8 @@ class FlightReport:
     """The fleet's figures: the drones', the smallest separation between two drones in
     the air (and the pair), the smallest clearance, whether the log was cut short, the
     fleet's events; ``separation_excluded_s`` is the flight time left out of the
-    separation (telemetry gaps longer than ``separation_max_gap_s``)."""
+    separation (telemetry gaps longer than ``separation_max_gap_s``); ``fleet`` the
+    formation's figures (module docstring)."""
 
     drones: list[DroneReport]
     min_separation_m: float | None
@@ -56,11 +73,32 @@ class FlightReport:
     events: list[str]
     separation_excluded_s: float = 0.0
     separation_max_gap_s: float = SEPARATION_MAX_GAP_S
+    fleet: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The report as JSON-ready built-in types (``--json``)."""
         d = asdict(self)
         return json.loads(json.dumps(d, default=float))
+
+
+def _r(v: float | None, nd: int = 3) -> float | None:
+    return None if v is None else round(float(v), nd)
+
+
+def fleet_figures(sep: Separation, skew: Skew, required_m: float | None) -> dict[str, Any]:
+    """The ``fleet`` key of the report (module docstring)."""
+    return {
+        "max_departure_skew_s": _r(skew.max_s),
+        "departure_skew_at": None if skew.worst is None else {"sortie": skew.worst[0], "waypoint": skew.worst[1]},
+        "viewpoints_measured": skew.viewpoints_measured,
+        "viewpoints_planned": skew.viewpoints_planned,
+        "min_separation_m": _r(sep.min_m),
+        "min_separation_pair": None if sep.pair is None else list(sep.pair),
+        "min_separation_lower_bound_m": _r(sep.lower_bound_m),
+        "required_separation_m": required_m,
+        "separation_measured_fraction": _r(sep.measured_fraction, 4),
+        "airborne_s": _r(sep.airborne_s, 1),
+    }
 
 
 def format_report(rep: FlightReport) -> str:
@@ -85,6 +123,13 @@ def format_report(rep: FlightReport) -> str:
     if rep.separation_excluded_s > 0:
         lines.append(f"  not measured over {rep.separation_excluded_s:.1f} s of flight "
                      f"(telemetry gaps longer than {rep.separation_max_gap_s:.1f} s)")
+    fl = rep.fleet
+    if fl:
+        req = fl.get("required_separation_m")
+        lines.append(f"  measured over {100 * (fl.get('separation_measured_fraction') or 0):.1f} % of "
+                     f"{fl.get('airborne_s') or 0:.0f} s airborne" + (f"; required {req:g} m" if req is not None else ""))
+        lines.append(f"largest departure skew at a viewpoint: {f(fl.get('max_departure_skew_s'), '{:.2f}')} s "
+                     f"({fl.get('viewpoints_measured', 0)} of {fl.get('viewpoints_planned', 0)} viewpoints measured)")
     lines.append(f"smallest clearance to the structure: {f(rep.min_clearance_m, '{:.2f}')} m")
     if rep.truncated:
         lines.append("note: the log ends early (no footer): figures cover the flight up to the cut")

@@ -16,6 +16,29 @@ import pymap3d
 from mission.telemetry.reader import FlightLog, LoggedMessage
 
 
+def unqueued_times(t_ns: np.ndarray, *, min_share: float = 0.5, max_shift: float = 4.0) -> np.ndarray:
+    """Log times of position samples with the ground station's queueing taken out.
+
+    The log stamps a sample when the ground station handles it. When its process
+    stalls (a loaded host), the samples the vehicle sent meanwhile are handled in one
+    burst and stamped together, the older ones late by up to the stall (0.7 s of flight
+    at a 20x time warp was seen). A vehicle sends its position at a steady rate, so no
+    two samples were sent much closer than the usual (median) interval: going backwards
+    from the last sample of a burst (the freshest), each one is put at least
+    ``min_share`` of that interval before the next, and moved at most ``max_shift``
+    intervals. ``t_ns`` : (m,) int64 ns, non-decreasing; returns the same shape, never
+    later than logged."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    if len(t) < 3:
+        return t.copy()
+    med = int(np.median(np.diff(t)))
+    step, cap = int(med * min_share), int(med * max_shift)
+    out = t.copy()
+    for k in range(len(t) - 2, -1, -1):
+        out[k] = max(t[k] - cap, min(out[k], out[k + 1] - step))
+    return out
+
+
 def step_series(msgs: list[LoggedMessage], key: str) -> tuple[np.ndarray, list]:
     """The log times ((k,) int64 ns) and values of ``key`` of a stream of state changes."""
     return np.array([m.log_time_ns for m in msgs], dtype=np.int64), [m.data.get(key) for m in msgs]
