@@ -2,7 +2,8 @@
 
 Defaults are a 3DR Solo-like quadcopter (ArduCopter): 5 m/s cruise, 2.5 m/s climb,
 1.5 m/s descent, a 5200 mAh 4S battery good for about 20 minutes of hover with a
-gimbal and camera. Every rate and timeout that the ground station experiences in wall
+gimbal and camera. :func:`wind_config` gives the wind fields of a wind given as speed
+and direction, with the gusts of the Dryden low-altitude model. Every rate and timeout that the ground station experiences in wall
 time (heartbeats, telemetry, link-loss and auto-disarm timeouts, mission-protocol
 retries) is in wall-clock seconds; everything the vehicle flies (speeds, battery
 drain, hold times) is in simulated seconds.
@@ -40,9 +41,12 @@ class VehicleConfig:
     acceptance_radius_m: float = 2.0
     takeoff_alt_m: float = 2.5
     rtl_alt_m: float | None = None  # None: the personality's default (15 m ArduCopter, 60 m PX4)
-    # environment
+    # environment: a steady wind (where it blows to) and a gust per vehicle
+    # (sim.pointmass.Wind: first-order Gauss-Markov per horizontal axis)
     wind_n_m_s: float = 0.0
     wind_e_m_s: float = 0.0
+    gust_sigma_m_s: float = 0.0
+    gust_tau_s: float = 25.0
     gps_noise_m: float = 0.0
     # battery
     capacity_mah: float = 5200.0
@@ -90,6 +94,8 @@ class VehicleConfig:
             check_number("auto_disarm_wall_s", self.auto_disarm_wall_s, lo=0, lo_open=True)
         check_number("wind_n_m_s", self.wind_n_m_s, lo=-30, hi=30)
         check_number("wind_e_m_s", self.wind_e_m_s, lo=-30, hi=30)
+        check_number("gust_sigma_m_s", self.gust_sigma_m_s, lo=0, hi=15)
+        check_number("gust_tau_s", self.gust_tau_s, lo=0.1, hi=3600)
         check_number("gps_noise_m", self.gps_noise_m, lo=0, hi=50)
         check_number("cells", self.cells, lo=1, hi=14, integer=True)
         check_number("current_per_speed_a", self.current_per_speed_a, lo=0)
@@ -104,3 +110,28 @@ class VehicleConfig:
         check_choice("link_loss_action", self.link_loss_action, ("rtl", "land", "none"))
         check_number("mission_max_retries", self.mission_max_retries, lo=1, hi=1000,
                      integer=True)
+
+
+#: Gust standard deviation per m/s of mean wind: the Dryden low-altitude model's
+#: horizontal intensity (MIL-HDBK-1797), 0.1 W20 / (0.177 + 0.000823 h)^0.4 with h in
+#: feet, at 30 m above the ground.
+GUST_SIGMA_PER_WIND = 0.17
+#: The Dryden model's horizontal scale length at 30 m, h / (0.177 + 0.000823 h)^1.2 ft (m).
+GUST_LENGTH_M = 150.0
+
+
+def wind_config(speed_m_s: float, from_deg: float = 0.0, *, gust_sigma_m_s: float | None = None) -> dict:
+    """The :class:`VehicleConfig` wind fields of a wind of ``speed_m_s`` blowing from
+    ``from_deg`` (degrees clockwise from north, meteorological), with gusts of
+    ``gust_sigma_m_s`` (default :data:`GUST_SIGMA_PER_WIND` of the speed) and the
+    correlation time :data:`GUST_LENGTH_M` / speed (the gusts blow past at the wind's
+    speed; at least 1 m/s). Raises :class:`sim.errors.ConfigError` naming the value."""
+    from sim.pointmass import wind_components
+
+    check_number("wind speed", speed_m_s, lo=0, hi=30)
+    check_number("wind direction", from_deg, lo=0, hi=360, hi_open=True)
+    sigma = GUST_SIGMA_PER_WIND * speed_m_s if gust_sigma_m_s is None else gust_sigma_m_s
+    check_number("gust", sigma, lo=0, hi=15)
+    north, east = wind_components(speed_m_s, from_deg)
+    return {"wind_n_m_s": round(north, 6), "wind_e_m_s": round(east, 6), "gust_sigma_m_s": float(sigma),
+            "gust_tau_s": GUST_LENGTH_M / max(1.0, float(speed_m_s))}

@@ -64,12 +64,16 @@ class SimFleet:
         Seed of the vehicles' random generators.
     config : VehicleConfig, optional
         Settings shared by all vehicles (``autopilot`` and ``speedup`` override it).
+    vehicle_configs : sequence of VehicleConfig, optional
+        One per vehicle instead of ``config`` (e.g. one slower vehicle; ``autopilot``
+        and ``speedup`` override each).
     """
 
     def __init__(self, n: int = 4, *, autopilot: str = "ardupilot", speedup: float = 1.0,
                  homes=None, home=None, base_port: int = 14540, bind: str = "127.0.0.1",
                  gcs_host: str = "127.0.0.1", drop: float = 0.0, seed: int = 0,
-                 spacing_m: float = 5.0, config: VehicleConfig | None = None) -> None:
+                 spacing_m: float = 5.0, config: VehicleConfig | None = None,
+                 vehicle_configs=None) -> None:
         check_number("n", n, lo=1, hi=250, integer=True)
         check_choice("autopilot", autopilot, AUTOPILOTS)
         check_number("base_port", base_port, lo=1024, hi=65535 - n, integer=True)
@@ -77,6 +81,10 @@ class SimFleet:
         check_number("spacing_m", spacing_m, lo=0)
         cfg = dataclasses.replace(config or VehicleConfig(), autopilot=autopilot,
                                   speedup=float(speedup))
+        if vehicle_configs is not None and len(vehicle_configs) != n:
+            raise ConfigError("vehicle_configs", f"must have {n} entries, got {len(vehicle_configs)}")
+        cfgs = [cfg] * n if vehicle_configs is None else [
+            dataclasses.replace(c, autopilot=autopilot, speedup=float(speedup)) for c in vehicle_configs]
         if homes is None:
             lat0, lon0, alt0 = home if home is not None else DEFAULT_HOME
             dlon = spacing_m / (111_320.0 * math.cos(math.radians(lat0)))
@@ -93,7 +101,7 @@ class SimFleet:
         try:
             for i in range(n):
                 v = SimVehicle(i + 1, home=tuple(homes[i]), gcs_port=base_port + i,
-                               gcs_host=gcs_host, bind=bind, config=cfg,
+                               gcs_host=gcs_host, bind=bind, config=cfgs[i],
                                rng=np.random.default_rng([seed, i]))
                 if drop:
                     v.set_drop(up=drop, down=drop)

@@ -112,7 +112,7 @@ class GuidanceMixin:
         yaw_rate = self._yaw_rate_override or s.yaw_rate_deg_s
         if kind == "takeoff":
             speed = 0.0
-        wind = (self.config.wind_e_m_s, self.config.wind_n_m_s) if airborne else (0.0, 0.0)
+        wind = self.wind.step(dt) if airborne else (0.0, 0.0)
         airspeed = self.pm.step(
             dt, target, speed_m_s=speed, climb_m_s=climb, descent_m_s=descent,
             accel_m_s2=s.accel_m_s2, max_speed_m_s=s.max_speed_m_s,

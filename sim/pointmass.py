@@ -40,6 +40,15 @@ from the current position each step, i.e. direct pursuit: takeoff, land and RTL'
 climb and descent are vertical, RTL's return is level, as on the real autopilots
 (those phases are chosen by sim.guidance, which sets the targets).
 
+Wind (:class:`Wind`): a steady wind plus a gust per vehicle, added to the air-relative
+velocity. The position controller compensates it (the desired *ground* velocity is
+flown, the air velocity being that less the wind), as ArduCopter's AC_PosControl does:
+the ground track is held and the commanded speed is over the ground, so a wind changes
+the ground speed only where the airspeed limit (``max_speed_m_s``) cuts in (into a head
+wind) and, while the air velocity catches up at ``accel_m_s2``, when it changes (a
+gust). A real copter's limit is its lean angle (ANGLE_MAX, the drag at that tilt), not
+a fixed airspeed; the point mass has no drag, so the cap stands for it.
+
 Differences from a real multicopter: one acceleration limit for all axes (no separate
 WPNAV_ACCEL_Z / jerk limit, so no S-curves), no drag model, no corner blending: at a
 waypoint passed without a hold the next leg starts at the acceptance radius with the
@@ -53,6 +62,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 GRAVITY_M_S2 = 9.80665
 # a target that moved less than this is the same leg
@@ -73,6 +84,49 @@ POSITION_GAIN_1_S = 2.0
 CROSS_TRACK_SHARE = 0.5
 # slack on the speed limits when fitting the cross-track correction (m/s)
 _LIMIT_TOL_M_S = 1e-6
+
+
+def wind_components(speed_m_s: float, from_deg: float) -> tuple[float, float]:
+    """(north, east) velocity in m/s of a wind of ``speed_m_s`` blowing *from* the
+    compass direction ``from_deg`` (meteorological: 0 from the north, 90 from the east)."""
+    r = math.radians(from_deg)
+    return -speed_m_s * math.cos(r), -speed_m_s * math.sin(r)
+
+
+class Wind:
+    """A steady wind and a gust, per vehicle (each its own seeded generator).
+
+    The gust is a first-order Gauss-Markov process on each horizontal axis (the
+    Dryden model's horizontal spectrum to first order): stationary standard deviation
+    ``gust_sigma_m_s``, correlation time ``gust_tau_s``, drawn exactly for each step
+    ``dt``: ``g <- g exp(-dt / tau) + sigma sqrt(1 - exp(-2 dt / tau)) N(0, 1)``,
+    starting from its stationary distribution. Horizontal only.
+
+    Parameters
+    ----------
+    north_m_s, east_m_s : the steady wind's velocity (where it blows to).
+    gust_sigma_m_s, gust_tau_s : the gust's standard deviation and correlation time.
+    rng : numpy.random.Generator of this vehicle's gust (not shared with the link's
+        losses, so the gusts do not depend on packet timing).
+    """
+
+    def __init__(self, north_m_s: float = 0.0, east_m_s: float = 0.0, *, gust_sigma_m_s: float = 0.0,
+                 gust_tau_s: float = 25.0, rng: np.random.Generator | None = None) -> None:
+        self.north_m_s = float(north_m_s)
+        self.east_m_s = float(east_m_s)
+        self.sigma = float(gust_sigma_m_s)
+        self.tau = float(gust_tau_s)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.gust_en = tuple(self._rng.normal(0.0, self.sigma, 2)) if self.sigma > 0 else (0.0, 0.0)
+
+    def step(self, dt_s: float) -> tuple[float, float]:
+        """Advance the gust by ``dt_s`` (simulated); the wind (east, north) in m/s."""
+        if self.sigma > 0 and dt_s > 0:
+            k = math.exp(-dt_s / self.tau)
+            w = self.sigma * math.sqrt(1.0 - k * k)
+            r = self._rng.normal(0.0, 1.0, 2)
+            self.gust_en = (self.gust_en[0] * k + w * r[0], self.gust_en[1] * k + w * r[1])
+        return self.east_m_s + self.gust_en[0], self.north_m_s + self.gust_en[1]
 
 
 def wrap_deg(angle_deg: float) -> float:

@@ -81,7 +81,7 @@ from sim.mission_store import MissionStore
 from sim.modes import ModesMixin
 from sim.payload import PayloadMixin
 from sim.personality import Settings, make_personality
-from sim.pointmass import PointMass
+from sim.pointmass import PointMass, Wind
 from sim.telemetry import TelemetryMixin
 
 log = logging.getLogger(__name__)
@@ -126,6 +126,10 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
         self._origin = self.home  # the ENU frame's origin (fixed)
         self._home_enu_cache = None
         self.pm = PointMass()
+        # its own generator (one draw now, before any thread runs): the gusts must not
+        # depend on when packets were lost
+        self.wind = Wind(cfg.wind_n_m_s, cfg.wind_e_m_s, gust_sigma_m_s=cfg.gust_sigma_m_s,
+                         gust_tau_s=cfg.gust_tau_s, rng=np.random.default_rng(self._rng.integers(2**63)))
         self.battery = Battery(cfg.capacity_mah, cfg.cells, cfg.hover_current_a,
                                cfg.current_per_speed_a)
         self.battery.set_percent(cfg.battery_start_percent)

@@ -41,6 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--base-port", type=int, default=14540,
                     help="first UDP port of the simulator fleet (with --sim; vehicle i uses base+i)")
     ap.add_argument("--drop", type=float, default=0.0, help="simulated packet loss, both ways (with --sim)")
+    ap.add_argument("--wind", default=None, metavar="SPEED[@FROM_DEG]",
+                    help="simulated wind in m/s from a compass direction (meteorological), with "
+                         "per-vehicle gusts (with --sim)")
+    ap.add_argument("--gust", type=float, default=None, metavar="SIGMA",
+                    help="simulated gusts' standard deviation in m/s (with --sim; default 0.17 x the wind)")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="fly the synchronised speeds without the fleet clock's speed commands")
     ap.add_argument("--log", type=Path, default=None, metavar="FLIGHT.mcap",
                     help="flight log (default OUT/flight-<time>.mcap)")
     ap.add_argument("--force", action="store_true", help="take off although pre-flight checks failed")
@@ -81,6 +88,21 @@ async def _fly(flight: FleetFlight) -> None:
     await flight.run()
 
 
+def parse_wind(text: str) -> tuple[float, float]:
+    """``SPEED[@FROM_DEG]`` -> (speed_m_s, from_deg); MissionError naming the option."""
+    speed, _, direction = text.partition("@")
+    try:
+        v, d = float(speed), float(direction) if direction else 0.0
+    except ValueError:
+        raise MissionError(f"--wind must be SPEED[@FROM_DEG] (m/s, degrees the wind blows from), "
+                           f"got {text!r}") from None
+    if not 0.0 <= v <= 30.0:
+        raise MissionError(f"--wind: the speed must be in [0, 30] m/s, got {v:g}")
+    if not 0.0 <= d < 360.0:
+        raise MissionError(f"--wind: the direction must be in [0, 360) degrees, got {d:g}")
+    return v, d
+
+
 def _fail(message: str, status: int = 2) -> int:
     print(f"fly-mission: {message}", file=sys.stderr)
     return status
@@ -111,9 +133,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         mission = load_fleet_mission(args.out)
         params = FlightParams(min_battery_percent=args.min_battery, force=args.force,
-                              time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop)
+                              time_scale=args.speedup if args.sim else 1.0, on_stop=args.on_stop,
+                              formation_clock=not args.open_loop)
+        wind = parse_wind(args.wind) if args.wind is not None else None
     except MissionError as e:
         return _fail(str(e))
+    if (wind is not None or args.gust is not None) and not args.sim:
+        return _fail("--wind and --gust need --sim (they set the simulated weather)")
     problem = _usage_problem(args, mission)
     if problem:
         return _fail(problem)
@@ -139,7 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.sim:
         return run(args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(len(mission.drones))])
     try:
-        fleet = SimulatedFleet(mission, speedup=args.speedup, base_port=args.base_port, drop=args.drop, seed=0)
+        fleet = SimulatedFleet(mission, speedup=args.speedup, base_port=args.base_port, drop=args.drop, seed=0,
+                               wind=wind, gust_sigma_m_s=args.gust)
     except MissionError as e:
         return _fail(f"--sim: {e}")
     with fleet:

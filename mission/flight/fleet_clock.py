@@ -10,9 +10,11 @@ waypoint, not on a vertical leg, not landing).
 
 The clock ``tau`` advances with the flight time but never more than ``lead_s`` ahead of
 the slowest drone (it slows to the slowest instead of letting the others run ahead),
-and never backwards::
+never backwards, and never behind a drone that cannot wait (*committed*: on a leg no
+speed command changes, a climb; or standing in its hold where it may not be held, so
+it leaves when its hold runs out): the others must catch up with that one::
 
-    tau <- max(tau, min(tau + dt, min_i p_i + lead_s))
+    tau <- max(tau, min(tau + dt, min_i p_i + lead_s), max_committed p_c)
 
 Each drone's lag ``e_i = tau - p_i`` (positive: behind) sets a speed *ratio*, applied on
 top of the plan's speed for the current leg (the mission's own DO_CHANGE_SPEED items
@@ -49,6 +51,11 @@ from dataclasses import dataclass, field
 from mission.config.validation import check_number
 
 
+#: Largest clock rate taken into the feed-forward (a clock that jumps to a committed
+#: drone would otherwise ask every drone for its top speed at once).
+MAX_RATE = 1.5
+
+
 @dataclass(frozen=True)
 class ClockParams:
     """Gains and limits of the fleet clock (module docstring).
@@ -83,11 +90,13 @@ class ClockParams:
 @dataclass(frozen=True)
 class DroneInput:
     """One drone at one update: its progress (planned s), whether it is moving on a leg
-    its speed controls, and the leg it is on (waypoint index it flies to)."""
+    its speed controls, the leg it is on (waypoint index it flies to), and whether it
+    cannot wait for the clock (module docstring)."""
 
     progress_s: float
     moving: bool
     leg: int
+    committed: bool = False
 
 
 @dataclass
@@ -137,9 +146,13 @@ class FleetClock:
         if drones:
             slowest = min(d.progress_s for d in drones.values())
             tau = max(self.tau_s, min(self.tau_s + dt, slowest + p.lead_s))
+            committed = [d.progress_s for d in drones.values() if d.committed]
+            if committed:
+                tau = max(tau, max(committed))
             if dt > 0:
                 k = 1.0 if p.rate_tau_s <= 0 else min(1.0, dt / p.rate_tau_s)
-                self.rate += ((tau - self.tau_s) / dt - self.rate) * k
+                inst = min((tau - self.tau_s) / dt, MAX_RATE)
+                self.rate += (inst - self.rate) * k
             self.tau_s = tau
         due: dict[str, float] = {}
         for name, d in drones.items():

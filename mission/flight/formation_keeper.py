@@ -31,6 +31,21 @@ the same vehicle command (``MissionBlock::issue_command``). So the ratio is appl
 top of the plan's leg speed and re-sent after each waypoint; one command at a time per
 vehicle (a second one waits for the first: mavsdk 4.1 crosses the acks of two commands
 in flight to one vehicle), a newer ratio replacing one not yet sent.
+
+Holding a drone that runs ahead. Speed commands cannot hold back a drone that is
+early on a leg no speed changes (a climb) or that stands at a viewpoint ahead of the
+others, whose own hold runs out too soon. Such a drone is made to wait, but only where
+the plan says waiting is safe (``hold_safe``: no other drone's nearby legs pass within
+the separation, :func:`mission.paths.separation.hold_clearance`): standing in its hold
+at a hold-safe waypoint, when the clock would let it go more than ``HOLD_LEAD_S`` after
+its own hold ends and later than a whole hold from now (resuming restarts the hold, see
+below), its mission is paused (it stays on the waypoint), and it is resumed
+when the clock is within its hold time (plus the commands' measured latency) of its
+planned departure. Resuming restarts the waypoint's navigation command with its hold
+(ArduCopter: ``AP_Mission::resume`` restarts the current nav command, ``ModeAuto::wp_start``
+restarts the hold timer in ``verify_nav_wp``; PX4 re-activates the current item), so it
+leaves on the clock; a photo after the waypoint (a DO item run when the waypoint
+completes) is taken once. A drone anywhere else is never stopped for the clock.
 """
 
 from __future__ import annotations
@@ -62,6 +77,9 @@ STALE_WALL_S = 0.5
 PERIOD_WALL_S = 0.02
 #: A leg with a smaller horizontal share of its length is left to the climb rate.
 MIN_HORIZONTAL_SHARE = 0.1
+#: A drone in its hold is paused when the clock lets it go this much later than its
+#: own hold ends (flight s).
+HOLD_LEAD_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -74,7 +92,7 @@ class LegPlan:
     horiz_m, dz_m : (n,) float, the leg into each waypoint (0 for the first).
     controllable : (n,) bool, the horizontal speed changes the leg's time (not a
         vertical leg, not the landing).
-    landing : (n,) bool; hold_safe : (n,) bool.
+    landing : (n,) bool; hold_safe : (n,) bool; hold_s : (n,) float, the mission's holds.
     """
 
     enu: np.ndarray
@@ -86,6 +104,7 @@ class LegPlan:
     controllable: np.ndarray
     landing: np.ndarray
     hold_safe: np.ndarray
+    hold_s: np.ndarray
 
 
 def leg_plan(run: DroneRun, profile: VehicleProfile) -> LegPlan | None:
@@ -112,7 +131,7 @@ def leg_plan(run: DroneRun, profile: VehicleProfile) -> LegPlan | None:
     controllable = (horiz > HORIZ_EPS_M) & (horiz >= MIN_HORIZONTAL_SHARE * length) & ~landing
     controllable[0] = False
     return LegPlan(enu, v, arrive, depart, horiz, dz, controllable, landing,
-                   np.array([bool(w.hold_safe) for w in wps]))
+                   np.array([bool(w.hold_safe) for w in wps]), np.array([float(w.hold_s) for w in wps]))
 
 
 @dataclass
@@ -164,11 +183,12 @@ class DroneProgress:
 
 @dataclass
 class KeeperStats:
-    """What the keeper did in one sortie: commands sent (and failed) per drone, the
-    largest progress spread and lag seen (planned s)."""
+    """What the keeper did in one sortie: speed commands sent (and failed) and holds
+    made per drone, the largest progress spread and lag seen (planned s)."""
 
     commands: dict[str, int] = field(default_factory=dict)
     failed: dict[str, int] = field(default_factory=dict)
+    holds: dict[str, int] = field(default_factory=dict)
     max_spread_s: float = 0.0
     max_lag_s: float = 0.0
 
@@ -196,6 +216,11 @@ class FormationKeeper:
         self._sending: set[str] = set()
         self._tasks: set[asyncio.Task] = set()
         self._closed = False
+        #: drones the clock holds: name -> 'pausing' | 'held' | 'resuming'
+        self.clock_holds: dict[str, str] = {}
+        self._hold_leg: dict[str, int] = {}
+        #: the latest command round trip (flight s), to resume a held drone early
+        self.latency_s = 0.0
         for r in runs:
             lp = leg_plan(r, profile)
             if lp is None:
@@ -248,7 +273,12 @@ class FormationKeeper:
                 self.holding.add(name)
             if not part or wall - prog.last_pos_wall_s > STALE_WALL_S:
                 continue
-            inputs[name] = DroneInput(progress, moving and r.status in ("flying", "behind"), prog.leg)
+            w = prog.leg
+            committed = (0 < w < len(prog.plan.enu)) and (
+                (holding and not (prog.plan.hold_safe[w] and name not in self._hold_leg_done(name, w)))
+                or (not holding and not prog.plan.controllable[w]))
+            inputs[name] = DroneInput(progress, moving and r.status in ("flying", "behind"), prog.leg,
+                                      bool(committed and r.status == "flying"))
         self.inputs = inputs
         due = self.clock.update(now, inputs)
         if len(inputs) >= 2:
@@ -259,7 +289,65 @@ class FormationKeeper:
             self._pending[name] = ratio
             if name not in self._sending:
                 self._start_send(name)
+        self._hold_ahead(now)
         return due
+
+    def _hold_ahead(self, now: float) -> None:
+        """Pause a drone in its hold at a hold-safe waypoint when it is ahead of the
+        clock, resume it in time to leave on the clock (module docstring)."""
+        tau = self.clock.tau_s
+        for name, (r, prog) in self.drones.items():
+            state, w = self.clock_holds.get(name), prog.leg
+            if state is not None and self._hold_leg.get(name) != w:
+                self.clock_holds.pop(name, None)  # it left the waypoint
+                state = None
+            p = prog.plan
+            if not (0 < w < len(p.enu)) or p.landing[w] or r.status != "flying":
+                continue
+            wait_clock = float(p.depart_s[w]) - tau  # planned s until the clock lets it go
+            if (state is None and name in self.holding and p.hold_safe[w] and prog.arrived_at_s is not None
+                    and self._hold_leg.get(name) != w):  # once per waypoint: a resume restarts the hold
+                remaining = max(0.0, float(p.hold_s[w]) - (now - prog.arrived_at_s))
+                # a resume restarts the whole hold: worth it only when the clock lets the
+                # drone go later than a whole hold (and the commands) from now
+                if wait_clock - remaining > HOLD_LEAD_S and wait_clock > float(p.hold_s[w]) + self.latency_s + HOLD_LEAD_S:
+                    self._hold_leg[name] = w
+                    self._run(name, "pausing", r.vehicle.pause_mission, "held", None)
+            elif state == "held" and wait_clock <= float(p.hold_s[w]) + self.latency_s:
+                self._run(name, "resuming", r.vehicle.start_mission, None, "held")
+
+    def _hold_leg_done(self, name: str, w: int) -> set[str]:
+        """{name} when the drone was already held (and resumed) at waypoint w: it will
+        not be held there again, so it cannot wait."""
+        return {name} if self._hold_leg.get(name) == w and name not in self.clock_holds else set()
+
+    def _run(self, name: str, state: str, call: Callable[[], Any], done: str | None, failed: str | None) -> None:
+        self.clock_holds[name] = state
+
+        async def go() -> None:
+            t0 = self.now_s()
+            try:
+                await call()
+            except FlightError as e:
+                log.info("%s", e)
+                self._set_hold(name, state, failed)
+                return
+            self.latency_s = max(0.0, self.now_s() - t0)
+            if state == "pausing":
+                self.stats.holds[name] = self.stats.holds.get(name, 0) + 1
+            self._set_hold(name, state, done)
+
+        t = asyncio.get_running_loop().create_task(go(), name=f"{name}-{state}")
+        self._tasks.add(t)
+        t.add_done_callback(self._tasks.discard)
+
+    def _set_hold(self, name: str, was: str, new: str | None) -> None:
+        if self.clock_holds.get(name) != was:
+            return  # the drone left meanwhile
+        if new is None:
+            self.clock_holds.pop(name, None)
+        else:
+            self.clock_holds[name] = new
 
     def _start_send(self, name: str) -> None:
         self._sending.add(name)
@@ -313,8 +401,9 @@ class FormationKeeper:
         s = self.stats
         cmds = ", ".join(f"{n} {s.commands.get(n, 0)}" + (f" ({s.failed[n]} failed)" if s.failed.get(n) else "")
                          for n in self.drones)
-        return (f"fleet clock: speed commands {cmds}; largest progress spread {s.max_spread_s:.2f} s, "
-                f"largest lag behind the clock {s.max_lag_s:.2f} s")
+        holds = ", ".join(f"{n} {s.holds.get(n, 0)}" for n in self.drones)
+        return (f"fleet clock: speed commands {cmds}; holds at hold-safe waypoints {holds}; largest progress "
+                f"spread {s.max_spread_s:.2f} s, largest lag behind the clock {s.max_lag_s:.2f} s")
 
 
 __all__ = ["ARRIVE_RADIUS_M", "DroneProgress", "FormationKeeper", "KeeperStats", "LegPlan", "leg_plan"]

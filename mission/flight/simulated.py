@@ -33,7 +33,10 @@ items as well; ``endurance_s`` and ``reserve_fraction`` are the planner's budget
 the simulated battery keeps its own model.
 
 The simulator may override the envelope: ``overrides`` are :class:`sim.VehicleConfig`
-fields applied last (e.g. a slower vehicle in a test). Errors of the simulator are
+fields applied last, to every vehicle; ``drone_overrides`` to one drone each (e.g. one
+slower vehicle in a test). ``wind`` is (speed_m_s, from_deg), meteorological, with the
+simulator's per-vehicle gusts (``gust_sigma_m_s``; default the Dryden intensity,
+:func:`sim.config.wind_config`). Errors of the simulator are
 wrapped: a setting out of range is a :class:`mission.flight.params.FlightParamError`, a
 fleet that cannot start (a port in use) a :class:`mission.errors.FlightError`.
 """
@@ -48,7 +51,7 @@ from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FlightError
 from mission.flight.fleet_mission import FleetMission
 from mission.flight.params import FlightParamError
-from sim import ConfigError, SimError, SimFleet, SimVehicle, VehicleConfig
+from sim import ConfigError, SimError, SimFleet, SimVehicle, VehicleConfig, wind_config
 
 log = logging.getLogger(__name__)
 
@@ -92,20 +95,36 @@ class SimulatedFleet:
     drop : packet-loss probability, both directions of every vehicle.
     seed : seed of the vehicles' random generators.
     overrides : :class:`sim.VehicleConfig` fields over the plan's envelope.
+    drone_overrides : {drone_id: fields} over that, for single drones.
+    wind : (speed_m_s, from_deg) or None; gust_sigma_m_s : the gusts' (None: default).
 
     Raises :class:`FlightParamError` (a setting out of range) or :class:`FlightError`
     (the vehicles cannot start).
     """
 
     def __init__(self, mission: FleetMission, *, speedup: float = 1.0, base_port: int = 14540,
-                 drop: float = 0.0, seed: int = 0, overrides: Mapping[str, Any] | None = None) -> None:
+                 drop: float = 0.0, seed: int = 0, overrides: Mapping[str, Any] | None = None,
+                 drone_overrides: Mapping[int, Mapping[str, Any]] | None = None,
+                 wind: tuple[float, float] | None = None, gust_sigma_m_s: float | None = None) -> None:
         self.mission = mission
-        self.config = sim_vehicle_config(mission.vehicle, speedup=speedup, overrides=overrides)
+        fields = dict(overrides or {})
+        if wind is not None or gust_sigma_m_s is not None:
+            try:
+                fields.update(wind_config(*(wind or (0.0, 0.0)), gust_sigma_m_s=gust_sigma_m_s))
+            except ConfigError as e:
+                raise FlightParamError(e.field, e.reason) from e
+        self.config = sim_vehicle_config(mission.vehicle, speedup=speedup, overrides=fields)
         self._index = {d.drone_id: i for i, d in enumerate(mission.drones)}
+        unknown = sorted(set(drone_overrides or {}) - set(self._index))
+        if unknown:
+            raise FlightParamError("drone_overrides", f"must name planned drones, got {unknown}")
+        self.configs = [sim_vehicle_config(mission.vehicle, speedup=speedup,
+                                           overrides={**fields, **(drone_overrides or {}).get(d.drone_id, {})})
+                        for d in mission.drones]
         try:
             self.fleet = SimFleet(n=len(mission.drones), autopilot=self.config.autopilot, speedup=speedup,
                                   homes=[d.launch for d in mission.drones], base_port=base_port, drop=drop,
-                                  seed=seed, config=self.config)
+                                  seed=seed, config=self.config, vehicle_configs=self.configs)
         except ConfigError as e:
             raise FlightParamError(e.field, e.reason) from e
         except (SimError, OSError) as e:

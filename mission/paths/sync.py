@@ -154,9 +154,13 @@ def sync_legs(
     leg_t = t_min.max(axis=0) if p.shape[0] else np.zeros(d.shape[1])
     v3 = speed_for_time(length, np.broadcast_to(leg_t, length.shape), a)
     v3 = np.clip(v3, np.minimum(v3_floor, v3_top), v3_top)
-    # the horizontal component of the line speed; where the climb rate bounds the line,
-    # a faster horizontal command changes nothing and the floor is what the item says
-    speed = np.where(horiz > 0.0, np.maximum(v3 * uh, float(min_speed_m_s)), v_top)
+    # the horizontal component of the line speed; where the climb or descent rate bounds
+    # the line a faster horizontal command changes nothing, and the cruise speed leaves
+    # the position controller room to correct across the line (a 0.2 m/s horizontal
+    # limit on a near-vertical leg would also cap the cross-track correction)
+    v3_vert, _, _ = line_speed_limits(horiz, dz, np.inf, 0.0, climb_rate_m_s, descent_rate_m_s)
+    vertical_bound = v3 >= v3_vert * (1.0 - 1e-9)
+    speed = np.where((horiz > 0.0) & ~vertical_bound, np.maximum(v3 * uh, float(min_speed_m_s)), v_top)
     arrival = trapezoid_time_s(length, v3, a)
     spread = arrival.max(axis=0) - arrival.min(axis=0) if p.shape[0] else np.zeros(d.shape[1])
     unsynced = t_min.max(axis=0) - t_min.min(axis=0) if p.shape[0] else np.zeros(d.shape[1])
