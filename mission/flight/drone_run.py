@@ -103,11 +103,18 @@ class DroneRun:
     def stopped_reason(self, link_timeout_s: float) -> str:
         """Why the drone no longer flies its sortie ('' while it does)."""
         st = self.vehicle.state
-        if not st.connected or time.monotonic() - st.last_seen > link_timeout_s:
+        # telemetry, not MAVSDK's connected flag: on a lossy link (10 % both ways) MAVSDK
+        # misses three heartbeats in a row every few minutes and reports the link down
+        # while positions keep coming
+        if time.monotonic() - st.last_seen > link_timeout_s:
             return "link lost"
         if self.status in ACTIVE and st.flight_mode in ("RETURN_TO_LAUNCH", "LAND") and not self.finished():
             return f"failsafe ({st.flight_mode})"
-        if self.status in ("flying", "behind") and st.in_air is False and st.armed is False and not self.finished():
+        # on the sortie's last item (its NAV_LAND) landing and disarming is the end, even
+        # when the progress message saying so was lost on the way
+        last = self.sortie is not None and st.mission_current >= len(self.sortie.items) - 1
+        if (self.status in ("flying", "behind") and st.in_air is False and st.armed is False and not self.finished()
+                and not last):
             return "landed or disarmed mid-mission"
         return ""
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -35,7 +36,7 @@ from mission.errors import CheckError, FlightError, UploadError
 from mission.flight.clock import FlightClock
 from mission.flight.drone_run import DroneRun, command_all
 from mission.flight.fleet_mission import FleetMission, Sortie
-from mission.flight.formation_keeper import FormationKeeper
+from mission.flight.formation_keeper import LAG_LIMIT_S, FormationKeeper
 from mission.flight.landing import BatterySwap, swap_batteries
 from mission.flight.live_view import LiveView, live_lines
 from mission.flight.operator import Ask, Operator
@@ -58,6 +59,8 @@ MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 MIN_TAKEOFF_ALT_M = 2.5
 #: Take-off altitude of a sortie with neither a NAV_TAKEOFF item nor waypoints.
 DEFAULT_TAKEOFF_ALT_M = 10.0
+#: Take-off commands tried per vehicle (a refused one is retried on a lossy link).
+TAKEOFF_ATTEMPTS = 3
 
 
 def takeoff_alt_m(sortie: Sortie) -> float:
@@ -68,6 +71,18 @@ def takeoff_alt_m(sortie: Sortie) -> float:
     if sortie.waypoints:
         return max(MIN_TAKEOFF_ALT_M, float(sortie.waypoints[0].rel_alt_m))
     return DEFAULT_TAKEOFF_ALT_M
+
+
+async def _climbing(v: Vehicle, alt0_m: float, *, wait_s: float = 2.0) -> bool:
+    """Whether the vehicle is in the air or has climbed half a metre above ``alt0_m``
+    within ``wait_s`` wall seconds."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        st = v.state
+        if st.in_air or (math.isfinite(alt0_m) and st.rel_alt_m > alt0_m + 0.5):
+            return True
+        await asyncio.sleep(0.05)
+    return False
 
 
 def _reached_takeoff_alt(run: DroneRun, alt_m: float) -> bool:
@@ -185,7 +200,23 @@ class FleetFlight:
             await v.set_takeoff_altitude(alt_m)
         except FlightError as e:
             log.info("%s: %s (taking off to the vehicle's default altitude)", run.name, e)
-        await v.takeoff()
+        # On a lossy link the NAV_TAKEOFF's ack can be lost: MAVSDK sends it again, and
+        # the vehicle, climbing by then, refuses the second one (ArduCopter:
+        # Mode::do_user_takeoff fails unless landed, so the command answers FAILED). A
+        # refused take-off is a success when the vehicle is climbing; else it is tried
+        # again while the vehicle is armed on the ground.
+        for attempt in range(1, TAKEOFF_ATTEMPTS + 1):
+            alt0 = v.state.rel_alt_m
+            try:
+                await v.takeoff()
+                return
+            except FlightError as e:
+                if await _climbing(v, alt0):
+                    log.info("%s: %s, but it is taking off", run.name, e)
+                    return
+                if attempt == TAKEOFF_ATTEMPTS or not v.state.armed:
+                    raise
+                log.info("%s: %s (take-off attempt %d of %d)", run.name, e, attempt, TAKEOFF_ATTEMPTS)
 
     async def _take_off(self, runs: Sequence[DroneRun], k: int) -> None:
         """Arm and take off all together, wait for all at take-off altitude, start all."""
@@ -235,7 +266,8 @@ class FleetFlight:
         keeper = None
         if self.params.formation_clock:
             t0_ns = self.clock.now_ns()
-            keeper = FormationKeeper(runs, self.mission.vehicle, now_s=lambda: (self.clock.now_ns() - t0_ns) / 1e9)
+            keeper = FormationKeeper(runs, self.mission.vehicle, now_s=lambda: (self.clock.now_ns() - t0_ns) / 1e9,
+                                     lag_limit_s=max(LAG_LIMIT_S, self.mission.tolerated_skew_s or 0.0))
             if not keeper.enabled:
                 self.event("INFO", f"sortie {k}: the plan has no clock (missions.json arrive_s/depart_s); "
                                    "flying the synchronised speeds open-loop")

@@ -89,6 +89,8 @@ class FleetMission:
     vehicle : the envelope the plan was made for (the simulator flies it).
     tolerated_skew_s : the largest skew of the planned clock at which the plan keeps its
         separation (missions.json ``checks.separation.tolerated_skew_s``; None: unknown).
+    fence_alt_max_m : the plan's geofence altitude (``checks.geofence.alt_max_m``, the
+        FENCE_ALT_MAX to set on the vehicles; None: unknown).
     """
 
     out_dir: Path
@@ -98,6 +100,7 @@ class FleetMission:
     attachments: tuple[Path, ...]
     vehicle: VehicleProfile = field(default_factory=VehicleProfile)
     tolerated_skew_s: float | None = None
+    fence_alt_max_m: float | None = None
 
 
 def _waypoints_from_items(items: Sequence[PlanItem]) -> tuple[Waypoint, ...]:
@@ -178,8 +181,11 @@ def _load_missions_json(out_dir: Path, mj: Path) -> FleetMission:
     checks = doc.get("checks")
     sep = checks.get("separation") if isinstance(checks, dict) else None
     skew = sep.get("tolerated_skew_s") if isinstance(sep, dict) else None
+    fence = checks.get("geofence") if isinstance(checks, dict) else None
+    alt = fence.get("alt_max_m") if isinstance(fence, dict) else None
     return FleetMission(out_dir, autopilot, origin, tuple(drones), tuple(attachments), vehicle,
-                        float(skew) if isinstance(skew, (int, float)) else None)
+                        float(skew) if isinstance(skew, (int, float)) else None,
+                        float(alt) if isinstance(alt, (int, float)) else None)
 
 
 def _load_plan_files(out_dir: Path) -> FleetMission:
@@ -214,4 +220,4 @@ def load_fleet_mission(out_dir: Path) -> FleetMission:
     extras = tuple(out_dir / x for x in ("scenario.yaml", "report.json") if (out_dir / x).is_file())
     drones = tuple(sorted(fm.drones, key=lambda d: d.drone_id))
     return FleetMission(fm.out_dir, fm.autopilot, fm.origin, drones, fm.attachments + extras, fm.vehicle,
-                        fm.tolerated_skew_s)
+                        fm.tolerated_skew_s, fm.fence_alt_max_m)

@@ -41,11 +41,16 @@ at a hold-safe waypoint, when the clock would let it go more than ``HOLD_LEAD_S`
 its own hold ends and later than a whole hold from now (resuming restarts the hold, see
 below), its mission is paused (it stays on the waypoint), and it is resumed
 when the clock is within its hold time (plus the commands' measured latency) of its
-planned departure. Resuming restarts the waypoint's navigation command with its hold
+planned departure; and only while the commands come back quickly (``HOLD_MAX_LATENCY_S``
+of flight: on a lossy link a held drone would stay held for a lost answer's retry).
+Resuming restarts the waypoint's navigation command with its hold
 (ArduCopter: ``AP_Mission::resume`` restarts the current nav command, ``ModeAuto::wp_start``
 restarts the hold timer in ``verify_nav_wp``; PX4 re-activates the current item), so it
 leaves on the clock; a photo after the waypoint (a DO item run when the waypoint
-completes) is taken once. A drone anywhere else is never stopped for the clock.
+completes) is taken once. A drone anywhere else is never stopped for the clock. On a
+lossy link a pause or resume can be done by the vehicle and still be reported failed
+(the answer was lost): the vehicle's flight mode decides, and a drone the watch flies
+that stands in HOLD for ``STRAY_HOLD_WALL_S`` is resumed.
 """
 
 from __future__ import annotations
@@ -61,7 +66,7 @@ import numpy as np
 
 from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FlightError
-from mission.flight.drone_run import ACTIVE, DroneRun
+from mission.flight.drone_run import DroneRun
 from mission.flight.fleet_clock import ClockParams, DroneInput, FleetClock
 from mission.flight.frames import geodetic_to_enu
 from mission.paths.sync import HORIZ_EPS_M
@@ -80,6 +85,18 @@ MIN_HORIZONTAL_SHARE = 0.1
 #: A drone in its hold is paused when the clock lets it go this much later than its
 #: own hold ends (flight s).
 HOLD_LEAD_S = 0.5
+#: The clock holds a drone only while commands come back within this (flight s, the
+#: smoothed round trip): on a lossy link at a high time warp one lost answer costs
+#: MAVSDK's retry, 0.5 s of wall time, 10 s of flight at 20x, and a hold would last it.
+HOLD_MAX_LATENCY_S = 1.0
+#: The statuses of a drone the clock takes in (a drone the watch holds waits on
+#: purpose: neither the slowest nor behind).
+MOVING = ("flying", "behind")
+#: A drone the watch flies that stands in HOLD this long (wall s) is resumed.
+STRAY_HOLD_WALL_S = 1.0
+#: A drone this far (planned s) behind the clock makes the watch hold the others
+#: (:mod:`mission.flight.watch`), unless the plan tolerates more skew.
+LAG_LIMIT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -146,6 +163,32 @@ class DroneProgress:
     last_pos_s: float = math.nan
     pos_enu: np.ndarray | None = None
 
+    def _geometric_leg(self, leg: int) -> int:
+        """``leg + 1`` when the position has left leg ``leg`` for the next one (it is
+        past the waypoint, off it by more than :data:`ARRIVE_RADIUS_M`, and nearer the
+        next leg): the mission's progress message saying so may have been lost (on a
+        lossy link the next one comes a second of wall time later, 20 s of flight at a
+        20x time warp); the last one already inferred is kept."""
+        p, x = self.plan, self.pos_enu
+        if self.leg > leg and self.leg < len(p.enu):
+            leg = self.leg
+        if leg + 1 >= len(p.enu) or p.landing[leg + 1]:
+            return leg
+        b, c = p.enu[leg], p.enu[leg + 1]
+        if float(np.linalg.norm(x - b)) <= ARRIVE_RADIUS_M:
+            return leg
+        a = p.enu[leg - 1]
+
+        def seg(u, v) -> tuple[float, float]:
+            d = v - u
+            den = float(d @ d)
+            f = float(np.clip((x - u) @ d / den, 0.0, 1.0)) if den > 1e-9 else 0.0
+            return float(np.linalg.norm(x - (u + f * d))), f
+
+        d_now, f_now = seg(a, b)
+        d_next, f_next = seg(b, c)
+        return leg + 1 if f_now >= 1.0 and f_next > 0.0 and d_next + 0.5 < d_now else leg
+
     def update(self, leg: int, now_s: float, *, rate: float = 1.0) -> tuple[float, bool, bool, bool]:
         """(progress_s, moving on a controllable leg, takes part in the clock, holding).
 
@@ -154,6 +197,8 @@ class DroneProgress:
         that age times ``rate``, the drone's speed ratio."""
         p = self.plan
         n = len(p.enu)
+        if self.pos_enu is not None and 0 < leg < n - 1:
+            leg = max(leg, self._geometric_leg(leg))
         if leg != self.leg:
             self.leg, self.arrived_at_s = leg, None
         if leg <= 0 or self.pos_enu is None:
@@ -197,17 +242,21 @@ class FormationKeeper:
     """The fleet clock of one sortie, fed from telemetry, sending speed commands.
 
     ``runs`` : the sortie's drones; ``profile`` : the vehicle envelope; ``now_s()`` :
-    flight seconds since the mission start; ``active(run)`` : whether the watch lets
-    the clock command it (not paused, not stopped).
+    flight seconds since the mission start; ``lag_limit_s`` : how far behind a drone may
+    fall before the watch holds the others (:meth:`laggards`); ``hold_ahead`` : hold a
+    drone that runs ahead at hold-safe waypoints; ``active(run)`` : whether the clock
+    takes the drone in (by default :data:`MOVING`: not held by the watch, not stopped).
     """
 
     def __init__(self, runs: Sequence[DroneRun], profile: VehicleProfile, *, now_s: Callable[[], float],
-                 params: ClockParams = ClockParams(),
-                 active: Callable[[DroneRun], bool] = lambda r: r.status in ACTIVE) -> None:
+                 params: ClockParams | None = None, lag_limit_s: float = LAG_LIMIT_S, hold_ahead: bool = True,
+                 active: Callable[[DroneRun], bool] = lambda r: r.status in MOVING) -> None:
         self.profile = profile
+        self.lag_limit_s = float(lag_limit_s)
+        self.hold_ahead = hold_ahead
         self.now_s = now_s
         self.active = active
-        self.clock = FleetClock(params)
+        self.clock = FleetClock(params or ClockParams())
         self.stats = KeeperStats()
         self.drones: dict[str, tuple[DroneRun, DroneProgress]] = {}
         self.inputs: dict[str, DroneInput] = {}
@@ -221,6 +270,8 @@ class FormationKeeper:
         self._hold_leg: dict[str, int] = {}
         #: the latest command round trip (flight s), to resume a held drone early
         self.latency_s = 0.0
+        self._stray_since: dict[str, float] = {}
+        self._unsticking: set[str] = set()
         for r in runs:
             lp = leg_plan(r, profile)
             if lp is None:
@@ -249,6 +300,15 @@ class FormationKeeper:
         """The drone's last progress (planned s), None if it takes no part."""
         d = self.inputs.get(run.name)
         return None if d is None else d.progress_s
+
+    def laggards(self, runs: Sequence[DroneRun]) -> list[DroneRun]:
+        """The drones of ``runs`` more than :attr:`lag_limit_s` of planned time behind the
+        clock. The clock follows the slowest drone, so only a drone that could not keep
+        up with one that cannot wait (:mod:`mission.flight.fleet_clock`) is that far
+        behind; a drone waiting on purpose (held by the clock or the watch) is ahead."""
+        tau = self.clock.tau_s
+        return [r for r in runs if (p := self.progress_s(r)) is not None and r.name not in self.clock_holds
+                and tau - p > self.lag_limit_s]
 
     def at_safe_hold(self, run: DroneRun) -> bool:
         """The drone stands in its hold at a waypoint the plan marks hold-safe for it."""
@@ -289,8 +349,37 @@ class FormationKeeper:
             self._pending[name] = ratio
             if name not in self._sending:
                 self._start_send(name)
-        self._hold_ahead(now)
+        if self.hold_ahead:
+            self._hold_ahead(now)
+        self._unstick(wall)
         return due
+
+    def _unstick(self, wall: float) -> None:
+        """A drone the watch flies (status ``flying`` or ``behind``, not held by the
+        clock) that stands in HOLD for :data:`STRAY_HOLD_WALL_S`: a pause whose failure
+        was reported though the vehicle did it, or a resume lost on a lossy link. Resume
+        it."""
+        for name, (r, _) in self.drones.items():
+            if r.status not in MOVING or name in self.clock_holds or r.vehicle.state.flight_mode != "HOLD":
+                self._stray_since.pop(name, None)
+                continue
+            since = self._stray_since.setdefault(name, wall)
+            if wall - since > STRAY_HOLD_WALL_S and name not in self._unsticking:
+                self._unsticking.add(name)
+                log.info("%s: in HOLD while it should fly its mission; resuming it", name)
+
+                async def go(r: DroneRun = r, name: str = name) -> None:
+                    try:
+                        await r.vehicle.start_mission()
+                    except FlightError as e:
+                        log.info("%s", e)
+                    finally:
+                        self._unsticking.discard(name)
+                        self._stray_since.pop(name, None)
+
+                t = asyncio.get_running_loop().create_task(go(), name=f"{name}-unstick")
+                self._tasks.add(t)
+                t.add_done_callback(self._tasks.discard)
 
     def _hold_ahead(self, now: float) -> None:
         """Pause a drone in its hold at a hold-safe waypoint when it is ahead of the
@@ -306,7 +395,8 @@ class FormationKeeper:
                 continue
             wait_clock = float(p.depart_s[w]) - tau  # planned s until the clock lets it go
             if (state is None and name in self.holding and p.hold_safe[w] and prog.arrived_at_s is not None
-                    and self._hold_leg.get(name) != w):  # once per waypoint: a resume restarts the hold
+                    and self._hold_leg.get(name) != w  # once per waypoint: a resume restarts the hold
+                    and self.latency_s < HOLD_MAX_LATENCY_S):
                 remaining = max(0.0, float(p.hold_s[w]) - (now - prog.arrived_at_s))
                 # a resume restarts the whole hold: worth it only when the clock lets the
                 # drone go later than a whole hold (and the commands) from now
@@ -329,10 +419,16 @@ class FormationKeeper:
             try:
                 await call()
             except FlightError as e:
-                log.info("%s", e)
-                self._set_hold(name, state, failed)
-                return
-            self.latency_s = max(0.0, self.now_s() - t0)
+                # on a lossy link the vehicle may have done it and only the answer was
+                # lost: its flight mode says
+                mode = self.drones[name][0].vehicle.state.flight_mode
+                if (state == "pausing" and mode == "HOLD") or (state == "resuming" and mode == "MISSION"):
+                    log.info("%s (but the vehicle did it: %s)", e, mode)
+                else:
+                    log.info("%s", e)
+                    self._set_hold(name, state, failed)
+                    return
+            self._latency(self.now_s() - t0)
             if state == "pausing":
                 self.stats.holds[name] = self.stats.holds.get(name, 0) + 1
             self._set_hold(name, state, done)
@@ -340,6 +436,12 @@ class FormationKeeper:
         t = asyncio.get_running_loop().create_task(go(), name=f"{name}-{state}")
         self._tasks.add(t)
         t.add_done_callback(self._tasks.discard)
+
+    def _latency(self, round_trip_s: float) -> None:
+        """Smooth the commands' round trip (flight s): a slow one counts at once, a fast
+        one brings the estimate down over a few commands."""
+        r = max(0.0, round_trip_s)
+        self.latency_s = r if r > self.latency_s else 0.7 * self.latency_s + 0.3 * r
 
     def _set_hold(self, name: str, was: str, new: str | None) -> None:
         if self.clock_holds.get(name) != was:
@@ -365,12 +467,15 @@ class FormationKeeper:
                     continue
                 p = self.profile
                 speed = min(p.max_speed_m_s, max(p.min_speed_m_s, float(prog.plan.speed_m_s[leg]) * ratio))
+                t0 = self.now_s()
                 try:
                     await run.vehicle.set_speed(speed)
                 except FlightError as e:
+                    self._latency(self.now_s() - t0)
                     self.stats.failed[name] = self.stats.failed.get(name, 0) + 1
                     log.debug("%s", e)
                     continue
+                self._latency(self.now_s() - t0)
                 if prog.leg == leg:
                     self.clock.sent(name, ratio, self.now_s())
                 self.stats.commands[name] = self.stats.commands.get(name, 0) + 1

@@ -20,6 +20,10 @@ VehicleProfile                             sim.VehicleConfig
 ``gimbal_yaw`` False (pitch-only gimbal)   ``gimbal_yaw_min_deg = gimbal_yaw_max_deg = 0``;
                                            True keeps the simulator's -180..180
 ``yaw_rate_deg_s`` (30)                    not mapped (see below)
+the plan's geofence altitude               ``fence_alt_max_m`` when higher than the simulator's
+(missions.json ``checks.geofence``)        120 m (what an operator sets as FENCE_ALT_MAX for a
+                                           tall structure; the simulator refuses a mission
+                                           start above its fence)
 =========================================  ==================================================
 
 Yaw rate: the profile's ``yaw_rate_deg_s`` is the turn rate the *mission* asks for, in
@@ -107,7 +111,10 @@ class SimulatedFleet:
                  drone_overrides: Mapping[int, Mapping[str, Any]] | None = None,
                  wind: tuple[float, float] | None = None, gust_sigma_m_s: float | None = None) -> None:
         self.mission = mission
-        fields = dict(overrides or {})
+        fields: dict[str, Any] = {}
+        if mission.fence_alt_max_m is not None and mission.fence_alt_max_m > VehicleConfig().fence_alt_max_m:
+            fields["fence_alt_max_m"] = mission.fence_alt_max_m
+        fields.update(overrides or {})
         if wind is not None or gust_sigma_m_s is not None:
             try:
                 fields.update(wind_config(*(wind or (0.0, 0.0)), gust_sigma_m_s=gust_sigma_m_s))

@@ -11,7 +11,9 @@ Every 50 ms of wall time, until every drone flew its sortie and landed:
   plan has a clock and ``FlightParams.formation_clock``) runs beside the watch: it
   speeds up a drone that is behind the plan's clock and slows the others, the clock
   itself slowing to the slowest drone;
-* a drone ``lag_waypoints`` waypoints behind the most advanced one makes the drones
+* a drone ``lag_waypoints`` waypoints behind the most advanced one (with the fleet
+  clock: ``lag_limit_s`` of planned time behind the clock, the plan's tolerated skew or 3 s,
+  :meth:`mission.flight.formation_keeper.FormationKeeper.laggards`) makes the drones
   ahead hold until it caught up, then the fleet resumes. With the fleet clock a drone
   ahead is held only where the plan says it may wait (standing in its hold at a
   ``hold_safe`` waypoint, :func:`mission.paths.separation.hold_clearance`: no other
@@ -142,7 +144,12 @@ class SortieWatch:
         idx = {r.name: r.waypoint_index() for r in active}
         lead = max(idx.values())
         now = time.monotonic()
-        laggards = [r for r in active if lead - idx[r.name] >= self.params.lag_waypoints]
+        if self.keeper is not None:
+            # on the plan's clock: the drones leave some waypoints at their own planned
+            # times, so waypoint indices may differ by plan
+            laggards = self.keeper.laggards(active)
+        else:
+            laggards = [r for r in active if lead - idx[r.name] >= self.params.lag_waypoints]
         for r in active:
             if r in laggards:
                 behind_since.setdefault(r.name, now)

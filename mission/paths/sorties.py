@@ -250,22 +250,34 @@ def build_sortie(
     common_hold = np.where(settle, SETTLE_HOLD_S, common_hold)
     depart = common_departures(leg_t, common_hold)
     free = ~photo & np.array([k not in ("launch", "takeoff", "land") for k in kinds])
+    def clock(arrival: np.ndarray, shift: np.ndarray) -> tuple[np.ndarray, np.ndarray, Schedule]:
+        # wait for the slowest drone on every leg but the landing (whole seconds:
+        # ArduPilot stores NAV_WAYPOINT's hold time as an integer)
+        ready = depart[None, :-2] + shift[:, :-2] + arrival[:, :-1]
+        wait = np.rint(depart[None, 1:-1] + shift[:, 1:-1] - common_hold[None, 1:-1] - ready)
+        hold = np.zeros((n_uav, m))
+        hold[:, 1:-1] = np.maximum(wait, 0.0)
+        hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
+        waits = hold.copy()
+        hold += common_hold[None, :]
+        return hold, waits, fleet_schedule(leg_t, arrival, hold, common_hold, shift_s=shift)
+
+    base_sep = check_separation(pts, min_separation_m=params.min_separation_m,
+                                schedule=clock(timing.arrival_s, np.zeros((n_uav, m)))[2])["min_separation_m"]
+    floor = min(params.min_separation_m, base_sep if base_sep is not None else params.min_separation_m)
+
+    def keeps_separation(arrival: np.ndarray, shift: np.ndarray) -> bool:
+        sep = check_separation(pts, min_separation_m=params.min_separation_m,
+                               schedule=clock(arrival, shift)[2])["min_separation_m"]
+        return sep is None or sep >= floor
+
     # a wait right after a leg no speed can shorten (a climb) is flown as a slower
     # neighbouring leg where one can be slowed: no rounded hold before a photo
     timing, shift = absorb_waits(pts, timing, depart, common_hold, free, min_speed_m_s=profile.min_speed_m_s,
                                  accel_m_s2=profile.accel_m_s2, climb_rate_m_s=profile.climb_rate_m_s,
-                                 descent_rate_m_s=profile.descent_rate_m_s)
+                                 descent_rate_m_s=profile.descent_rate_m_s, accept=keeps_separation)
     arrival = timing.arrival_s
-    # wait for the slowest drone on every leg but the landing (whole seconds: ArduPilot
-    # stores NAV_WAYPOINT's hold time as an integer)
-    ready = depart[None, :-2] + shift[:, :-2] + arrival[:, :-1]
-    wait = np.rint(depart[None, 1:-1] + shift[:, 1:-1] - common_hold[None, 1:-1] - ready)
-    hold = np.zeros((n_uav, m))
-    hold[:, 1:-1] = np.maximum(wait, 0.0)
-    hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
-    waits = hold.copy()
-    hold += common_hold[None, :]
-    schedule = fleet_schedule(leg_t, arrival, hold, common_hold, shift_s=shift)
+    hold, waits, schedule = clock(arrival, shift)
     clear = hold_clearance(pts)
     hold, waits, schedule, moved = place_waits(pts, hold, waits, schedule, clear,
                                                min_separation_m=params.min_separation_m, kinds=tuple(kinds))

@@ -192,6 +192,7 @@ def absorb_waits(
     accel_m_s2: float,
     climb_rate_m_s: float,
     descent_rate_m_s: float,
+    accept=None,
 ) -> tuple[LegTiming, np.ndarray]:
     """Fly slower instead of waiting where a leg the climb rate bounds ends early.
 
@@ -202,8 +203,12 @@ def absorb_waits(
     landing) the drone leaves w on arrival and flies leg w -> w + 1 slower to arrive on
     time; else *backward*, when w - 1 is free it flies leg w - 2 -> w - 1 slower, leaves
     w - 1 on arrival and gets to w on time. A leg is slowed at most to the
-    horizontal ``min_speed_m_s`` (what is left stays a wait) and only if its horizontal
-    share is at least :data:`MIN_HORIZONTAL_SHARE` of its length.
+    horizontal ``min_speed_m_s`` (what is left stays a wait), only if its horizontal
+    share is at least :data:`MIN_HORIZONTAL_SHARE` of its length, and not where every
+    drone flies the same vector (a rigid formation: a routed approach or return, rows of
+    drones on one line, whose separation is the formation's only while all keep the
+    same speed). ``accept(arrival_s, shift_s)``, if given, may refuse each change (the
+    exporter checks the separation on the new clock).
 
     Parameters
     ----------
@@ -231,17 +236,27 @@ def absorb_waits(
     length = np.hypot(horiz, dz)
     a = float(accel_m_s2)
     _, v_floor, uh = line_speed_limits(horiz, dz, np.inf, min_speed_m_s, climb_rate_m_s, descent_rate_m_s)
-    slowable = (uh >= MIN_HORIZONTAL_SHARE) & np.isfinite(v_floor)
+    d = np.diff(p, axis=1)
+    rigid = (np.abs(d - d[:1]) < 1e-6).all(axis=(0, 2)) if n > 1 else np.zeros(m - 1, dtype=bool)
+    slowable = (uh >= MIN_HORIZONTAL_SHARE) & np.isfinite(v_floor) & ~rigid[None, :]
     t_slowest = np.where(slowable, trapezoid_time_s(length, np.where(slowable, v_floor, 1.0), a), 0.0)
     depart = np.asarray(depart_s, dtype=np.float64)
     hold = np.asarray(hold_s, dtype=np.float64)
     due_s = depart - hold
     shift = np.zeros((n, m))
 
-    def set_leg(i: int, leg: int, t_s: float) -> None:
+    def set_leg(i: int, leg: int, t_s: float, at: int, shift_s: float) -> bool:
+        """Slow drone i's leg to ``t_s`` and shift its departure from ``at``; False
+        (nothing changed) when ``accept`` refuses."""
+        old = arr[i, leg], speed[i, leg], shift[i, at]
         arr[i, leg] = t_s
         v3 = float(speed_for_time(length[i, leg], t_s, a))
         speed[i, leg] = max(v3 * uh[i, leg], float(min_speed_m_s))
+        shift[i, at] = shift_s
+        if accept is None or accept(arr, shift):
+            return True
+        arr[i, leg], speed[i, leg], shift[i, at] = old
+        return False
 
     for i in range(n):
         for w in range(2, m - 1):
@@ -252,16 +267,14 @@ def absorb_waits(
                 start = depart[w - 2] + shift[i, w - 2]
                 leave = due_s[w] - arr[i, w - 1]  # leave w - 1 then, get to w on time
                 t_new = min(leave - hold[w - 1] - start, t_slowest[i, w - 2])
-                if t_new > arr[i, w - 2] + WAIT_EPS_S:
-                    set_leg(i, w - 2, t_new)
-                    shift[i, w - 1] = start + t_new + hold[w - 1] - depart[w - 1]
+                if t_new > arr[i, w - 2] + WAIT_EPS_S and set_leg(
+                        i, w - 2, t_new, w - 1, start + t_new + hold[w - 1] - depart[w - 1]):
                     continue
             if free[w] and w < m - 2 and slowable[i, w]:  # m - 2: the landing leg
                 leave = ready + hold[w]
                 t_new = min(due_s[w + 1] - leave, t_slowest[i, w])
                 if t_new > arr[i, w] + WAIT_EPS_S:
-                    set_leg(i, w, t_new)
-                    shift[i, w] = leave - depart[w]
+                    set_leg(i, w, t_new, w, leave - depart[w])
     out = LegTiming(leg_time_s=timing.leg_time_s, speed_m_s=speed, arrival_s=arr,
                     spread_s=timing.spread_s, unsynced_spread_s=timing.unsynced_spread_s,
                     horiz_m=horiz, dz_m=dz)

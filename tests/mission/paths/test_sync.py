@@ -51,7 +51,8 @@ def test_speed_floor_shows_as_spread():
 def test_vertical_legs_are_limited_by_climb_rate():
     p = np.array([[[0, 0, 0], [0, 0, 25]], [[5, 0, 0], [5, 0, 10]]], dtype=float)
     t = sync_legs(p, **KW)
-    assert t.leg_time_s[0] == pytest.approx(10.0)
+    # 25 m at 2.5 m/s, plus the 1 s of acceleration to the climb rate and back
+    assert t.leg_time_s[0] == pytest.approx(11.0)
     assert t.spread_s[0] == pytest.approx(6.0)
 
 
