@@ -44,9 +44,10 @@ sim.pointmass, sim.battery):
 - failsafes are enabled by default (real defaults are often off): GCS heartbeat lost
   for ``link_loss_timeout_wall_s`` (5 s wall) while flying -> RTL; battery below
   ``low_battery_percent`` (20 %) while flying -> RTL (once); geofence (max altitude
-  above home, max horizontal distance from home) -> a mission start that would leave
-  it is refused (MAV_RESULT_DENIED, with a STATUSTEXT), a breach in flight -> RTL (the
-  vehicle overshoots by its braking distance, v^2 / 2a, about 5 m at 5 m/s); an empty
+  above home, max horizontal distance from home, uploaded inclusion polygons; see
+  ``sim.failsafes``): PX4 refuses a mission start that would leave it (MAV_RESULT_DENIED,
+  with its STATUSTEXT), ArduPilot flies it; a breach in flight -> RTL (the vehicle
+  overshoots by its braking distance, v^2 / 2a, about 5 m at 5 m/s); an empty
   battery -> LAND where it is;
 - RTL climbs to RTL altitude (15 m ArduCopter, 60 m PX4 by default), flies home,
   descends and lands, then disarms; LAND descends at the descent rate above 10 m and
@@ -83,6 +84,7 @@ from sim.payload import PayloadMixin
 from sim.personality import Settings, make_personality
 from sim.pointmass import PointMass, Wind
 from sim.telemetry import TelemetryMixin
+from sim.truth import TruthTrack
 
 log = logging.getLogger(__name__)
 
@@ -120,7 +122,7 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
         self.port = int(gcs_port)
         self.config = cfg = config or VehicleConfig()
         self._rng = rng if rng is not None else np.random.default_rng(self.sysid)
-        self.personality = make_personality(cfg.autopilot)
+        self.personality = make_personality(cfg.autopilot, ardupilot_version=cfg.ardupilot_version)
         self._lock = threading.RLock()
         self.home = (float(home[0]), float(home[1]), float(home[2]))
         self._origin = self.home  # the ENU frame's origin (fixed)
@@ -136,6 +138,7 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
         self.gimbal = Gimbal(cfg.gimbal_pitch_min_deg, cfg.gimbal_pitch_max_deg,
                              cfg.gimbal_yaw_min_deg, cfg.gimbal_yaw_max_deg, cfg.gimbal_rate_deg_s)
         self.camera = Camera()
+        self.truth = TruthTrack()  # true position and attitude per tick (sim.truth)
         apm = self.personality.name == "ardupilot"
         self.settings = Settings(
             cruise_speed_m_s=cfg.cruise_speed_m_s, max_speed_m_s=cfg.max_speed_m_s,
@@ -144,7 +147,8 @@ class SimVehicle(DispatchMixin, CommandsMixin, ModesMixin, FailsafesMixin, Guida
             yaw_rate_deg_s=cfg.yaw_rate_deg_s, acceptance_radius_m=cfg.acceptance_radius_m,
             takeoff_alt_m=cfg.takeoff_alt_m,
             rtl_alt_m=cfg.rtl_alt_m if cfg.rtl_alt_m is not None else (15.0 if apm else 60.0),
-            fence_enabled=int(cfg.fence_enabled), fence_alt_max_m=cfg.fence_alt_max_m,
+            fence_enabled=int(cfg.fence_enabled), fence_type=self.personality.default_fence_type,
+            fence_alt_max_m=cfg.fence_alt_max_m,
             fence_radius_m=cfg.fence_radius_m, fence_action=1 if apm else 3,
             gcs_failsafe=0 if cfg.link_loss_action == "none" else (1 if apm else 2),
             link_loss_timeout_wall_s=cfg.link_loss_timeout_wall_s,

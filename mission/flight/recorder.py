@@ -4,6 +4,19 @@ the start, every telemetry update of every drone, the fleet's events.
 Times come from a :class:`mission.flight.clock.FlightClock`, so durations in the log
 are flight durations also under the simulator's time warp. Gimbal attitude is logged
 at most every 0.1 s of wall time per drone (MAVSDK reports it far more often).
+
+The plan's 3D scene (OUT/plan.mcap, :mod:`mission.telemetry.plan_log`) is written at the
+start, re-stamped to the flight's start, so a replay in Foxglove shows plan and drones
+together. Every message also goes to the ``sinks`` (a live view,
+:mod:`mission.telemetry.sinks`).
+
+Attitude: every sample the vehicle takes (:mod:`mission.flight.attitude_feed`: the
+autopilot's ATTITUDE_QUATERNION, else ATTITUDE, else its heading) goes to
+``/uavN/attitude`` with its source and the autopilot's timestamp, and every
+``/uavN/pose`` carries the latest one, body FLU -> ENU around the plan's origin
+(:func:`mission.telemetry.attitude.enu_from_ned`); before the first sample the pose's
+orientation is the identity. A photo carries the camera's earth-frame attitude of its
+CAMERA_IMAGE_CAPTURED (:mod:`mission.flight.camera_capture`).
 """
 
 from __future__ import annotations
@@ -13,14 +26,19 @@ import logging
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from mission.errors import MissionError
 from mission.flight.clock import FlightClock
 from mission.flight.drone_run import DroneRun
 from mission.flight.fleet_mission import FleetMission
-from mission.flight.frames import enu_quat_from_ned, geodetic_to_enu
-from mission.flight.vehicles import Photo
+from mission.flight.attitude_feed import Attitude
+from mission.flight.camera_capture import Photo
+from mission.flight.frames import geodetic_to_enu
+from mission.formats.scene import restamp
+from mission.telemetry.attitude import enu_from_ned
+from mission.telemetry.plan_log import PLAN_LOG_NAME, read_plan_scene, write_scene
+from mission.telemetry.sinks import MessageSink
 from mission.telemetry.writer import FlightLogWriter
 
 log = logging.getLogger(__name__)
@@ -35,15 +53,17 @@ class FlightRecorder:
     """Write one fleet flight to ``path`` (MCAP, :mod:`mission.telemetry.writer`).
 
     The log opens in the constructor (a :class:`mission.errors.LogError` if it cannot)
-    with the mission's attachments and a ``flight`` metadata record; :meth:`close`
-    finishes it.
+    with the mission's attachments, a ``flight`` metadata record and the plan's scene;
+    :meth:`close` finishes it. ``sinks`` also receive every message.
     """
 
-    def __init__(self, path: Path, mission: FleetMission, clock: FlightClock) -> None:
+    def __init__(self, path: Path, mission: FleetMission, clock: FlightClock, *,
+                 sinks: Sequence[MessageSink] = ()) -> None:
         self.clock = clock
         self._origin = mission.origin[:3]
-        self.writer = FlightLogWriter(path)
+        self.writer = FlightLogWriter(path, sinks=sinks)
         t = clock.now_ns()
+        self._write_scene(mission.out_dir / PLAN_LOG_NAME, t)
         for p in mission.attachments:
             try:
                 self.writer.attach_file(p, t_ns=t)
@@ -60,6 +80,15 @@ class FlightRecorder:
             "out_dir": str(mission.out_dir),
         })
 
+    def _write_scene(self, plan_log: Path, t_ns: int) -> None:
+        if not plan_log.is_file():
+            log.warning("%s: missing (planned before plan-mission wrote it): the log has no scene", plan_log)
+            return
+        try:
+            write_scene(self.writer, restamp(read_plan_scene(plan_log), t_ns))
+        except MissionError as e:
+            log.warning("%s (the log has no scene)", e)
+
     def event(self, level: str, message: str) -> None:
         """A fleet event on ``/events``."""
         self.writer.event(self.clock.now_ns(), level, message)
@@ -74,8 +103,12 @@ class FlightRecorder:
         if kind == "position":
             if math.isfinite(st.lat_deg) and math.isfinite(st.lon_deg) and math.isfinite(st.alt_amsl_m):
                 w.location(d, t, st.lat_deg, st.lon_deg, st.alt_amsl_m)
-                w.pose(d, t, geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, self._origin),
-                       enu_quat_from_ned(*st.quat_wxyz))
+                q = (1.0, 0.0, 0.0, 0.0) if st.attitude_source == "none" else tuple(enu_from_ned(st.quat_wxyz))
+                w.pose(d, t, geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, self._origin), q)
+        elif kind == "attitude":
+            a: Attitude = payload
+            w.attitude(d, t, roll_deg=a.roll_deg, pitch_deg=a.pitch_deg, heading_deg=a.heading_deg,
+                       source=a.source, vehicle_time_s=a.vehicle_time_s)
         elif kind == "battery":
             w.battery(d, t, st.battery_v, st.battery_percent)
         elif kind == "flight_mode":
@@ -93,7 +126,9 @@ class FlightRecorder:
             p: Photo = payload
             w.photo(d, t, index=p.index, lat_deg=p.lat_deg, lon_deg=p.lon_deg, alt_amsl_m=p.alt_amsl_m,
                     relative_alt_m=p.rel_alt_m, gimbal_pitch_deg=p.gimbal_pitch_deg,
-                    gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success)
+                    gimbal_yaw_deg=p.gimbal_yaw_deg, success=p.success, camera_q_ned=p.camera_q_ned,
+                    camera_heading_deg=p.camera_heading_deg, camera_pitch_deg=p.camera_pitch_deg,
+                    camera_roll_deg=p.camera_roll_deg, vehicle_time_s=p.vehicle_time_s)
 
     def close(self) -> None:
         self.writer.close()

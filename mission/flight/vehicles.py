@@ -18,9 +18,21 @@ Designed around the mavsdk 4.1 pitfalls seen in trial runs:
 * ``udpin://:PORT`` is rejected: :func:`normalize_url` writes ``udpin://0.0.0.0:PORT``.
 * MAVSDK prints its log lines to stdout: :func:`route_mavsdk_logging` sends them to the
   ``mavsdk`` Python logger instead.
+* MAVSDK's attitude-quaternion stream fires only on ATTITUDE_QUATERNION, which
+  ArduPilot sends only when asked: the vehicle subscribes to the quaternion, the Euler
+  attitude (ATTITUDE) and the heading (GLOBAL_POSITION_INT) and keeps the best source
+  that speaks (:mod:`mission.flight.attitude_feed`); :meth:`Vehicle.set_attitude_rate`
+  asks for the attitude messages.
 * Every mavsdk exception is wrapped in :class:`mission.errors.UploadError` (mission
   transfer) or :class:`mission.errors.FlightError` (everything else), ``from`` the
   original.
+
+A stop before take-off (Ctrl-C, SIGTERM) calls :meth:`Vehicle.inhibit`: from then on the
+vehicle refuses, without asking MAVSDK, every command that could make it fly
+(:data:`INHIBITED_COMMANDS`: arm, take-off, mission start, resume, uploads), whatever
+module asks (an upload retry loop, a take-off already under way). A command already sent
+is not cancelled (MAVSDK runs it in a thread and two identical commands to one vehicle
+cross their acks): it completes, and the caller then sees the vehicle's state.
 """
 
 from __future__ import annotations
@@ -38,19 +50,27 @@ from typing import Any, Awaitable, Callable, Sequence
 import mavsdk
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
-from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkMessage
 from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.exceptions import MavsdkError
 
 from mission.errors import FlightError, UploadError
+from mission.flight.attitude_feed import SOURCES, Attitude, AttitudeFeed
+from mission.flight.camera_capture import PendingCaptures, Photo, photo_from_capture
 from mission.formats.plan_items import PlanItem
+from mission.telemetry.attitude import euler_deg_from_quat, wrap180
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
 
+#: STATUSTEXTs kept per vehicle (:attr:`Vehicle.status_texts`).
+STATUS_TEXTS_KEPT = 50
 #: Flight modes (MAVSDK names) in which ``arm()`` must not be called (see module doc).
 NO_ARM_MODES = ("MISSION", "RETURN_TO_LAUNCH")
+#: Commands an inhibited vehicle refuses (:meth:`Vehicle.inhibit`).
+INHIBITED_COMMANDS = frozenset({"arm", "takeoff", "mission start", "mission upload", "set current mission item"})
 
 _MAVSDK_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
 _routed = False
@@ -121,7 +141,11 @@ class VehicleState:
     """The latest telemetry of one vehicle (updated in place by the telemetry tasks).
 
     ``last_seen`` is ``time.monotonic()`` of the last telemetry message of any kind.
-    Gimbal angles: pitch negative down, yaw relative to the vehicle's nose.
+    Gimbal angles: pitch negative down, yaw relative to the vehicle's nose. Attitude
+    (:mod:`mission.flight.attitude_feed`): ``quat_wxyz`` body FRD -> NED, ``roll_deg``,
+    ``pitch_deg``, ``yaw_deg`` (the compass heading, [0, 360)), from ``attitude_source``
+    (``quaternion``, ``euler``, ``heading`` or ``none``) at the autopilot's time
+    ``attitude_time_s``.
     """
 
     connected: bool = False
@@ -147,7 +171,11 @@ class VehicleState:
     gimbal_yaw_deg: float = math.nan
     gimbal_roll_deg: float = math.nan
     quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    roll_deg: float = math.nan
+    pitch_deg: float = math.nan
     yaw_deg: float = math.nan
+    attitude_source: str = "none"
+    attitude_time_s: float | None = None
     photos: int = 0
     last_seen: float = 0.0
     status_text: str = ""
@@ -157,35 +185,20 @@ class VehicleState:
 
 
 #: A telemetry listener: ``(vehicle, kind, payload)``; kinds: position, home, battery,
-#: flight_mode, armed, in_air, progress, gimbal, attitude, photo, connected, status.
+#: flight_mode, armed, in_air, progress, gimbal, attitude (an
+#: :class:`mission.flight.attitude_feed.Attitude`), photo (a
+#: :class:`mission.flight.camera_capture.Photo`), connected, status.
 Listener = Callable[["Vehicle", str, Any], None]
 
 
-@dataclass(frozen=True)
-class Photo:
-    """A photo the camera reported (CAMERA_IMAGE_CAPTURED)."""
-
-    index: int
-    lat_deg: float
-    lon_deg: float
-    alt_amsl_m: float
-    rel_alt_m: float
-    success: bool
-    gimbal_pitch_deg: float
-    gimbal_yaw_deg: float
+def _wrap(a: float) -> float:
+    return float(wrap180(a))
 
 
-def _quat_to_euler_deg(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (deg) of a body->NED quaternion (ZYX order)."""
-    roll = math.degrees(math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
-    s = max(-1.0, min(1.0, 2 * (w * y - z * x)))
-    pitch = math.degrees(math.asin(s))
-    yaw = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-    return roll, pitch, yaw
-
-
-def _wrap180(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
+def _settle(task: asyncio.Future) -> None:
+    """Retrieve the outcome of a command task nobody awaits any more (no asyncio warning)."""
+    if not task.cancelled():
+        task.exception()
 
 
 class Vehicle:
@@ -218,6 +231,8 @@ class Vehicle:
         self.command_timeout_s = command_timeout_s
         self.state = VehicleState()
         self.photos: list[Photo] = []
+        self.attitude = AttitudeFeed()
+        self._captures = PendingCaptures()
         self._listeners: list[Listener] = []
         self._lock = asyncio.Lock()
         self._mavsdk: Mavsdk | None = None
@@ -226,8 +241,15 @@ class Vehicle:
         self._mission: MissionRawAsync | None = None
         self._telemetry: TelemetryAsync | None = None
         self._direct: MavlinkDirectAsync | None = None
+        self._param: ParamAsync | None = None
+        #: every STATUSTEXT received: (time.monotonic(), severity name, text), oldest first
+        self.status_texts: list[tuple[float, str, str]] = []
         self._tasks: list[asyncio.Task] = []
+        self._fallbacks: dict[str, tuple[str, Callable[[], Any], Callable[[Any], None]]] = {}
+        self._fallback_tasks: dict[str, asyncio.Task] = {}
         self.sysid: int | None = None
+        self.inhibited = ""
+        self._inflight: set[asyncio.Future] = set()
 
     def __repr__(self) -> str:
         return f"Vehicle(uav{self.drone_id}, {self.url})"
@@ -272,12 +294,19 @@ class Vehicle:
         self._mission = MissionRawAsync(system)
         self._telemetry = TelemetryAsync(system)
         self._direct = MavlinkDirectAsync(system)
+        self._param = ParamAsync(system)
         self.state.connected = True
         self._start_tasks()
         log.info("%s: connected on %s (system id %s)", self.name, self.url, self.sysid)
 
-    async def close(self) -> None:
-        """Cancel the telemetry tasks and destroy the MAVSDK instance."""
+    async def close(self, *, inflight_timeout_s: float = 10.0) -> None:
+        """Wait (up to ``inflight_timeout_s``) for commands still running in MAVSDK's
+        threads, release the photos still waiting for their attitude, cancel the
+        telemetry tasks and destroy the MAVSDK instance."""
+        pending = [t for t in self._inflight if not t.done()]
+        if pending:
+            await asyncio.wait(pending, timeout=inflight_timeout_s)
+        self._release_photos(flush=True)
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
@@ -311,6 +340,8 @@ class Vehicle:
             st.lat_deg, st.lon_deg = p.latitude_deg, p.longitude_deg
             st.alt_amsl_m, st.rel_alt_m = p.absolute_altitude_m, p.relative_altitude_m
             self._emit("position", p)
+            self._release_photos()
+            self._tend_attitude_streams()
 
         def on_home(h: Any) -> None:
             st.home_lat_deg, st.home_lon_deg, st.home_alt_amsl_m = h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
@@ -348,10 +379,20 @@ class Vehicle:
             st.home_position_ok = bool(h.is_home_position_ok)
             self._emit("health", h)
 
-        def on_attitude(q: Any) -> None:
-            st.quat_wxyz = (q.w, q.x, q.y, q.z)
-            st.yaw_deg = _quat_to_euler_deg(q.w, q.x, q.y, q.z)[2]
-            self._emit("attitude", q)
+        def on_quaternion(q: Any) -> None:
+            self._on_attitude(Attitude.from_quaternion(q.w, q.x, q.y, q.z, timestamp_us=int(q.timestamp_us),
+                                                       received_s=time.monotonic()))
+
+        def on_euler(e: Any) -> None:
+            now = time.monotonic()
+            if self.attitude.wants("euler", now):  # not while the quaternion flows
+                self._on_attitude(Attitude.from_euler(e.roll_deg, e.pitch_deg, e.yaw_deg,
+                                                      timestamp_us=int(e.timestamp_us), received_s=now))
+
+        def on_heading(h: Any) -> None:
+            now = time.monotonic()
+            if self.attitude.wants("heading", now):
+                self._on_attitude(Attitude.from_heading(h.heading_deg, received_s=now))
 
         def on_progress(p: Any) -> None:
             changed = (p.current, p.total) != (st.mission_current, st.mission_total)
@@ -365,6 +406,9 @@ class Vehicle:
 
         def on_status(s: Any) -> None:
             st.status_text = str(getattr(s, "text", ""))
+            kind = getattr(s, "type", None)
+            self.status_texts.append((time.monotonic(), getattr(kind, "name", str(kind)), st.status_text))
+            del self.status_texts[:-STATUS_TEXTS_KEPT]
             self._emit("status", s)
 
         streams += [
@@ -376,7 +420,7 @@ class Vehicle:
             ("in_air", tel.subscribe_in_air, on_in_air),
             ("gps", tel.subscribe_gps_info, on_gps),
             ("health", tel.subscribe_health, on_health),
-            ("attitude", tel.subscribe_attitude_quaternion, on_attitude),
+            ("attitude", tel.subscribe_attitude_quaternion, on_quaternion),
             ("status", tel.subscribe_status_text, on_status),
             ("progress", mis.subscribe_mission_progress, on_progress),
             ("connected", sys_.is_connected_state, on_connected),
@@ -386,6 +430,25 @@ class Vehicle:
         ]
         for name, sub, handler in streams:
             self._tasks.append(asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}"))
+        # the worse attitude sources: listened to while no better one speaks
+        self._fallbacks = {"euler": ("attitude_euler", tel.subscribe_attitude_euler, on_euler),
+                           "heading": ("heading", tel.subscribe_heading, on_heading)}
+        self._tend_attitude_streams()
+
+    def _tend_attitude_streams(self) -> None:
+        """Subscribe to ATTITUDE (Euler) and to the heading only while no better attitude
+        source is fresh (:meth:`AttitudeFeed.best_fresh`); unsubscribe when one is."""
+        best = self.attitude.best_fresh(time.monotonic())
+        for source, (name, sub, handler) in self._fallbacks.items():
+            needed = best is None or SOURCES.index(source) <= SOURCES.index(best)
+            task = self._fallback_tasks.get(source)
+            running = task is not None and not task.done()
+            if needed and not running:
+                task = asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}")
+                self._fallback_tasks[source] = task
+                self._tasks = [t for t in self._tasks if not t.done()] + [task]
+            elif running and not needed:
+                task.cancel()
 
     async def _pump(self, name: str, subscribe: Callable[[], Any], handler: Callable[[Any], None]) -> None:
         try:
@@ -403,57 +466,59 @@ class Vehicle:
         except (ValueError, AttributeError):
             return {}
 
+    def _on_attitude(self, sample: Attitude | None) -> None:
+        """One attitude sample of any source (:class:`AttitudeFeed` decides)."""
+        if not self.attitude.offer(sample):
+            return
+        st = self.state
+        st.quat_wxyz = sample.quat_ned
+        st.roll_deg, st.pitch_deg, st.yaw_deg = sample.roll_deg, sample.pitch_deg, sample.heading_deg
+        st.attitude_source, st.attitude_time_s = sample.source, sample.vehicle_time_s
+        self._emit("attitude", sample)
+        self._release_photos()
+        if sample.source != SOURCES[-1]:
+            self._tend_attitude_streams()
+
     def _on_image(self, msg: Any) -> None:
         f = self._fields(msg)
         if not f:
             return
+        self._captures.add(f, time.monotonic())
+        self._release_photos()
+
+    def _release_photos(self, *, flush: bool = False) -> None:
+        """Decode and emit the captures whose attitude has come (:class:`PendingCaptures`)."""
+        if not len(self._captures):
+            return
         st = self.state
-        # The camera's attitude at the shot: CAMERA_IMAGE_CAPTURED.q (earth frame, NED);
-        # the gimbal status stream is too slow for it at a high time warp. Its yaw is the
-        # camera's bearing: relative to the nose it is bearing - vehicle heading; looking
-        # (nearly) straight down the yaw is undefined and the gimbal status gives it.
-        pitch, yaw = st.gimbal_pitch_deg, st.gimbal_yaw_deg
-        q = f.get("q")
-        if q and len(q) == 4 and all(v is not None and math.isfinite(float(v)) for v in q) and any(q):
-            _, qp, qy = _quat_to_euler_deg(*(float(v) for v in q))
-            pitch = qp
-            if abs(qp) < 85.0 and math.isfinite(st.yaw_deg):
-                yaw = _wrap180(qy - st.yaw_deg)
-        photo = Photo(
-            index=int(f.get("image_index", len(self.photos))),
-            lat_deg=float(f.get("lat", 0)) / 1e7,
-            lon_deg=float(f.get("lon", 0)) / 1e7,
-            alt_amsl_m=float(f.get("alt", 0)) / 1e3,
-            rel_alt_m=float(f.get("relative_alt", 0)) / 1e3,
-            success=int(f.get("capture_result", 1)) == 1,
-            gimbal_pitch_deg=pitch,
-            gimbal_yaw_deg=yaw,
-        )
-        if any(p.index == photo.index for p in self.photos[-8:]):
-            return  # a repeated message
-        self.photos.append(photo)
-        st.photos = len(self.photos)
-        self._emit("photo", photo)
+        for f in self._captures.due(self.attitude, time.monotonic(), flush=flush):
+            photo = photo_from_capture(f, feed=self.attitude, gimbal_pitch_deg=st.gimbal_pitch_deg,
+                                       gimbal_yaw_deg=st.gimbal_yaw_deg, default_index=len(self.photos))
+            if any(p.index == photo.index for p in self.photos[-8:]):
+                continue  # a repeated message
+            self.photos.append(photo)
+            st.photos = len(self.photos)
+            self._emit("photo", photo)
 
     def _on_gimbal_device(self, msg: Any) -> None:
         f = self._fields(msg)
         q = f.get("q")
         if not q or len(q) != 4 or any(v is None or not math.isfinite(float(v)) for v in q):
             return
-        roll, pitch, yaw = _quat_to_euler_deg(*(float(v) for v in q))
+        roll, pitch, yaw = (float(a) for a in euler_deg_from_quat([float(v) for v in q]))
         flags = int(f.get("flags", 0))
         # GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME (2048) or YAW_LOCK (16) without
         # YAW_IN_VEHICLE_FRAME (1024): yaw is relative to north; make it vehicle-relative.
         if (flags & 2048 or (flags & 16 and not flags & 1024)) and math.isfinite(self.state.yaw_deg):
             yaw = yaw - self.state.yaw_deg
-        self._set_gimbal(roll, pitch, _wrap180(yaw))
+        self._set_gimbal(roll, pitch, _wrap(yaw))
 
     def _on_mount_status(self, msg: Any) -> None:
         f = self._fields(msg)
         if "pointing_a" not in f:
             return
         # MOUNT_STATUS: pointing_a pitch, pointing_b roll, pointing_c yaw, in centidegrees.
-        self._set_gimbal(float(f.get("pointing_b", 0)) / 100, float(f["pointing_a"]) / 100, _wrap180(float(f.get("pointing_c", 0)) / 100))
+        self._set_gimbal(float(f.get("pointing_b", 0)) / 100, float(f["pointing_a"]) / 100, _wrap(float(f.get("pointing_c", 0)) / 100))
 
     def _set_gimbal(self, roll: float, pitch: float, yaw: float) -> None:
         st = self.state
@@ -469,18 +534,52 @@ class Vehicle:
             await asyncio.sleep(0.02)
 
     # -- commands ------------------------------------------------------------------
+    def inhibit(self, reason: str) -> None:
+        """Refuse every command of :data:`INHIBITED_COMMANDS` from now on (a stop before
+        take-off); disarm, hold, land and return stay allowed."""
+        self.inhibited = reason or "stopped"
+
+    async def cancel_upload(self) -> None:
+        """Ask MAVSDK to give up a mission upload in progress (no-op when none is)."""
+        if self._mission is None:
+            return
+        try:
+            await asyncio.wait_for(self._mission.cancel_mission_upload(), 5.0)
+        except (asyncio.TimeoutError, MavsdkError, RuntimeError, ValueError, OSError) as e:
+            log.info("%s: cancelling the upload: %s", self.name, e)
+
     async def _call(self, what: str, fn: Callable[[], Awaitable[Any]], error: type = FlightError, *, timeout_s: float | None = None) -> Any:
         if self._action is None:
             raise error(f"{self.name}: not connected")
-        async with self._lock:
+        if self.inhibited and what in INHIBITED_COMMANDS:
+            raise error(f"{self.name}: {what} refused: {self.inhibited}")
+        await self._lock.acquire()
+        release = True
+        try:
+            if self.inhibited and what in INHIBITED_COMMANDS:  # stopped while waiting for the lock
+                raise error(f"{self.name}: {what} refused: {self.inhibited}")
+            task = asyncio.ensure_future(fn())
+            self._inflight.add(task)
+            task.add_done_callback(_settle)
+            task.add_done_callback(self._inflight.discard)
             try:
-                return await asyncio.wait_for(fn(), timeout_s or self.command_timeout_s)
+                return await asyncio.wait_for(asyncio.shield(task), timeout_s or self.command_timeout_s)
+            except asyncio.CancelledError:
+                # the caller stopped waiting (a stop before take-off): the command goes on in
+                # MAVSDK's thread, and the vehicle takes no other until it is answered
+                if not task.done():
+                    release = False
+                    task.add_done_callback(lambda _t: self._lock.release())
+                raise
             except asyncio.TimeoutError as e:
                 raise error(f"{self.name}: {what} got no answer within {timeout_s or self.command_timeout_s:g} s") from e
             except MavsdkError as e:
                 raise error(f"{self.name}: {what} failed: {e}") from e
             except (RuntimeError, ValueError, OSError) as e:
                 raise error(f"{self.name}: {what} failed: {e}") from e
+        finally:
+            if release:
+                self._lock.release()
 
     async def upload_mission(self, items: Sequence[PlanItem], *, timeout_s: float = 60.0) -> None:
         """Upload the raw mission items (MissionRaw)."""
@@ -535,6 +634,16 @@ class Vehicle:
         """Ask for GLOBAL_POSITION_INT at ``rate_hz`` (SET_MESSAGE_INTERVAL)."""
         await self._call("set position rate", lambda: self._telemetry.set_rate_position(float(rate_hz)))
 
+    async def set_attitude_rate(self, rate_hz: float) -> None:
+        """Ask for ATTITUDE_QUATERNION and ATTITUDE at ``rate_hz`` (SET_MESSAGE_INTERVAL;
+        ArduPilot sends the quaternion only when asked; MAVSDK's convention: 0 restores
+        the autopilot's default rates, a negative rate stops both). A refusal is a
+        FlightError; whatever the vehicle still sends (ATTITUDE, else its heading) then
+        feeds the attitude."""
+        await self._call("set attitude rate", lambda: self._telemetry.set_rate_attitude_euler(float(rate_hz)))
+        await self._call("set attitude quaternion rate",
+                         lambda: self._telemetry.set_rate_attitude_quaternion(float(rate_hz)))
+
     async def set_takeoff_altitude(self, alt_m: float) -> None:
         await self._call("set takeoff altitude", lambda: self._action.set_takeoff_altitude(float(alt_m)))
 
@@ -558,3 +667,51 @@ class Vehicle:
         if self.state.flight_mode in NO_ARM_MODES:  # re-check after the wait
             raise FlightError(f"{self.name}: refusing to arm in {self.state.flight_mode}")
         await self._call("arm", self._action.arm)
+
+    # -- parameters, geofence, status texts -------------------------------------------------
+    def status_texts_since(self, t_monotonic: float) -> list[str]:
+        """The STATUSTEXTs received since ``t_monotonic`` (``time.monotonic()``), oldest first."""
+        return [text for t, _, text in self.status_texts if t >= t_monotonic]
+
+    async def get_param(self, name: str, kind: str, *, timeout_s: float = 10.0) -> float:
+        """Read one parameter (MAVSDK Param); ``kind`` 'int' or 'float', its type on the
+        vehicle (a parameter of the other type is read as that one)."""
+        first, second = (self._param.get_param_int, self._param.get_param_float) if kind == "int" else \
+            (self._param.get_param_float, self._param.get_param_int)
+
+        async def read() -> float:
+            try:
+                return float(await first(name))
+            except MavsdkError as e:
+                if "WRONG_TYPE" not in str(e):
+                    raise
+                return float(await second(name))
+
+        return await self._call(f"read parameter {name}", read, timeout_s=timeout_s)
+
+    async def set_param(self, name: str, value: float, kind: str, *, timeout_s: float = 10.0) -> None:
+        """Write one parameter (MAVSDK Param), as an integer when ``kind`` is 'int'."""
+        if kind == "int":
+            await self._call(f"set parameter {name}", lambda: self._param.set_param_int(name, int(round(value))),
+                             timeout_s=timeout_s)
+        else:
+            await self._call(f"set parameter {name}", lambda: self._param.set_param_float(name, float(value)),
+                             timeout_s=timeout_s)
+
+    async def upload_geofence(self, items: Sequence[PlanItem], *, timeout_s: float = 30.0) -> None:
+        """Upload a geofence (MissionRaw, MAV_MISSION_TYPE_FENCE items)."""
+        raw = [to_mavsdk_item(i) for i in items]
+        await self._call("geofence upload", lambda: self._mission.upload_geofence(raw), UploadError,
+                         timeout_s=timeout_s)
+
+    async def send_command_long(self, command: int, params: Sequence[float], *, timeout_s: float = 10.0) -> int:
+        """Send COMMAND_LONG ``command`` with seven ``params`` (MAVSDK MavlinkDirect) and
+        return its MAV_RESULT."""
+        fields = {"target_system": int(self.sysid or 1), "target_component": 1, "command": int(command),
+                  "confirmation": 0}
+        fields.update({f"param{k + 1}": float(v) for k, v in enumerate(params)})
+        msg = MavlinkMessage(
+            message_name="COMMAND_LONG", system_id=0, component_id=0, target_system_id=int(self.sysid or 1),
+            target_component_id=1, fields_json=json.dumps(fields))
+        ack = await self._call(f"command {command}", lambda: self._direct.send_command(msg), timeout_s=timeout_s)
+        return int(self._fields(ack).get("result", -1))

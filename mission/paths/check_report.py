@@ -6,10 +6,13 @@ the endurance figures of :func:`mission.paths.sorties.split_sorties`, the
 synchronisation spread and the gimbal clamping into missions.json's ``checks``, logs
 what failed, and stops (:class:`mission.errors.CheckError`) on the first failed check
 named in ``mission.fail_on``: by default altitude (above ``max_alt_m`` or below
-``min_alt_m``), the operator's geofence, and a single viewpoint that does not fit the
-battery. Clearance and separation failures are reported (each failing leg is listed
-with its ``phase``: approach, inspection or return, and logged as a warning); add them
-to ``fail_on`` to stop.
+``min_alt_m``; the message names the kind of waypoint out of range: a viewpoint, a
+transit or a return waypoint), the operator's geofence, and a single viewpoint that does
+not fit the battery. Clearance and separation failures are reported here (each failing
+leg is listed with its ``phase``: approach, inspection or return, and logged as a
+warning); add them to ``fail_on`` to stop here. Clearance is decided again, and always
+enforced, on the written ``.plan`` files (:mod:`mission.formats.safe_export`): this
+report is the builder's own book, that check is the export's.
 """
 
 from __future__ import annotations
@@ -253,6 +256,16 @@ def _sync_report(sorties: list[SortiePath]) -> dict:
     }
 
 
+#: How the altitude refusal names the waypoint kind that is out of range.
+_KIND_TEXT = {
+    "inspect": "a viewpoint",
+    "transit": "a transit waypoint (the approach, or a detour between viewpoints)",
+    "return": "a return waypoint",
+    "takeoff": "the take-off",
+    "land": "the landing",
+}
+
+
 def _stops(checks: dict, mp) -> None:
     """Raise CheckError for the first failed check named in ``fail_on``."""
     for name in mp.fail_on:
@@ -263,15 +276,18 @@ def _stops(checks: dict, mp) -> None:
             if c["too_high"]:
                 w = max(c["too_high"], key=lambda v: v["rel_alt_m"])
                 raise CheckError(
-                    f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point, above "
-                    f"mission.max_alt_m = {c['max_alt_m']:g} m; if this is allowed where you fly, raise "
-                    f"mission.max_alt_m in the scenario"
+                    f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point at "
+                    f"{_KIND_TEXT.get(w.get('kind'), 'a waypoint')}, above mission.max_alt_m = {c['max_alt_m']:g} m"
+                    + ("; lower camera.distance_m or, if this is allowed where you fly, raise mission.max_alt_m in "
+                       "the scenario" if w.get("kind") == "inspect" else
+                       "; if this is allowed where you fly, raise mission.max_alt_m in the scenario")
                 )
             w = min(c["too_low"], key=lambda v: v["rel_alt_m"])
+            fix = ("raise viewpoints.min_drone_height_m above mission.min_alt_m, or lower mission.min_alt_m"
+                   if w.get("kind") == "inspect" else "lower mission.min_alt_m")
             raise CheckError(
-                f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point, below "
-                f"mission.min_alt_m = {c['min_alt_m']:g} m (a viewpoint near or under the ground); raise "
-                f"viewpoints.min_drone_height_m above mission.min_alt_m, or lower mission.min_alt_m"
+                f"altitude: drone {w['drone']} would fly {w['rel_alt_m']:.1f} m above its launch point at "
+                f"{_KIND_TEXT.get(w.get('kind'), 'a waypoint')}, below mission.min_alt_m = {c['min_alt_m']:g} m; {fix}"
             )
         if name == "geofence":
             raise CheckError(

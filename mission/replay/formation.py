@@ -14,8 +14,9 @@ about as long on every leg; without the correction a slow leg would look late).
 The *skew* at a viewpoint is the spread over the drones of (departure - the drone's
 planned departure; every drone leaves a viewpoint at the same planned time, so this is
 the spread of the departures), over the viewpoints where every drone of the sortie has
-a departure; ``max_departure_skew_s`` is the largest. Viewpoints are the photo waypoints
-other than a sortie's last one before the return (where the formation breaks up to fly
+a departure; ``max_departure_skew_s`` is the largest. Viewpoints are the formation's
+(missions.json ``viewpoint``: every drone holds there, with its own photo or without one;
+the photo waypoints of a plan without that field) other than a sortie's last one before the return (where the formation breaks up to fly
 home, each at its own time).
 """
 
@@ -28,7 +29,7 @@ import numpy as np
 
 from mission.paths.sync import leg_time_s
 from mission.paths.timeline import along_path_m, leg_time_fraction
-from mission.replay.planned import PlannedDrone
+from mission.replay.planned import PlannedDrone, PlannedSortie
 from mission.replay.tracks import DroneTrack
 
 #: A departure is read from the first sample at least this far past the waypoint (m).
@@ -48,13 +49,18 @@ class Skew:
     worst: tuple[int, int] | None
 
 
+def _viewpoints(s: PlannedSortie) -> list[bool]:
+    """Per waypoint: a viewpoint of the formation (module docstring)."""
+    return s.viewpoint if len(s.viewpoint) == len(s.enu) else s.photo
+
+
 def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
     """``{(sortie, k): departure less planned departure (s)}`` for each viewpoint k of
     each sortie the track shows the drone leave (module docstring)."""
     out: dict[tuple[int, int], float] = {}
     for s in p.sorties:
         n = len(s.enu)
-        if n < 2 or len(s.photo) != n or len(s.depart_s) != n:
+        if n < 2 or len(_viewpoints(s)) != n or len(s.depart_s) != n:
             continue
         m = tr.in_air & (tr.sortie == s.index) if len(p.sorties) > 1 else tr.in_air.copy()
         if m.sum() < 2:
@@ -66,7 +72,7 @@ def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
         seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
         at = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each polyline point
         for k in range(n - 1):
-            if not s.photo[k] or not math.isfinite(s.depart_s[k]):
+            if not _viewpoints(s)[k] or not math.isfinite(s.depart_s[k]):
                 continue
             j = k + 1  # polyline index of waypoint k
             nxt = s.enu[k + 1] - s.enu[k]
@@ -91,7 +97,7 @@ def _last_viewpoints(planned: list[PlannedDrone]) -> set[tuple[int, int]]:
     last = set()
     for p in planned:
         for s in p.sorties:
-            ks = [k for k, ph in enumerate(s.photo) if ph]
+            ks = [k for k, ph in enumerate(_viewpoints(s)) if ph]
             if ks:
                 last.add((s.index, ks[-1]))
     return last
@@ -104,7 +110,7 @@ def departure_skew(tracks: dict[int, DroneTrack], planned: list[PlannedDrone]) -
     keys: set[tuple[int, int]] = set()
     for p in planned:
         for s in p.sorties:
-            keys |= {(s.index, k) for k, ph in enumerate(s.photo) if ph and (s.index, k) not in last}
+            keys |= {(s.index, k) for k, ph in enumerate(_viewpoints(s)) if ph and (s.index, k) not in last}
     by_sortie: dict[int, list[int]] = {}
     for p in planned:
         for s in p.sorties:

@@ -43,6 +43,10 @@ class PlannedSortie:
     photo, depart_s, speed_m_s : per waypoint (missions.json; empty without it): a photo
         there, the planned departure (:mod:`mission.paths.timeline`, NaN when the plan
         has no clock), the plan's speed of the leg into it.
+    viewpoint : per waypoint (missions.json; empty without it): a viewpoint of the
+        formation's (every drone holds there, with or without a photo of its own).
+    photo_bearing_deg : planned compass bearing of the camera (heading + gimbal yaw) per
+        photo waypoint, in photo order (empty without missions.json).
     """
 
     index: int
@@ -54,6 +58,8 @@ class PlannedSortie:
     photo: list[bool] = field(default_factory=list)
     depart_s: list[float] = field(default_factory=list)
     speed_m_s: list[float] = field(default_factory=list)
+    photo_bearing_deg: list[float] = field(default_factory=list)
+    viewpoint: list[bool] = field(default_factory=list)
 
 
 @dataclass
@@ -126,6 +132,8 @@ def _from_missions(missions: dict, plans: dict[str, dict], enu) -> list[PlannedD
                             for w in wps]).reshape(-1, 3)
             gim = [(float(w.get("gimbal_pitch_deg", math.nan)), float(w.get("gimbal_yaw_deg", math.nan)))
                    for w in wps if w.get("photo")]
+            bearing = [(float(w.get("heading_deg", math.nan)) + float(w.get("gimbal_yaw_deg", 0.0))) % 360.0
+                       for w in wps if w.get("photo")]
             if doc is None:
                 photos = len(gim)
             if not math.isfinite(takeoff):
@@ -133,7 +141,8 @@ def _from_missions(missions: dict, plans: dict[str, dict], enu) -> list[PlannedD
             sorties.append(PlannedSortie(
                 int(s.get("index", len(sorties) + 1)), pts, photos, gim, takeoff, seqs,
                 [bool(w.get("photo", False)) for w in wps], [float(w.get("depart_s", math.nan)) for w in wps],
-                [float(w.get("speed_m_s", math.nan)) for w in wps]))
+                [float(w.get("speed_m_s", math.nan)) for w in wps], bearing,
+                [w.get("viewpoint") is not None or bool(w.get("photo", False)) for w in wps]))
         veh = missions.get("vehicle") if isinstance(missions.get("vehicle"), dict) else {}
         drones.append(PlannedDrone(int(d["id"]), launch, sorties, float(veh.get("accel_m_s2", 2.5)),
                                    float(veh.get("climb_rate_m_s", 2.5)), float(veh.get("descent_rate_m_s", 1.5))))

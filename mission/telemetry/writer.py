@@ -11,6 +11,8 @@ Choices:
   only appears after a clean landing would be lost in exactly the crash it is meant for.
 * JSON has no NaN: a missing value is written as null; a non-finite position is refused
   (:class:`mission.errors.LogError`).
+* Every message written is also handed, encoded, to the writer's ``sinks``
+  (:mod:`mission.telemetry.sinks`: a live view gets the same messages as the file).
 """
 
 from __future__ import annotations
@@ -20,12 +22,14 @@ import math
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Sequence
 
 from mcap.writer import CompressionType, Writer
 
 from mission.errors import LogError
 from mission.telemetry import schemas as S
+from mission.telemetry.sinks import MessageSink, deliver
+from mission.telemetry.attitude import compass_deg
 from mission.telemetry.topics import DRONE_STREAMS, ENU_FRAME, EVENTS_TOPIC, drone_topic
 
 #: Colours of the drones' LocationFix (Foxglove's Map panel draws each in its own).
@@ -64,6 +68,8 @@ class FlightLogWriter:
         Bytes per MCAP chunk before it is written out.
     flush_interval_s : float
         Wall-clock seconds between forced flushes (chunk closed, stream flushed).
+    sinks : sequence of MessageSink
+        Also receive every message written (:mod:`mission.telemetry.sinks`).
     """
 
     def __init__(
@@ -72,6 +78,7 @@ class FlightLogWriter:
         *,
         chunk_size: int = 64 * 1024,
         flush_interval_s: float = 1.0,
+        sinks: Sequence[MessageSink] = (),
     ) -> None:
         self._own = not hasattr(output, "write")
         try:
@@ -86,6 +93,7 @@ class FlightLogWriter:
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
         self._closed = False
+        self._sinks: list[MessageSink] = list(sinks)
         self.message_count = 0
 
     # -- plumbing ---------------------------------------------------------------
@@ -106,22 +114,21 @@ class FlightLogWriter:
 
     def write(self, topic: str, schema_name: str, t_ns: int, message: dict[str, Any]) -> None:
         """Write one message (its ``timestamp`` is set from ``t_ns``)."""
+        self.write_message(topic, schema_name, t_ns, {"timestamp": stamp(t_ns), **message})
+
+    def write_message(self, topic: str, schema_name: str, t_ns: int, message: dict[str, Any]) -> None:
+        """Write one message as it is (a ``foxglove.SceneUpdate`` has no top-level timestamp)."""
         if self._closed:
             raise LogError("the flight log is already closed")
         cid = self._channel(topic, schema_name)
-        message = {"timestamp": stamp(t_ns), **message}
         t = max(0, int(t_ns))
         try:
-            self._writer.add_message(
-                channel_id=cid,
-                log_time=t,
-                publish_time=t,
-                data=json.dumps(message, separators=(",", ":"), allow_nan=False).encode(),
-                sequence=self._seq[cid],
-            )
+            data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+            self._writer.add_message(channel_id=cid, log_time=t, publish_time=t, data=data, sequence=self._seq[cid])
         except (OSError, ValueError) as e:
             raise LogError(f"cannot write to the flight log: {e}") from e
         self._seq[cid] += 1
+        deliver(self._sinks, topic, schema_name, t, data)
         self.message_count += 1
         if time.monotonic() - self._last_flush >= self._flush_interval_s:
             self.flush()
@@ -206,7 +213,8 @@ class FlightLogWriter:
         quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
     ) -> None:
         """``enu_m``: position east/north/up in metres around the plan's origin;
-        ``quat_wxyz``: attitude in the ENU frame (FLU body)."""
+        ``quat_wxyz``: attitude, body FLU -> ENU (:func:`mission.telemetry.attitude.enu_from_ned`
+        of the autopilot's FRD -> NED attitude)."""
         w, x, y, z = (float(v) if math.isfinite(v) else 0.0 for v in quat_wxyz)
         if w == x == y == z == 0.0:
             w = 1.0
@@ -244,6 +252,21 @@ class FlightLogWriter:
             "yaw_deg": _num(yaw_deg) or 0.0,
         })
 
+    def attitude(self, drone_id: int, t_ns: int, *, roll_deg: float, pitch_deg: float, heading_deg: float,
+                 source: str, vehicle_time_s: float | None = None) -> None:
+        """One attitude sample (``colony.Attitude``); ``source``: quaternion, euler or heading."""
+        vals = [_num(roll_deg), _num(pitch_deg), _num(heading_deg)]
+        if any(v is None for v in vals):
+            raise LogError(f"uav{drone_id}: an attitude sample needs finite angles, got {vals}")
+        self._drone(drone_id, "attitude", t_ns, {
+            "drone_id": drone_id,
+            "roll_deg": vals[0],
+            "pitch_deg": vals[1],
+            "heading_deg": compass_deg(vals[2]),
+            "source": str(source),
+            "vehicle_time_s": _num(vehicle_time_s),
+        })
+
     def photo(
         self,
         drone_id: int,
@@ -257,7 +280,20 @@ class FlightLogWriter:
         gimbal_pitch_deg: float | None = None,
         gimbal_yaw_deg: float | None = None,
         success: bool = True,
+        camera_q_ned: tuple[float, float, float, float] | None = None,
+        camera_heading_deg: float | None = None,
+        camera_pitch_deg: float | None = None,
+        camera_roll_deg: float | None = None,
+        vehicle_time_s: float | None = None,
     ) -> None:
+        """One photo (``colony.Photo``): ``camera_q_ned`` is CAMERA_IMAGE_CAPTURED.q
+        (camera FRD -> NED, w x y z), the angles derive from it (see the schema)."""
+        q = None
+        if camera_q_ned is not None:
+            q = [_num(c) for c in camera_q_ned]
+            if len(q) != 4 or any(c is None for c in q):
+                q = None
+        heading = _num(camera_heading_deg)
         self._drone(drone_id, "photo", t_ns, {
             "drone_id": drone_id,
             "index": int(index),
@@ -268,6 +304,11 @@ class FlightLogWriter:
             "gimbal_pitch_deg": _num(gimbal_pitch_deg),
             "gimbal_yaw_deg": _num(gimbal_yaw_deg),
             "success": bool(success),
+            "camera_q_ned": q,
+            "camera_heading_deg": None if heading is None else compass_deg(heading),
+            "camera_pitch_deg": _num(camera_pitch_deg),
+            "camera_roll_deg": _num(camera_roll_deg),
+            "vehicle_time_s": _num(vehicle_time_s),
         })
 
     def event(self, t_ns: int, level: str, message: str, *, name: str = "fleet") -> None:

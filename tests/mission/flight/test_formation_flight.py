@@ -118,8 +118,10 @@ class Truth:
         mission moved past its waypoint item), less each drone's planned departure."""
         worst = 0.0
         wps = [d.sorties[0].waypoints for d in mission.drones]
+        # the viewpoints but the last, where the formation breaks up to fly home
+        last = max(k for k, w in enumerate(wps[0]) if w.kind == "inspect")
         for k, w0 in enumerate(wps[0]):
-            if not w0.photo:
+            if w0.kind != "inspect" or k == last:
                 continue
             ts = []
             for i, rows in enumerate(self.rows):
