@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 ACTIVE = ("flying", "behind", "paused")
 #: Commands :func:`command_all` sends.
 COMMANDS = ("hold", "resume", "return", "land")
+#: Telemetry younger than this (wall s) shows a link although MAVSDK reports none.
+LINK_ALIVE_S = 2.0
 
 
 @dataclass
@@ -142,7 +144,11 @@ async def command_all(what: str, runs: Sequence[DroneRun], warn: Callable[[str],
         except MissionError as e:
             warn(f"{r.name}: {what} failed: {e}")
 
+    # a link is judged by its telemetry, not MAVSDK's connected flag (on a lossy link the
+    # flag drops after three lost heartbeats while positions keep coming)
+    now = time.monotonic()
+    linked = [r for r in runs if r.vehicle.state.connected or now - r.vehicle.state.last_seen < LINK_ALIVE_S]
     for r in runs:
-        if not r.vehicle.state.connected:
+        if r not in linked:
             log.info("%s: no link, %s not sent (its own failsafe decides)", r.name, what)
-    await asyncio.gather(*(one(r) for r in runs if r.vehicle.state.connected))
+    await asyncio.gather(*(one(r) for r in linked))

@@ -47,7 +47,8 @@ Resuming restarts the waypoint's navigation command with its hold
 (ArduCopter: ``AP_Mission::resume`` restarts the current nav command, ``ModeAuto::wp_start``
 restarts the hold timer in ``verify_nav_wp``; PX4 re-activates the current item), so it
 leaves on the clock; a photo after the waypoint (a DO item run when the waypoint
-completes) is taken once. A drone anywhere else is never stopped for the clock. On a
+completes) is taken once, aimed again after the resume (:mod:`mission.flight.reaim`).
+A drone anywhere else is never stopped for the clock. On a
 lossy link a pause or resume can be done by the vehicle and still be reported failed
 (the answer was lost): the vehicle's flight mode decides, and a drone the watch flies
 that stands in HOLD for ``STRAY_HOLD_WALL_S`` is resumed.
@@ -69,6 +70,7 @@ from mission.errors import FlightError
 from mission.flight.drone_run import DroneRun
 from mission.flight.fleet_clock import ClockParams, DroneInput, FleetClock
 from mission.flight.frames import geodetic_to_enu
+from mission.flight.reaim import reaim
 from mission.paths.sync import HORIZ_EPS_M
 from mission.paths.timeline import leg_time_fraction
 
@@ -94,6 +96,10 @@ HOLD_MAX_LATENCY_S = 1.0
 MOVING = ("flying", "behind")
 #: A drone the watch flies that stands in HOLD this long (wall s) is resumed.
 STRAY_HOLD_WALL_S = 1.0
+#: After a pause or resume reported failed, how long (wall s) the flight mode is watched
+#: for the vehicle having done it (its status comes at 2 Hz of wall time, a lost one
+#: half a second later).
+MODE_SETTLE_WALL_S = 1.2
 #: A drone this far (planned s) behind the clock makes the watch hold the others
 #: (:mod:`mission.flight.watch`), unless the plan tolerates more skew.
 LAG_LIMIT_S = 3.0
@@ -370,7 +376,7 @@ class FormationKeeper:
 
                 async def go(r: DroneRun = r, name: str = name) -> None:
                     try:
-                        await r.vehicle.start_mission()
+                        await self._resume(r)
                     except FlightError as e:
                         log.info("%s", e)
                     finally:
@@ -404,7 +410,16 @@ class FormationKeeper:
                     self._hold_leg[name] = w
                     self._run(name, "pausing", r.vehicle.pause_mission, "held", None)
             elif state == "held" and wait_clock <= float(p.hold_s[w]) + self.latency_s:
-                self._run(name, "resuming", r.vehicle.start_mission, None, "held")
+                self._run(name, "resuming", lambda r=r: self._resume(r), None, "held")
+
+    async def _resume(self, r: DroneRun) -> None:
+        """Resume ``r``'s mission, then aim its camera again in the background
+        (:func:`mission.flight.reaim.reaim`: ArduCopter's resume clears the waypoint's ROI
+        and heading; the commands queue behind the vehicle's one-at-a-time lock)."""
+        await r.vehicle.start_mission()
+        t = asyncio.get_running_loop().create_task(reaim(r, log.info), name=f"{r.name}-reaim")
+        self._tasks.add(t)
+        t.add_done_callback(self._tasks.discard)
 
     def _hold_leg_done(self, name: str, w: int) -> set[str]:
         """{name} when the drone was already held (and resumed) at waypoint w: it will
@@ -420,10 +435,16 @@ class FormationKeeper:
                 await call()
             except FlightError as e:
                 # on a lossy link the vehicle may have done it and only the answer was
-                # lost: its flight mode says
-                mode = self.drones[name][0].vehicle.state.flight_mode
-                if (state == "pausing" and mode == "HOLD") or (state == "resuming" and mode == "MISSION"):
-                    log.info("%s (but the vehicle did it: %s)", e, mode)
+                # lost: its flight mode says, once its next status came in
+                want = "HOLD" if state == "pausing" else "MISSION"
+                v = self.drones[name][0].vehicle
+                try:
+                    await v.wait_for(lambda st: st.flight_mode == want, timeout_s=MODE_SETTLE_WALL_S, what=want)
+                    did = True
+                except FlightError:
+                    did = False
+                if did:
+                    log.info("%s (but the vehicle did it: %s)", e, want)
                 else:
                     log.info("%s", e)
                     self._set_hold(name, state, failed)
