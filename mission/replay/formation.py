@@ -92,7 +92,7 @@ def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
     return out
 
 
-def _last_viewpoints(planned: list[PlannedDrone]) -> set[tuple[int, int]]:
+def last_viewpoints(planned: list[PlannedDrone]) -> set[tuple[int, int]]:
     """(sortie, k) of each sortie's last photo waypoint (left to fly home)."""
     last = set()
     for p in planned:
@@ -106,7 +106,7 @@ def _last_viewpoints(planned: list[PlannedDrone]) -> set[tuple[int, int]]:
 def departure_skew(tracks: dict[int, DroneTrack], planned: list[PlannedDrone]) -> Skew:
     """The fleet's departure skew at its viewpoints (module docstring)."""
     per = {p.drone_id: departures(tracks[p.drone_id], p) for p in planned if p.drone_id in tracks}
-    last = _last_viewpoints(planned)
+    last = last_viewpoints(planned)
     keys: set[tuple[int, int]] = set()
     for p in planned:
         for s in p.sorties:
@@ -128,4 +128,4 @@ def departure_skew(tracks: dict[int, DroneTrack], planned: list[PlannedDrone]) -
     return Skew(best, measured, len(keys), worst)
 
 
-__all__ = ["DEPART_MIN_M", "OFF_PATH_MAX_M", "Skew", "departure_skew", "departures"]
+__all__ = ["DEPART_MIN_M", "OFF_PATH_MAX_M", "Skew", "departure_skew", "departures", "last_viewpoints"]
