@@ -266,6 +266,8 @@ class FormationKeeper:
         self.stats = KeeperStats()
         self.drones: dict[str, tuple[DroneRun, DroneProgress]] = {}
         self.inputs: dict[str, DroneInput] = {}
+        #: each drone's progress at its last fresh position (planned s)
+        self.last_progress: dict[str, float] = {}
         self.holding: set[str] = set()
         self._pending: dict[str, float] = {}
         self._sending: set[str] = set()
@@ -311,9 +313,12 @@ class FormationKeeper:
         """The drones of ``runs`` more than :attr:`lag_limit_s` of planned time behind the
         clock. The clock follows the slowest drone, so only a drone that could not keep
         up with one that cannot wait (:mod:`mission.flight.fleet_clock`) is that far
-        behind; a drone waiting on purpose (held by the clock or the watch) is ahead."""
+        behind; a drone waiting on purpose (held by the clock or the watch) is ahead. A
+        drone whose telemetry stopped (left out of the clock) counts with its last known
+        progress: the clock runs on without it, so it falls behind, and the others hold
+        for it as they do for a drone that cannot keep up."""
         tau = self.clock.tau_s
-        return [r for r in runs if (p := self.progress_s(r)) is not None and r.name not in self.clock_holds
+        return [r for r in runs if (p := self.last_progress.get(r.name)) is not None and r.name not in self.clock_holds
                 and tau - p > self.lag_limit_s]
 
     def at_safe_hold(self, run: DroneRun) -> bool:
@@ -337,8 +342,14 @@ class FormationKeeper:
             progress, moving, part, holding = prog.update(r.waypoint_index(), now, rate=self.clock.sent_ratio(name))
             if holding:
                 self.holding.add(name)
-            if not part or wall - prog.last_pos_wall_s > STALE_WALL_S:
+            if not part:
+                self.last_progress.pop(name, None)
                 continue
+            if wall - prog.last_pos_wall_s > STALE_WALL_S:
+                # left out of the clock; its last progress stays known (laggards)
+                self.last_progress.setdefault(name, progress)
+                continue
+            self.last_progress[name] = progress
             w = prog.leg
             committed = (0 < w < len(prog.plan.enu)) and (
                 (holding and not (prog.plan.hold_safe[w] and name not in self._hold_leg_done(name, w)))
