@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 ACTIVE = ("flying", "behind", "paused")
 #: Commands :func:`command_all` sends.
 COMMANDS = ("hold", "resume", "return", "land")
+#: Telemetry younger than this (wall s) shows a link although MAVSDK reports none.
+LINK_ALIVE_S = 2.0
 
 
 @dataclass
@@ -104,11 +106,18 @@ class DroneRun:
     def stopped_reason(self, link_timeout_s: float) -> str:
         """Why the drone no longer flies its sortie ('' while it does)."""
         st = self.vehicle.state
-        if not st.connected or time.monotonic() - st.last_seen > link_timeout_s:
+        # telemetry, not MAVSDK's connected flag: on a lossy link (10 % both ways) MAVSDK
+        # misses three heartbeats in a row every few minutes and reports the link down
+        # while positions keep coming
+        if time.monotonic() - st.last_seen > link_timeout_s:
             return "link lost"
         if self.status in ACTIVE and st.flight_mode in ("RETURN_TO_LAUNCH", "LAND") and not self.finished():
             return f"failsafe ({st.flight_mode})"
-        if self.status in ("flying", "behind") and st.in_air is False and st.armed is False and not self.finished():
+        # on the sortie's last item (its NAV_LAND) landing and disarming is the end, even
+        # when the progress message saying so was lost on the way
+        last = self.sortie is not None and st.mission_current >= len(self.sortie.items) - 1
+        if (self.status in ("flying", "behind") and st.in_air is False and st.armed is False and not self.finished()
+                and not last):
             return "landed or disarmed mid-mission"
         return ""
 
@@ -135,7 +144,11 @@ async def command_all(what: str, runs: Sequence[DroneRun], warn: Callable[[str],
         except MissionError as e:
             warn(f"{r.name}: {what} failed: {e}")
 
+    # a link is judged by its telemetry, not MAVSDK's connected flag (on a lossy link the
+    # flag drops after three lost heartbeats while positions keep coming)
+    now = time.monotonic()
+    linked = [r for r in runs if r.vehicle.state.connected or now - r.vehicle.state.last_seen < LINK_ALIVE_S]
     for r in runs:
-        if not r.vehicle.state.connected:
+        if r not in linked:
             log.info("%s: no link, %s not sent (its own failsafe decides)", r.name, what)
-    await asyncio.gather(*(one(r) for r in runs if r.vehicle.state.connected))
+    await asyncio.gather(*(one(r) for r in linked))

@@ -35,8 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.errors import CheckError, MissionError
+from mission.paths.separation import check_separation, hold_clearance
 from mission.paths.settle import AimPlan, aim_plan
-from mission.paths.sync import LegTiming, sync_from_profile
+from mission.paths.sync import MIN_HORIZONTAL_SHARE, LegTiming, absorb_waits, sync_from_profile
+from mission.paths.timeline import Schedule, common_departures, fleet_schedule
 from mission.paths.transit import TransitRouter, formup_leader, transit_legs
 from planner.formation import Camera
 
@@ -46,6 +48,9 @@ log = logging.getLogger(__name__)
 DEFAULT_AIM_DISTANCE_M = Camera().distance_m
 #: Below this height ArduCopter's NAV_LAND descends at LAND_SPEED (LAND_ALT_LOW, 10 m).
 LAND_ALT_LOW_M = 10.0
+#: Every drone stops this long (whole seconds, as ArduPilot stores a hold) at a waypoint
+#: before a leg some drone flies (nearly) vertically (see :func:`build_sortie`).
+SETTLE_HOLD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -68,8 +73,10 @@ class SortiePath:
     viewpoint : (m,) bool, the waypoint is a viewpoint (every drone holds there, photo or
         not, so the formation stays in step), or None: where any drone takes a photo.
     timing : LegTiming of the m - 1 legs (leg j ends at waypoint j + 1).
-    hold_s : (n_uav, m) float, whole seconds to hover on arrival (sync + photo hold: the
-        slowest drone's settle time plus ``VehicleProfile.hold_s``, :mod:`mission.paths.settle`).
+    hold_s : (n_uav, m) float, whole seconds to hover on arrival: the sync wait plus the
+        hold every drone makes there (at a viewpoint the slowest drone's settle time plus
+        ``VehicleProfile.hold_s``, :mod:`mission.paths.settle`; :data:`SETTLE_HOLD_S`
+        before a leg some drone flies vertically).
     wait_s : (n_uav, m) float, the part of ``hold_s`` that waits for the slowest drone.
     flight_time_s : (n_uav,) float; distance_m : (n_uav,) float (3D path length).
     routed_in, routed_out : the approach / return was flown in formation around the
@@ -78,6 +85,12 @@ class SortiePath:
         reaches the viewpoint itself (a pocket): the formation then flies a route to the
         roadmap node next to it (:meth:`TransitRouter.route_near`) or the direct legs,
         whichever stays farther from the structure; the clearance check reports the rest.
+    schedule : the planned clock (:func:`mission.paths.timeline.fleet_schedule`, with the
+        moved waits of :func:`place_waits`).
+    hold_clearance_m : (n_uav, m) float, :func:`mission.paths.separation.hold_clearance`:
+        a drone may be made to wait at waypoint w where it is at least the required
+        separation (``hold_safe``).
+    waits_moved : the sync waits :func:`place_waits` moved, one dict each.
     aim : how each camera is aimed at each waypoint and the settle times
         (:class:`mission.paths.settle.AimPlan`; None only for sorties built by hand).
     """
@@ -100,6 +113,9 @@ class SortiePath:
     routed_in: bool = False
     routed_out: bool = False
     unroutable: tuple[str, ...] = ()
+    schedule: Schedule | None = None
+    hold_clearance_m: np.ndarray | None = None
+    waits_moved: tuple[dict, ...] = ()
     gimbal_yaw_deg: np.ndarray | None = None
     viewpoint: np.ndarray | None = None
     aim: AimPlan | None = None
@@ -278,22 +294,56 @@ def build_sortie(
         horiz_m=timing.horiz_m,
         dz_m=timing.dz_m,
     )
-    hold = np.zeros((n_uav, m))
-    # wait for the slowest drone on every leg but the landing (whole seconds: ArduPilot
-    # stores NAV_WAYPOINT's hold time as an integer)
-    wait = np.rint(leg_t[None, :-1] - arrival[:, :-1])
-    hold[:, 1:-1] = np.maximum(wait, 0.0)
-    hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
-    waits = hold.copy()
     aim = aim_plan(pts, yaw, pitch, photo, kinds, timing, profile,
                    distance_m=DEFAULT_AIM_DISTANCE_M if aim_distance_m is None else aim_distance_m,
                    gimbal_yaw_deg=gyaw)
-    # each drone's hold timer starts on its own arrival and its sync wait is part of it,
-    # so a drone needs max(0, settle - wait) more; the formation leaves together, so every
-    # drone holds, at every viewpoint (photo or not: the formation stays in step), the
-    # largest of these, plus hold_s, in whole seconds
-    extra = np.maximum(aim.settle_s - waits, 0.0).max(axis=0)
-    hold[:, viewpoint] += np.ceil(extra[viewpoint] + profile.hold_s - 1e-9)
+    # the hold every drone makes at a waypoint (the formation leaves together): at every
+    # viewpoint (photo or not: the formation stays in step) the slowest camera's settle
+    # time plus hold_s, in whole seconds. The settle is counted from the arrival, as if
+    # no drone waited there (a sync wait also lets a camera settle: this is the upper
+    # bound, since the waits depend on these holds through the clock)
+    common_hold = np.where(viewpoint, np.ceil(aim.settle_s.max(axis=0) + profile.hold_s - 1e-9), 0.0)
+    # stop before a leg that some drone flies (nearly) vertically: a waypoint passed
+    # without a hold is left at the acceptance radius, still moving, sooner the faster
+    # the drone came, and no speed command can make that up on a climb
+    horiz_share = timing.horiz_m / np.maximum(np.hypot(timing.horiz_m, timing.dz_m), 1e-9)
+    settle = np.zeros(m, dtype=bool)
+    settle[2:-2] = (horiz_share[:, 2:-1] < MIN_HORIZONTAL_SHARE).any(axis=0) & ~viewpoint[2:-2]
+    common_hold = np.where(settle, SETTLE_HOLD_S, common_hold)
+    depart = common_departures(leg_t, common_hold)
+    free = ~viewpoint & np.array([k not in ("launch", "takeoff", "land") for k in kinds])
+
+    def clock(arrival: np.ndarray, shift: np.ndarray) -> tuple[np.ndarray, np.ndarray, Schedule]:
+        # wait for the slowest drone on every leg but the landing (whole seconds:
+        # ArduPilot stores NAV_WAYPOINT's hold time as an integer)
+        ready = depart[None, :-2] + shift[:, :-2] + arrival[:, :-1]
+        wait = np.rint(depart[None, 1:-1] + shift[:, 1:-1] - common_hold[None, 1:-1] - ready)
+        hold = np.zeros((n_uav, m))
+        hold[:, 1:-1] = np.maximum(wait, 0.0)
+        hold[:, 1] = 0.0  # NAV_TAKEOFF has no hold time
+        waits = hold.copy()
+        hold += common_hold[None, :]
+        return hold, waits, fleet_schedule(leg_t, arrival, hold, common_hold, shift_s=shift)
+
+    base_sep = check_separation(pts, min_separation_m=params.min_separation_m,
+                                schedule=clock(timing.arrival_s, np.zeros((n_uav, m)))[2])["min_separation_m"]
+    floor = min(params.min_separation_m, base_sep if base_sep is not None else params.min_separation_m)
+
+    def keeps_separation(arrival: np.ndarray, shift: np.ndarray) -> bool:
+        sep = check_separation(pts, min_separation_m=params.min_separation_m,
+                               schedule=clock(arrival, shift)[2])["min_separation_m"]
+        return sep is None or sep >= floor
+
+    # a wait right after a leg no speed can shorten (a climb) is flown as a slower
+    # neighbouring leg where one can be slowed: no rounded hold before a photo
+    timing, shift = absorb_waits(pts, timing, depart, common_hold, free, min_speed_m_s=profile.min_speed_m_s,
+                                 accel_m_s2=profile.accel_m_s2, climb_rate_m_s=profile.climb_rate_m_s,
+                                 descent_rate_m_s=profile.descent_rate_m_s, accept=keeps_separation)
+    arrival = timing.arrival_s
+    hold, waits, schedule = clock(arrival, shift)
+    clear = hold_clearance(pts)
+    hold, waits, schedule, moved = place_waits(pts, hold, waits, schedule, clear,
+                                               min_separation_m=params.min_separation_m, kinds=tuple(kinds))
     flight = arrival.sum(axis=1) + hold.sum(axis=1)
     dist = np.linalg.norm(np.diff(pts, axis=1), axis=2).sum(axis=1)
     return SortiePath(
@@ -317,8 +367,86 @@ def build_sortie(
         routed_in=routed_in,
         routed_out=routed_out,
         unroutable=tuple(w for w, bad in (("in", bad_in), ("out", bad_out)) if bad),
+        schedule=schedule,
+        hold_clearance_m=clear,
+        waits_moved=tuple(moved),
         aim=aim,
     )
+
+
+def place_waits(
+    points_m: np.ndarray,
+    hold_s: np.ndarray,
+    wait_s: np.ndarray,
+    schedule: Schedule,
+    hold_clearance_m: np.ndarray,
+    *,
+    min_separation_m: float,
+    kinds: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray, Schedule, list[dict]]:
+    """Move the sync waits off the waypoints where a waiting drone would stand in
+    another's path.
+
+    A drone that is early on a leg waits on arrival (:mod:`mission.paths.sync`). Where
+    that waypoint is not hold-safe for it (``hold_clearance_m`` below
+    ``min_separation_m``: another drone's nearby legs pass closer,
+    :func:`mission.paths.separation.hold_clearance`) the wait is moved to the latest
+    earlier waypoint that is hold-safe and can hold (not the take-off: NAV_TAKEOFF has
+    no hold time): the drone then leaves that waypoint the wait later and arrives on
+    time. A move is kept only if the separation on the new clock
+    (:func:`mission.paths.separation.check_separation`) stays at least the required one
+    (or, if the plan already missed it, no smaller). Waits stay whole seconds.
+
+    Parameters
+    ----------
+    points_m : (n_uav, m, 3) float
+    hold_s, wait_s : (n_uav, m) float
+        Each drone's hold at each waypoint and the part of it that is a sync wait.
+    schedule : Schedule
+    hold_clearance_m : (n_uav, m) float
+    min_separation_m : float
+    kinds : (m,) str
+
+    Returns
+    -------
+    hold_s, wait_s, schedule, moved : the new holds, waits and clock, and one dict per
+        move (drone, from_waypoint, to_waypoint, wait_s).
+    """
+    hold = np.array(hold_s, dtype=np.float64)
+    wait = np.array(wait_s, dtype=np.float64)
+    sch = schedule
+    n, m = hold.shape
+    moved: list[dict] = []
+    safe = np.asarray(hold_clearance_m) >= min_separation_m
+    todo = [(i, w) for w in range(2, m - 1) for i in range(n) if wait[i, w] > 0 and not safe[i, w]]
+    if not todo:
+        return hold, wait, sch, moved
+    base = check_separation(points_m, min_separation_m=min_separation_m, schedule=sch)["min_separation_m"]
+    floor = min(min_separation_m, base if base is not None else min_separation_m)
+    for i, w in todo:
+        to = next((v for v in range(w - 1, 1, -1) if safe[i, v] and kinds[v] not in ("takeoff", "land")), None)
+        if to is None:
+            continue
+        W = wait[i, w]
+        depart, arrive = sch.depart_s.copy(), sch.arrive_s.copy()
+        depart[i, to:w] += W
+        arrive[i, to + 1:w + 1] += W
+        trial = Schedule(depart, arrive)
+        sep = check_separation(points_m, min_separation_m=min_separation_m, schedule=trial)["min_separation_m"]
+        if sep is None or sep < floor:
+            continue
+        sch = trial
+        hold[i, to] += W
+        wait[i, to] += W
+        hold[i, w] -= W
+        wait[i, w] -= W
+        moved.append({"drone": i + 1, "from_waypoint": int(w), "to_waypoint": int(to), "wait_s": float(W),
+                      "from_kind": kinds[w], "to_kind": kinds[to]})
+    if moved:
+        log.info("sync waits: %d moved to hold-safe waypoints (%s)", len(moved),
+                 ", ".join(f"uav{d['drone']} {d['wait_s']:g} s wp {d['from_waypoint']}->{d['to_waypoint']}"
+                           for d in moved))
+    return hold, wait, sch, moved
 
 
 def _transit_min_m(transit: TransitRouter, s: SortiePath) -> dict[str, float]:
@@ -453,4 +581,4 @@ def split_sorties(
     return sorties, report
 
 
-__all__ = ["LAND_ALT_LOW_M", "SortiePath", "build_sortie", "land_time_s", "split_sorties"]
+__all__ = ["LAND_ALT_LOW_M", "SortiePath", "build_sortie", "land_time_s", "place_waits", "split_sorties"]

@@ -79,8 +79,12 @@ def test_why_a_drone_stopped():
     assert run.stopped_reason(3.0) == "landed or disarmed mid-mission"
     st.last_seen = time.monotonic() - 5.0
     assert run.stopped_reason(3.0) == "link lost"
+    # MAVSDK's connected flag alone is not a lost link: on a lossy link it drops after
+    # three lost heartbeats while positions keep coming; the telemetry's age decides
     st.last_seen, st.connected = time.monotonic(), False
-    assert run.stopped_reason(3.0) == "link lost"
+    assert run.stopped_reason(3.0) == "landed or disarmed mid-mission"
+    st.armed, st.in_air, st.flight_mode = True, True, "MISSION"
+    assert run.stopped_reason(3.0) == ""
 
 
 def test_a_drone_that_flew_its_sortie_has_not_stopped():

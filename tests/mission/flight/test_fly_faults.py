@@ -278,8 +278,12 @@ def test_link_lost_mid_mission_pauses_the_fleet_and_tells_the_user(out_dir, tmp_
     # found lost, whichever the fleet notices first)
     t_warn = next(m.log_time_ns for m in flog.messages["/events"]
                   if m.data["level"] == 3 and m.data["message"].startswith("uav2"))
-    for d in (1, 3, 4):  # the others paused (HOLD) after it, then returned home
-        modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_warn]
+    for d in (1, 3, 4):  # the others paused (HOLD) after it, then returned home; a drone
+        # the fleet clock already held (its clock follows uav2, whose telemetry froze) is
+        # in HOLD from before the warning
+        logged = flog.drone(d, "flight_mode")
+        before = [m.data["mode"] for m in logged if m.log_time_ns < t_warn][-1:]
+        modes = before + [m.data["mode"] for m in logged if m.log_time_ns >= t_warn]
         assert "HOLD" in modes and "RETURN_TO_LAUNCH" in modes[modes.index("HOLD"):], (d, modes)
 
 
