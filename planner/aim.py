@@ -103,6 +103,9 @@ class AimParams:
         of the image stays in view while the axis swings onto it).
     head_on_tol_deg : the head-on part of a patch: its samples seen within this of its
         least incidence; an axis within this of square to the surface it meets is square.
+    slide_factor : a camera that cannot face its patch square may slide within its slot
+        plane at most this fraction of the footprint across (w) and up (h) from its slot
+        (0: it only moves along its axis).
     """
 
     mode: str = "per_drone"
@@ -113,6 +116,7 @@ class AimParams:
     nadir_tol_deg: float = 3.0
     max_turn_deg: float = 15.0
     head_on_tol_deg: float = 5.0
+    slide_factor: float = 0.5
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, AIM_MODES)
@@ -123,6 +127,7 @@ class AimParams:
         check_number("nadir_tol_deg", self.nadir_tol_deg, lo=0, hi=45)
         check_number("max_turn_deg", self.max_turn_deg, lo=0.5, hi=180)
         check_number("head_on_tol_deg", self.head_on_tol_deg, lo=0.1, hi=45)
+        check_number("slide_factor", self.slide_factor, lo=0, hi=1)
 
 
 @dataclass(frozen=True)
@@ -308,6 +313,8 @@ def aim_cameras(
     frames0 = np.repeat(ff.frames, u, axis=0)
     yaw0, pitch0 = heading.copy(), np.repeat(ff.pitch_deg, u)
     range_m = params.range_factor * d
+    half_w = params.slide_factor * formation.footprint_w_m
+    half_h = params.slide_factor * formation.footprint_h_m
 
     def patches(p, fr):
         return visible_patches(samples, index, p, fr, camera, range_m=range_m, tolerance_m=tolerance_m,
@@ -352,15 +359,25 @@ def aim_cameras(
             new_ax = fr[:, :, 0]
             turn = np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", new_ax, ax), -1.0, 1.0)))
             full = pos.copy()
+            settled = (turn < MOVE_BELOW_TURN_DEG) & has
+            delta = np.zeros_like(p)
             if params.keep_distance:
                 # move once the axis has nearly settled (a camera still turning would
-                # move along an axis it is about to leave)
-                shift = np.where((turn < MOVE_BELOW_TURN_DEG) & has, np.einsum("ki,ki->k", to, new_ax) - d, 0.0)
-                full[act], limited = _moved(p, new_ax, shift, pos0[act], d, limits, distance_m, floor_z_m)
+                # move along an axis it is about to leave): along it to keep its head-on point at d
+                delta += np.where(settled, np.einsum("ki,ki->k", to, new_ax) - d, 0.0)[:, None] * new_ax
+            if params.keep_distance and params.slide_factor > 0:
+                # a camera that cannot face its patch square from where it is slides within
+                # its slot plane to where it would (d out along the patch's normal), bounded
+                slide = settled & ~square
+                goal = _in_slot_box(np.nan_to_num(pt.target_m) - d * np.nan_to_num(pt.target_normal), pos0[act],
+                                    frames0[act], half_w, half_h)
+                goal[:, 2] = np.maximum(goal[:, 2], floor_z_m)
+                delta = np.where(slide[:, None], goal - p, delta)
+            if params.keep_distance:
+                full[act], limited, apart = _moved(pos, act, delta, pos0[act], d, limits, distance_m, floor_z_m, u,
+                                                   limits.min_separation_m + SEPARATION_MARGIN_M)
                 clear_lim[act] |= limited
-                back = _separate(full, pos, u, limits.min_separation_m + SEPARATION_MARGIN_M)
-                sep_lim |= back
-                full[back] = pos[back]
+                sep_lim[act] |= apart
             step = np.linalg.norm(full[act] - p, axis=1)
             pos[act], yaw[act], pitch[act], frames[act] = full[act], y, pi, fr
             pt = patches(pos[act], frames[act])
@@ -414,27 +431,60 @@ def _turn_towards(axis: np.ndarray, target: np.ndarray, max_deg: float) -> np.nd
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
-def _moved(p: np.ndarray, axis: np.ndarray, shift: np.ndarray, slot: np.ndarray, d: float, limits: AimLimits,
-           distance_m: Callable[[np.ndarray], np.ndarray] | None, floor_z_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each camera moved ``shift`` (k,) along ``axis`` (k, 3), or the longest of
-    :data:`MOVE_FRACTIONS` of it that keeps the clearance and the floor, never more than
-    d from its ``slot``; returns the positions (k, 3) and which moves were shortened."""
+def _in_slot_box(q: np.ndarray, slot: np.ndarray, frame: np.ndarray, half_w: float, half_h: float) -> np.ndarray:
+    """Points ``q`` (k, 3) brought within +-half_w across (the frame's left) and +-half_h
+    up (its up) of their ``slot`` (k, 3), in the slot plane of ``frame`` (k, 3, 3); the
+    component along the frame's look is kept."""
+    off = q - slot
+    a = np.clip(np.einsum("ki,ki->k", off, frame[:, :, 1]), -half_w, half_w)
+    b = np.clip(np.einsum("ki,ki->k", off, frame[:, :, 2]), -half_h, half_h)
+    c = np.einsum("ki,ki->k", off, frame[:, :, 0])
+    return slot + c[:, None] * frame[:, :, 0] + a[:, None] * frame[:, :, 1] + b[:, None] * frame[:, :, 2]
+
+
+def _moved(pos: np.ndarray, act: np.ndarray, delta: np.ndarray, slot: np.ndarray, d: float, limits: AimLimits,
+           distance_m: Callable[[np.ndarray], np.ndarray] | None, floor_z_m: float, u: int,
+           min_sep_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cameras ``act`` of ``pos`` ((n*u, 3), viewpoint-major) moved by ``delta`` (k, 3),
+    or by the longest of :data:`MOVE_FRACTIONS` of it that keeps the clearance, the floor
+    and ``min_sep_m`` to every other camera of the viewpoint, never more than d from its
+    ``slot`` (k, 3); returns the positions (k, 3), which moves were shortened or refused
+    by the clearance, and which by the separation."""
+    p = pos[act]
+    todo = np.linalg.norm(delta, axis=1) > 1e-3
     out = p.copy()
-    todo = np.abs(shift) > 1e-3
-    limited = np.zeros(len(p), dtype=bool)
+    clear_lim = np.zeros(len(p), dtype=bool)
+    sep_lim = np.zeros(len(p), dtype=bool)
+    done = pos.copy()
     for f in MOVE_FRACTIONS:
         if not todo.any():
             break
-        q = p[todo] + (f * shift[todo])[:, None] * axis[todo]
-        ok = (q[:, 2] >= floor_z_m) & (np.linalg.norm(q - slot[todo], axis=1) <= d + 1e-9)
+        q = p + f * delta
+        ok = todo & (q[:, 2] >= floor_z_m) & (np.linalg.norm(q - slot, axis=1) <= d + 1e-9)
         if distance_m is not None and ok.any():
             ok[ok] = np.asarray(distance_m(q[ok]), dtype=np.float64) >= limits.clearance_m
-        idx = np.flatnonzero(todo)
-        out[idx[ok]] = q[ok]
-        limited[idx[ok]] = f < 1.0
-        todo[idx[ok]] = False
-    limited |= todo
-    return out, limited
+        clear_lim |= todo & ~ok
+        trial = done.copy()
+        trial[act[ok]] = q[ok]
+        crowded = _crowded(trial, u, min_sep_m)[act]
+        sep_lim |= ok & crowded
+        ok &= ~crowded
+        out[ok] = q[ok]
+        done[act[ok]] = q[ok]
+        todo &= ~ok
+    # a camera that moved next to one that could not: both back (none ever closer than min_sep_m)
+    back = _separate(done, pos, u, min_sep_m)[act]
+    out[back] = p[back]
+    sep_lim |= back
+    return out, clear_lim & ~sep_lim, sep_lim
+
+
+def _crowded(p: np.ndarray, u: int, min_m: float) -> np.ndarray:
+    """(n*u,) bool, cameras of ``p`` ((n*u, 3), viewpoint-major) closer than ``min_m`` to another of their viewpoint."""
+    q = p.reshape(-1, u, 3)
+    dist = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=3)
+    dist[:, np.arange(u), np.arange(u)] = np.inf
+    return (dist < min_m).any(axis=2).reshape(-1)
 
 
 __all__ = ["AIM_MODES", "AimLimits", "AimParams", "CameraAim", "aim_cameras"]

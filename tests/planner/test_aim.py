@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+import trimesh
 from _shapes import box, column, dome, house
 
 from planner.aim import AimLimits, AimParams, aim_cameras
@@ -167,3 +168,59 @@ def test_aim_params_are_validated():
         AimParams(iterations=0)
     with pytest.raises(ParamError, match="pitch_max_deg"):
         AimLimits(pitch_min_deg=0.0, pitch_max_deg=-10.0)
+
+
+@pytest.fixture(scope="module")
+def house_plan():
+    """The pitched-roof house of the bench (20 m x 30 m, 8 m eaves, 20 deg roof) through the
+    planner's own stages at the paper's spacing: viewpoints, leg costs, order, aim."""
+    from _launch import west_home
+
+    from planner.coverage import CoverageParams
+    from planner.pipeline import aim_stage, build_formation, leg_costs, make_viewpoints, order_viewpoints, \
+        prepare_model
+    from planner.routing import RoutingParams
+    from planner.solve import SolverParams
+    from planner.viewpoints import ViewpointParams
+
+    mesh = house(pitch_deg=20.0)
+    model = prepare_model(mesh, proxy_max_faces=CoverageParams().proxy_max_faces)
+    formation = build_formation(CAMERA, FormationSpec())
+    vps = make_viewpoints(model, formation, ViewpointParams(), rng=np.random.default_rng(5))
+    solver = SolverParams(name="aco", aco_iterations=30, runs=1)
+    costs = leg_costs(model, formation, vps, RoutingParams(), w1=solver.w1, w2=solver.w2,
+                      home_m=west_home(mesh, D))
+    order = order_viewpoints(vps, costs, solver, solvers=["aco"])
+    limits = AimLimits()
+
+    def run(params=AimParams()):
+        return aim_stage(model, formation, vps, costs, order, params, limits=limits).aim
+
+    return dict(mesh=mesh, run=run, limits=limits)
+
+
+def test_house_photos_meet_the_issue_target_with_the_paper_spacing(house_plan):
+    aim = house_plan["run"]()
+    rep = aim.report()
+    # issue 13: at least 80 % of the photos' axes on the structure, median incidence <= 10 deg
+    assert rep["photos"] >= 0.9 * rep["cameras"]
+    assert rep["photos_axis_on_structure"] >= 0.8
+    assert rep["photos_incidence_median_deg"] <= 10.0
+    # the upper row above the 8 m eaves slid down to face the walls: most photos square to them
+    assert rep["photos_within_15_deg"] >= 0.8
+    # a camera that only moves along its axis cannot: the upper row looks down at the walls
+    along = house_plan["run"](AimParams(slide_factor=0.0)).report()
+    assert along["photos_incidence_median_deg"] > 15.0
+
+
+def test_house_moved_cameras_keep_the_separation_and_the_clearance(house_plan):
+    aim, limits = house_plan["run"](), house_plan["limits"]
+    p = aim.positions_m
+    gap = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=3)[:, ~np.eye(p.shape[1], dtype=bool)]
+    assert gap.min() >= limits.min_separation_m
+    # the exact distance to the mesh (not the routing field the aim used)
+    _, dist, _ = trimesh.proximity.closest_point(house_plan["mesh"], p.reshape(-1, 3))
+    assert dist.min() >= limits.clearance_m
+    assert not house_plan["mesh"].contains(p.reshape(-1, 3)).any()
+    # no camera more than d from its slot; the upper row did move (the eaves are 10 m below it)
+    assert (aim.moved_m <= D + 1e-6).all() and aim.moved_m.max() > 5.0
