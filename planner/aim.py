@@ -58,7 +58,6 @@ same figures for the paper's parallel cameras.
 from __future__ import annotations
 
 import dataclasses
-
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable

@@ -12,13 +12,26 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from _launch import west_home
 from _shapes import box, column, dome, house
 
 from planner.aim import AimLimits, AimParams, aim_cameras
+from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.footprint import surface_samples, triangle_normals
 from planner.formation import Camera, Formation, FormationSpec, make_formation
+from planner.pipeline import (
+    aim_stage,
+    build_formation,
+    leg_costs,
+    make_viewpoints,
+    order_viewpoints,
+    prepare_model,
+)
 from planner.raycast import SegmentIndex
+from planner.routing import RoutingParams
+from planner.solve import SolverParams
+from planner.viewpoints import ViewpointParams
 
 CAMERA = Camera()
 D = CAMERA.distance_m
@@ -174,15 +187,6 @@ def test_aim_params_are_validated():
 def house_plan():
     """The pitched-roof house of the bench (20 m x 30 m, 8 m eaves, 20 deg roof) through the
     planner's own stages at the paper's spacing: viewpoints, leg costs, order, aim."""
-    from _launch import west_home
-
-    from planner.coverage import CoverageParams
-    from planner.pipeline import aim_stage, build_formation, leg_costs, make_viewpoints, order_viewpoints, \
-        prepare_model
-    from planner.routing import RoutingParams
-    from planner.solve import SolverParams
-    from planner.viewpoints import ViewpointParams
-
     mesh = house(pitch_deg=20.0)
     model = prepare_model(mesh, proxy_max_faces=CoverageParams().proxy_max_faces)
     formation = build_formation(CAMERA, FormationSpec())
@@ -193,10 +197,10 @@ def house_plan():
     order = order_viewpoints(vps, costs, solver, solvers=["aco"])
     limits = AimLimits()
 
-    def run(params=AimParams()):
-        return aim_stage(model, formation, vps, costs, order, params, limits=limits).aim
+    def run(params=None):
+        return aim_stage(model, formation, vps, costs, order, params or AimParams(), limits=limits).aim
 
-    return dict(mesh=mesh, run=run, limits=limits)
+    return {"mesh": mesh, "run": run, "limits": limits}
 
 
 def test_house_photos_meet_the_issue_target_with_the_paper_spacing(house_plan):
