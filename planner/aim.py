@@ -27,12 +27,17 @@ For every viewpoint (in visiting order) and every formation slot:
    elevation stays in the camera's pitch range (:class:`AimLimits`; the 3DR Solo's
    gimbal: -90..0, it cannot look up).
 4. Once its axis has settled (it turned less than :data:`MOVE_BELOW_TURN_DEG`), the
-   camera moves along it so that its head-on point is d away (``keep_distance``): where
+   camera moves: a camera square to its patch moves along its axis so that its head-on
+   point is d away (``keep_distance``); one that is not (its patch's normal does not
+   meet the structure square from where it is: a camera of the upper row above a
+   house's eave, one at a corner past the end of a wall) **slides** to where it would
+   be: d out along the normal of the head-on part of its patch from its head-on point,
+   brought within ``slide_factor`` of the footprint (w across, h up) of its slot in the
+   slot plane (the plane across the leader's look) and no lower than the floor. Where
    the move would put it closer than ``AimLimits.clearance_m`` to the structure (the
-   caller's distance function) or below the floor, a shorter move (3/4, 1/2, 1/4 of it,
-   or none) is taken; a move never takes a camera more than d from its slot; where two
-   cameras of a viewpoint would come closer than ``AimLimits.min_separation_m`` +
-   :data:`SEPARATION_MARGIN_M`, both keep their previous position.
+   caller's distance function), below the floor, more than d from its slot, or closer
+   than ``AimLimits.min_separation_m`` + :data:`SEPARATION_MARGIN_M` to another camera
+   of its viewpoint, a shorter move (3/4, 1/2, 1/4 of it, or none) is taken.
 5. Steps 2-4 are repeated (``iterations``) from the new position along the new axis,
    until the axes turn less than 0.2 deg and the moves are under 0.1 m. A camera whose
    last footprint holds nothing (it turned away from a sliver it saw at first) goes back
@@ -48,6 +53,24 @@ median incidence 30 deg, against 0 deg for the rule above (the axes meet the str
 from the camera, and both rules agree. A head-on point farther than d counts as seen
 30 deg more obliquely per d beyond it, so a camera over the edge of a roof keeps that
 roof rather than the lower one 40 m below it (which cost 11 points of roof coverage).
+
+The slide (issue 13 follow-up), measured on the bench's pitched-roof house (20 m x 30 m,
+8 m eaves, 20 deg roof; ``bench/aim_figures.py``, the plan's figures, 32 photos at the
+paper's spacing): with moves along the axis only (``slide_factor: 0``) the upper row,
+7.8 m above the leader and 10 m above the eaves, can only look down at the walls
+(median incidence 26.0 deg, p90 39.6); a slide of at most 1/4 of the footprint gives
+13.7 / 24.0, 1/2 (the default) 0.0 / 9.4 (every axis on the structure either way), 3/4
+0.0 / 11.6 (the corner cameras crowd each other). The slide also straightens the corner
+cameras elsewhere: p90 incidence on the built-in tower 32.1 -> 0.0 deg, on the 10 m
+column 26.2 -> 5.4, on the dome 7.6 -> 4.9, planned coverage 96.1 -> 95.8 % on the
+tower, 100 % on the shapes. The separation is a hard limit: a slide that would bring two
+cameras within the minimum separation (+ margin) is shortened, so with
+``formation.spacing: auto`` on the house (the rows already at the minimum separation,
+8 m) 18 of 28 slides are cut and the median stays 7.8 deg (p90 23.7): the house meets
+the issue's target with the paper's spacing, and with ``auto`` too. Two other ideas were
+not needed: a more robust patch normal at an edge (the head-on part already keeps the
+larger square face of a footprint that straddles an eave) and a spacing rule on height
+(:mod:`planner.spacing` already scales the rows by the structure's height).
 
 The figures (:meth:`CameraAim.report`) are those of the issue: per camera whether its
 optical axis meets the structure within the cast range, the incidence there, and, for
