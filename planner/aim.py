@@ -33,7 +33,8 @@ For every viewpoint (in visiting order) and every formation slot:
    house's eave, one at a corner past the end of a wall) **slides** to where it would
    be: d out along the normal of the head-on part of its patch from its head-on point,
    brought within ``slide_factor`` of the footprint (w across, h up) of its slot in the
-   slot plane (the plane across the leader's look) and no lower than the floor. Where
+   slot plane (the plane across the leader's look) and no lower than the floor or the
+   viewpoint's lowest slot (the formation's bottom row, which the viewpoints lifted clear). Where
    the move would put it closer than ``AimLimits.clearance_m`` to the structure (the
    caller's distance function), below the floor, more than d from its slot, or closer
    than ``AimLimits.min_separation_m`` + :data:`SEPARATION_MARGIN_M` to another camera
@@ -337,6 +338,7 @@ def aim_cameras(
     range_m = params.range_factor * d
     half_w = params.slide_factor * formation.footprint_w_m
     half_h = params.slide_factor * formation.footprint_h_m
+    low = np.repeat(slots[:, :, 2].min(axis=1), u)  # a slide stays above the formation's lowest slot
 
     def patches(p, fr):
         return visible_patches(samples, index, p, fr, camera, range_m=range_m, tolerance_m=tolerance_m,
@@ -393,7 +395,7 @@ def aim_cameras(
                 slide = settled & ~square
                 goal = _in_slot_box(np.nan_to_num(pt.target_m) - d * np.nan_to_num(pt.target_normal), pos0[act],
                                     frames0[act], half_w, half_h)
-                goal[:, 2] = np.maximum(goal[:, 2], floor_z_m)
+                goal[:, 2] = np.maximum(goal[:, 2], np.maximum(floor_z_m, low[act]))
                 delta = np.where(slide[:, None], goal - p, delta)
             if params.keep_distance:
                 full[act], limited, apart = _moved(pos, act, delta, pos0[act], d, limits, distance_m, floor_z_m, u,
