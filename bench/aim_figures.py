@@ -19,7 +19,10 @@ plan's, so that the figures are those of the aim alone) and prints:
   pitch and yaw): photos taken, the same axis figures cast from the recorded pose into
   the model (``model.ply``, the planner's ray caster), and the coverage of the recorded
   cameras (:func:`planner.coverage.camera_coverage`, the estimator's counting, same
-  sample count) next to the plan's estimate.
+  sample count) next to the plan's estimate; and from the flight log
+  (:func:`mission.replay.analysis.analyse_flight`) the smallest separation between two
+  drones in the air and the smallest clearance to the structure flown (the per-drone
+  aim's moved cameras must keep both).
 
 Nothing is hard-coded: every figure is measured in the run that prints it.
 """
@@ -104,7 +107,7 @@ def shape(name: str) -> trimesh.Trimesh:
     raise ValueError(name)
 
 
-def scenario(case: str, aim: str, spacing: str, work: Path, runs: int) -> Path:
+def scenario(case: str, aim: str, spacing: str, work: Path, runs: int, slide: float | None = None) -> Path:
     """A scenario file for ``case`` with the aim and spacing asked for (vehicle PX4)."""
     if case == "builtin":
         data = {"name": "small_tower", "model": {"procedural": "small_tower"}}
@@ -123,6 +126,8 @@ def scenario(case: str, aim: str, spacing: str, work: Path, runs: int) -> Path:
     data.setdefault("vehicle", {})["autopilot"] = "px4"
     data.setdefault("formation", {})["spacing"] = spacing
     data["aim"] = {"mode": aim}
+    if slide is not None and aim == "per_drone":
+        data["aim"]["slide_factor"] = slide
     path = work / f"{case}_{aim}_{spacing}.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -189,7 +194,16 @@ def flown_figures(out: Path, photos: list, report: dict) -> dict:
     cov = camera_coverage(mesh, pos, body_frames(yaw, pitch), cam,
                           CoverageParams(samples=max(100, samples)), rng=np.random.default_rng(0), index=index)
     inc_hit = inc[hit]
+    sep = clear = None
+    if (out / "flight.mcap").exists():
+        # the fleet's smallest separation in the air and clearance to the structure, from the log
+        from mission.replay.analysis import analyse_flight
+
+        rep, _ = analyse_flight(out / "flight.mcap", plan_dir=out, coverage=False)
+        sep, clear = rep.min_separation_m, rep.min_clearance_m
     return {
+        "min_separation_m": sep,
+        "min_clearance_m": clear,
         "photos": len(ph),
         "axis_on_structure": float(hit.mean()),
         "incidence_median_deg": float(np.median(inc_hit)) if len(inc_hit) else None,
@@ -209,6 +223,7 @@ def main(argv=None) -> int:
     ap.add_argument("--speedup", type=float, default=20.0)
     ap.add_argument("--runs", type=int, default=1, help="solver runs per plan")
     ap.add_argument("--work", help="keep the plans here (default: a temporary folder)")
+    ap.add_argument("--slide", type=float, help="aim.slide_factor of the per-drone plans (default: the scenario's)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     cases = [c for c in args.cases.split(",") if c]
@@ -221,7 +236,7 @@ def main(argv=None) -> int:
             if case in SHAPES:
                 variants.append(("per_drone", "auto"))
             for aim, spacing in variants:
-                scen = scenario(case, aim, spacing, work, args.runs)
+                scen = scenario(case, aim, spacing, work, args.runs, args.slide)
                 out = work / scen.stem
                 t = time.perf_counter()
                 with contextlib.redirect_stdout(io.StringIO()):
@@ -242,7 +257,7 @@ def main(argv=None) -> int:
     head = (f"{'case':<8} {'aim':<10} {'spacing':<7} {'vps':>4} {'photos':>11} {'axis hit':>8} {'med inc':>7} "
             f"{'p90 inc':>7} {'cover':>6}")
     if args.fly:
-        head += f" | {'flown':>5} {'axis hit':>8} {'med inc':>7} {'p90 inc':>7} {'cover':>6}"
+        head += f" | {'flown':>5} {'axis hit':>8} {'med inc':>7} {'p90 inc':>7} {'cover':>6} {'sep m':>5} {'clr m':>5}"
     print(head)
     for r in rows:
         p = r["plan"]
@@ -254,7 +269,8 @@ def main(argv=None) -> int:
             f = r["flight"]
             line += (f" | {f['photos']:>5} {_f(f.get('axis_on_structure'), '{:.0f}%', 100):>8} "
                      f"{_f(f.get('incidence_median_deg')):>7} {_f(f.get('incidence_p90_deg')):>7} "
-                     f"{_f(f.get('coverage'), '{:.1f}%', 100):>6}")
+                     f"{_f(f.get('coverage'), '{:.1f}%', 100):>6} {_f(f.get('min_separation_m')):>5} "
+                     f"{_f(f.get('min_clearance_m')):>5}")
             if f["outcome"] != "completed":
                 line += f"  ({f['outcome']})"
         print(line)

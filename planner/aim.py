@@ -43,6 +43,12 @@ For every viewpoint (in visiting order) and every formation slot:
    until the axes turn less than 0.2 deg and the moves are under 0.1 m. A camera whose
    last footprint holds nothing (it turned away from a sliver it saw at first) goes back
    to the paper's slot and axis and keeps its photo.
+6. **The slide guard** (:func:`guard_slides`): the aim is also made without slides
+   (moves along the axes only); a viewpoint keeps its slides unless they leave unseen
+   more than ``slide_max_loss`` (2 %) of the surface its cameras see without them, seen
+   by no photo of the plan (the coverage estimate's rule, with occlusion). A slide faces
+   a patch head-on but gives up what the camera saw obliquely from its slot; where no
+   other photo sees that, the slide is not worth it.
 
 Choices where the issue is silent, and why (measured on the built-in L-shaped tower,
 56 cameras): the issue asks for the inward normal averaged over the whole footprint. A
@@ -63,13 +69,21 @@ paper's spacing): with moves along the axis only (``slide_factor: 0``) the upper
 13.7 / 24.0, 1/2 (the default) 0.0 / 9.4 (every axis on the structure either way), 3/4
 0.0 / 11.6 (the corner cameras crowd each other). The slide also straightens the corner
 cameras elsewhere: p90 incidence on the built-in tower 32.1 -> 0.0 deg, on the 10 m
-column 26.2 -> 5.4, on the dome 7.6 -> 4.9, planned coverage 96.1 -> 95.8 % on the
-tower, 100 % on the shapes. The separation is a hard limit: a slide that would bring two
-cameras within the minimum separation (+ margin) is shortened, so with
-``formation.spacing: auto`` on the house (the rows already at the minimum separation,
-8 m) 18 of 28 slides are cut and the median stays 7.8 deg (p90 23.7): the house meets
-the issue's target with the paper's spacing, and with ``auto`` too. Two other ideas were
-not needed: a more robust patch normal at an edge (the head-on part already keeps the
+column 26.2 -> 5.4, on the dome 7.6 -> 4.9. The separation is a hard limit: a slide
+that would bring two cameras within the minimum separation (+ margin) is shortened, so
+with ``formation.spacing: auto`` on the house (the rows already at the minimum
+separation, 8 m) most slides are cut and the median is 7.8 deg (p90 23.7): the house
+meets the issue's target with the paper's spacing, and with ``auto`` too.
+
+Without the guard, on the Turtle Tower (808 photos) the slides cost coverage: 51.4 % ->
+45.5 % (20000 samples; the paper's parallel cameras 51.5 %), the oblique views of the
+cameras past a facade's edge lost; a guard per viewpoint (its own cameras' view only)
+undid the house's slides too (their roof views are the roof viewpoint's anyway), hence
+the plan-wide count. With it (2 %): Turtle 51.5 %, median 0.0, p90 27.6 deg (30.9
+without slides), 68 of its 157 viewpoints with slides keep them; the house keeps all
+(coverage 100 %); the built-in tower 95.6 % (95.9 % without slides). It costs a second
+pass of the aim (the Turtle's aim stage about 20 s -> 45 s). Two other ideas were not
+needed: a more robust patch normal at an edge (the head-on part already keeps the
 larger square face of a footprint that straddles an eave) and a spacing rule on height
 (:mod:`planner.spacing` already scales the rows by the structure's height).
 
@@ -88,6 +102,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from planner.coverage import CoverageParams, visible_pairs
 from planner.footprint import (
     SurfaceSamples,
     axis_frames,
@@ -106,6 +121,8 @@ SEPARATION_MARGIN_M = 2.0
 MOVE_BELOW_TURN_DEG = 5.0
 #: Shorter moves tried when a full move breaks the clearance (fractions of the move).
 MOVE_FRACTIONS = (1.0, 0.75, 0.5, 0.25)
+#: The coverage rule the slide guard counts what a camera sees with (range, incidence).
+GUARD_COVERAGE = CoverageParams()
 
 
 @dataclass(frozen=True)
@@ -129,6 +146,8 @@ class AimParams:
     slide_factor : a camera that cannot face its patch square may slide within its slot
         plane at most this fraction of the footprint across (w) and up (h) from its slot
         (0: it only moves along its axis).
+    slide_max_loss : a viewpoint's slides are undone where they leave unseen more than this
+        fraction of what its cameras see without them (:func:`guard_slides`).
     """
 
     mode: str = "per_drone"
@@ -140,6 +159,7 @@ class AimParams:
     max_turn_deg: float = 15.0
     head_on_tol_deg: float = 5.0
     slide_factor: float = 0.5
+    slide_max_loss: float = 0.02
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, AIM_MODES)
@@ -151,6 +171,7 @@ class AimParams:
         check_number("max_turn_deg", self.max_turn_deg, lo=0.5, hi=180)
         check_number("head_on_tol_deg", self.head_on_tol_deg, lo=0.1, hi=45)
         check_number("slide_factor", self.slide_factor, lo=0, hi=1)
+        check_number("slide_max_loss", self.slide_max_loss, lo=0, hi=1)
 
 
 @dataclass(frozen=True)
@@ -195,6 +216,8 @@ class CameraAim:
     parallel : dict of (n, u) arrays ``axis_hit``, ``incidence_deg``, ``distance_m``,
         ``sees``: the paper's parallel cameras, for comparison.
     range_m : the cast range; distance_target_m : d.
+    slide_state : (n,) int8, per viewpoint: 0 no camera slid, 1 its slides kept, 2 undone
+        by the guard (:func:`guard_slides`); None: no slide tried.
     """
 
     mode: str
@@ -215,6 +238,7 @@ class CameraAim:
     range_m: float = 0.0
     distance_target_m: float = 0.0
     max_distance_factor: float = 1.5
+    slide_state: np.ndarray | None = None
 
     @property
     def frames(self) -> np.ndarray:
@@ -235,7 +259,9 @@ class CameraAim:
         per_vp = {name: getattr(self, name)[k] for name in (
             "look", "slots_m", "positions_m", "yaw_rad", "pitch_deg", "photo", "axis_hit", "incidence_deg",
             "distance_m", "moved_m", "clearance_limited", "separation_limited", "patch_distance_m")}
-        return dataclasses.replace(self, **per_vp, parallel={key: v[k] for key, v in self.parallel.items()})
+        state = None if self.slide_state is None else self.slide_state[k]
+        return dataclasses.replace(self, **per_vp, parallel={key: v[k] for key, v in self.parallel.items()},
+                                   slide_state=state)
 
     @property
     def axes(self) -> np.ndarray:
@@ -270,6 +296,8 @@ class CameraAim:
             "clearance_limited": int(self.clearance_limited.sum()),
             "separation_limited": int(self.separation_limited.sum()),
             "far": int(far.sum()),
+            "slide_viewpoints": {"kept": int((self.slide_state == 1).sum()), "undone": int((self.slide_state == 2).sum())}
+            if self.slide_state is not None else None,
             "parallel": {
                 "cameras_seeing_structure": int(par_sees.sum()),
                 "axis_on_structure": _frac(self.parallel["axis_hit"]),
@@ -324,6 +352,74 @@ def aim_cameras(
     floor_z_m : no camera moved below this height.
     tolerance_m : the caster's deviation (a proxy's): hits closer to a sample do not hide it.
     """
+    one = _aim_once(index, face_normals, samples, leader_m, look, formation, params, limits=limits,
+                    distance_m=distance_m, floor_z_m=floor_z_m, tolerance_m=tolerance_m)
+    if params.mode != "per_drone" or not params.keep_distance or params.slide_factor <= 0 or not len(one.photo):
+        return one
+    still = _aim_once(index, face_normals, samples, leader_m, look, formation,
+                      dataclasses.replace(params, slide_factor=0.0), limits=limits, distance_m=distance_m,
+                      floor_z_m=floor_z_m, tolerance_m=tolerance_m)
+    return guard_slides(one, still, samples, index, formation.require_camera(), max_loss=params.slide_max_loss,
+                        tolerance_m=tolerance_m)
+
+
+def guard_slides(slid: CameraAim, still: CameraAim, samples: SurfaceSamples, index: SegmentIndex, camera: Any, *,
+                 max_loss: float, tolerance_m: float = 0.05) -> CameraAim:
+    """``slid`` (the aim with slides) where its slides cost no coverage, else ``still`` (the
+    aim moving along the axes only), viewpoint by viewpoint.
+
+    A viewpoint whose cameras differ keeps ``slid``'s unless more than ``max_loss`` of
+    the samples its cameras see in ``still`` are seen by no photo of ``slid`` anywhere
+    (what it sees is counted by the coverage estimate's rule, :data:`GUARD_COVERAGE`,
+    with occlusion: :func:`planner.coverage.visible_pairs`). Returns the merged aim, with
+    ``slide_state`` (n,) int8: 0 no slide, 1 kept, 2 undone.
+    """
+    n, u = slid.photo.shape
+    differ = (np.abs(slid.positions_m - still.positions_m).max(axis=(1, 2)) > 1e-6) \
+        | (np.abs(slid.axes - still.axes).max(axis=(1, 2)) > 1e-6) | (slid.photo != still.photo).any(axis=1)
+
+    def seen(aim: CameraAim, vps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = np.flatnonzero((aim.photo & vps[:, None]).reshape(-1))
+        cam, smp = visible_pairs(samples.points_m, samples.normals, aim.positions_m.reshape(-1, 3)[idx],
+                                 aim.frames.reshape(-1, 3, 3)[idx], camera, GUARD_COVERAGE, index=index,
+                                 tolerance_m=tolerance_m)
+        return idx[cam] // u, smp
+
+    state = np.zeros(n, dtype=np.int8)
+    if differ.any():
+        _, s1 = seen(slid, np.ones(n, dtype=bool))
+        covered = np.zeros(len(samples.points_m), dtype=bool)
+        covered[s1] = True
+        v0, s0 = seen(still, differ)
+        lost = np.bincount(v0[~covered[s0]], minlength=n)
+        undo = differ & (lost > max_loss * np.maximum(np.bincount(v0, minlength=n), 1))
+        state[differ] = np.where(undo[differ], 2, 1)
+    else:
+        undo = differ
+    merged = {}
+    for f in dataclasses.fields(CameraAim):
+        a, b = getattr(slid, f.name), getattr(still, f.name)
+        if isinstance(a, np.ndarray) and a.shape[:1] == (n,) and f.name not in ("look", "slide_state"):
+            w = undo.reshape((n,) + (1,) * (a.ndim - 1))
+            merged[f.name] = np.where(w, b, a)
+    return dataclasses.replace(slid, **merged, slide_state=state)
+
+
+def _aim_once(
+    index: SegmentIndex,
+    face_normals: np.ndarray,
+    samples: SurfaceSamples,
+    leader_m: np.ndarray,
+    look: np.ndarray,
+    formation: Formation,
+    params: AimParams,
+    *,
+    limits: AimLimits = AimLimits(),
+    distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
+    floor_z_m: float = -math.inf,
+    tolerance_m: float = 0.05,
+) -> CameraAim:
+    """One pass of the aim (:func:`aim_cameras` without the slide guard)."""
     camera = formation.require_camera()
     d = camera.distance_m
     lead = np.asarray(leader_m, dtype=np.float64).reshape(-1, 3)
@@ -511,4 +607,4 @@ def _crowded(p: np.ndarray, u: int, min_m: float) -> np.ndarray:
     return (dist < min_m).any(axis=2).reshape(-1)
 
 
-__all__ = ["AIM_MODES", "AimLimits", "AimParams", "CameraAim", "aim_cameras"]
+__all__ = ["AIM_MODES", "GUARD_COVERAGE", "AimLimits", "AimParams", "CameraAim", "aim_cameras", "guard_slides"]

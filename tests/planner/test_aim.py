@@ -7,6 +7,7 @@ normal), never from the code under test.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -228,3 +229,30 @@ def test_house_moved_cameras_keep_the_separation_and_the_clearance(house_plan):
     assert not house_plan["mesh"].contains(p.reshape(-1, 3)).any()
     # no camera more than d from its slot; the upper row did move (the eaves are 10 m below it)
     assert (aim.moved_m <= D + 1e-6).all() and aim.moved_m.max() > 5.0
+
+
+def test_the_slide_guard_undoes_a_viewpoint_whose_slides_lose_surface(house_plan):
+    from planner.aim import guard_slides
+
+    slid, still = house_plan["run"](), house_plan["run"](AimParams(slide_factor=0.0))
+    assert slid.slide_state is not None and (slid.slide_state == 1).sum() >= 4  # the house keeps its slides
+    assert slid.report()["slide_viewpoints"]["undone"] == 0
+    # two viewpoints alone (nothing else sees their surface): at the first the "slid"
+    # cameras turned to the sky and see nothing, the second did not slide at all
+    k = np.flatnonzero(slid.slide_state == 1)[:2]
+    still2 = still.subset(k)
+    sky = still2.pitch_deg.copy()
+    sky[0] = 60.0
+    blind = dataclasses.replace(still2, pitch_deg=sky, positions_m=slid.positions_m[k])
+    blind = dataclasses.replace(blind, positions_m=np.where(np.arange(2)[:, None, None] == 0, blind.positions_m,
+                                                            still2.positions_m))
+    mesh = house_plan["mesh"]
+    index = SegmentIndex(mesh.triangles)
+    samples = surface_samples(mesh, CAMERA, np.random.default_rng(3))
+    out = guard_slides(blind, still2, samples, index, CAMERA, max_loss=0.02)
+    assert out.slide_state.tolist() == [2, 0]
+    np.testing.assert_allclose(out.pitch_deg, still2.pitch_deg)
+    np.testing.assert_allclose(out.positions_m, still2.positions_m)
+    assert out.report()["slide_viewpoints"] == {"kept": 0, "undone": 1}
+    # a guard that allows any loss keeps it
+    assert guard_slides(blind, still2, samples, index, CAMERA, max_loss=1.0).slide_state.tolist() == [1, 0]
