@@ -117,6 +117,10 @@ AIM_MODES = ("per_drone", "parallel")
 
 #: Two cameras of a viewpoint are kept this much farther apart than the minimum separation.
 SEPARATION_MARGIN_M = 2.0
+#: ... and this much where one of them slid: the drones do not leave a viewpoint at the
+#: same instant, and on the house a slid pair 7 m apart came within 3.3 m as one climbed
+#: past the other towards the roof viewpoint (PX4 simulator, ``bench/aim_figures.py --fly``).
+SLIDE_SEPARATION_MARGIN_M = 5.0
 #: A camera moves along its axis only once the axis turned less than this in an iteration.
 MOVE_BELOW_TURN_DEG = 5.0
 #: Shorter moves tried when a full move breaks the clearance (fractions of the move).
@@ -452,6 +456,7 @@ def _aim_once(
     par = {k: v.reshape(n, u) for k, v in par.items()}
     clear_lim = np.zeros(k_all, dtype=bool)
     sep_lim = np.zeros(k_all, dtype=bool)
+    slid = np.zeros(k_all, dtype=bool)
     pos, yaw, pitch = pos0.copy(), yaw0.copy(), pitch0.copy()
     if params.mode == "parallel":
         photo, final = np.ones(k_all, dtype=bool), patch0
@@ -494,8 +499,13 @@ def _aim_once(
                 goal[:, 2] = np.maximum(goal[:, 2], np.maximum(floor_z_m, low[act]))
                 delta = np.where(slide[:, None], goal - p, delta)
             if params.keep_distance:
+                sliding = slid.copy()  # slid before, or sliding now
+                if params.slide_factor > 0:
+                    sliding[act] |= slide & (np.linalg.norm(delta, axis=1) > 1e-3)
+                need = limits.min_separation_m + np.where(sliding, SLIDE_SEPARATION_MARGIN_M, SEPARATION_MARGIN_M)
                 full[act], limited, apart = _moved(pos, act, delta, pos0[act], d, limits, distance_m, floor_z_m, u,
-                                                   limits.min_separation_m + SEPARATION_MARGIN_M)
+                                                   need)
+                slid[act] |= sliding[act] & (np.linalg.norm(full[act] - p, axis=1) > 1e-3)
                 clear_lim[act] |= limited
                 sep_lim[act] |= apart
             step = np.linalg.norm(full[act] - p, axis=1)
@@ -522,15 +532,14 @@ def _aim_once(
     )
 
 
-def _separate(new: np.ndarray, old: np.ndarray, u: int, min_m: float) -> np.ndarray:
+def _separate(new: np.ndarray, old: np.ndarray, u: int, min_m: np.ndarray) -> np.ndarray:
     """Cameras ((n*u, 3), viewpoint-major) that must keep ``old``: repeatedly, both
-    cameras of every pair of a viewpoint closer than ``min_m``."""
+    cameras of every pair of a viewpoint closer than the larger of their ``min_m`` ((n*u,) float)."""
     keep_old = np.zeros(len(new), dtype=bool)
+    moved = np.abs(new - old).sum(axis=1) > 0
     for _ in range(u * u):
-        p = np.where(keep_old[:, None], old, new).reshape(-1, u, 3)
-        dist = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)
-        dist[:, np.arange(u), np.arange(u)] = np.inf
-        bad = (dist < min_m).any(axis=2).reshape(-1) & ~keep_old & (np.abs(new - old).sum(axis=1) > 0)
+        p = np.where(keep_old[:, None], old, new)
+        bad = _crowded(p, u, min_m) & ~keep_old & moved
         if not bad.any():
             break
         keep_old |= bad
@@ -564,11 +573,11 @@ def _in_slot_box(q: np.ndarray, slot: np.ndarray, frame: np.ndarray, half_w: flo
 
 def _moved(pos: np.ndarray, act: np.ndarray, delta: np.ndarray, slot: np.ndarray, d: float, limits: AimLimits,
            distance_m: Callable[[np.ndarray], np.ndarray] | None, floor_z_m: float, u: int,
-           min_sep_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           min_sep_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The cameras ``act`` of ``pos`` ((n*u, 3), viewpoint-major) moved by ``delta`` (k, 3),
     or by the longest of :data:`MOVE_FRACTIONS` of it that keeps the clearance, the floor
-    and ``min_sep_m`` to every other camera of the viewpoint, never more than d from its
-    ``slot`` (k, 3); returns the positions (k, 3), which moves were shortened or refused
+    and ``min_sep_m`` ((n*u,) float, each camera's; a pair keeps the larger of its two) to
+    every other camera of the viewpoint, never more than d from its ``slot`` (k, 3); returns the positions (k, 3), which moves were shortened or refused
     by the clearance, and which by the separation."""
     p = pos[act]
     todo = np.linalg.norm(delta, axis=1) > 1e-3
@@ -599,12 +608,14 @@ def _moved(pos: np.ndarray, act: np.ndarray, delta: np.ndarray, slot: np.ndarray
     return out, clear_lim & ~sep_lim, sep_lim
 
 
-def _crowded(p: np.ndarray, u: int, min_m: float) -> np.ndarray:
-    """(n*u,) bool, cameras of ``p`` ((n*u, 3), viewpoint-major) closer than ``min_m`` to another of their viewpoint."""
+def _crowded(p: np.ndarray, u: int, min_m: np.ndarray) -> np.ndarray:
+    """(n*u,) bool, cameras of ``p`` ((n*u, 3), viewpoint-major) closer to another of their
+    viewpoint than the larger of the two's ``min_m`` ((n*u,) float)."""
     q = p.reshape(-1, u, 3)
+    need = np.asarray(min_m, dtype=np.float64).reshape(-1, u)
     dist = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=3)
     dist[:, np.arange(u), np.arange(u)] = np.inf
-    return (dist < min_m).any(axis=2).reshape(-1)
+    return (dist < np.maximum(need[:, :, None], need[:, None, :])).any(axis=2).reshape(-1)
 
 
 __all__ = ["AIM_MODES", "GUARD_COVERAGE", "AimLimits", "AimParams", "CameraAim", "aim_cameras", "guard_slides"]

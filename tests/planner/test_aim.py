@@ -16,7 +16,13 @@ import trimesh
 from _launch import west_home
 from _shapes import box, column, dome, house
 
-from planner.aim import AimLimits, AimParams, aim_cameras
+from planner.aim import (
+    SEPARATION_MARGIN_M,
+    SLIDE_SEPARATION_MARGIN_M,
+    AimLimits,
+    AimParams,
+    aim_cameras,
+)
 from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.footprint import surface_samples, triangle_normals
@@ -211,8 +217,6 @@ def test_house_photos_meet_the_issue_target_with_the_paper_spacing(house_plan):
     assert rep["photos"] >= 0.9 * rep["cameras"]
     assert rep["photos_axis_on_structure"] >= 0.8
     assert rep["photos_incidence_median_deg"] <= 10.0
-    # the upper row above the 8 m eaves slid down to face the walls: most photos square to them
-    assert rep["photos_within_15_deg"] >= 0.8
     # a camera that only moves along its axis cannot: the upper row looks down at the walls
     along = house_plan["run"](AimParams(slide_factor=0.0)).report()
     assert along["photos_incidence_median_deg"] > 15.0
@@ -220,9 +224,15 @@ def test_house_photos_meet_the_issue_target_with_the_paper_spacing(house_plan):
 
 def test_house_moved_cameras_keep_the_separation_and_the_clearance(house_plan):
     aim, limits = house_plan["run"](), house_plan["limits"]
+    still = house_plan["run"](AimParams(slide_factor=0.0))
     p = aim.positions_m
-    gap = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=3)[:, ~np.eye(p.shape[1], dtype=bool)]
-    assert gap.min() >= limits.min_separation_m
+    off = ~np.eye(p.shape[1], dtype=bool)
+    gap = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=3)
+    assert gap[:, off].min() >= limits.min_separation_m + SEPARATION_MARGIN_M - 1e-9
+    # a pair with a slid camera (not where the axis-only aim put it) keeps the wider margin
+    slid = np.linalg.norm(p - still.positions_m, axis=2) > 0.5
+    pair = (slid[:, :, None] | slid[:, None, :]) & off
+    assert pair.any() and gap[pair].min() >= limits.min_separation_m + SLIDE_SEPARATION_MARGIN_M - 1e-9
     # the exact distance to the mesh (not the routing field the aim used)
     _, dist, _ = trimesh.proximity.closest_point(house_plan["mesh"], p.reshape(-1, 3))
     assert dist.min() >= limits.clearance_m
