@@ -65,15 +65,19 @@ The slide (issue 13 follow-up), measured on the bench's pitched-roof house (20 m
 8 m eaves, 20 deg roof; ``bench/aim_figures.py``, the plan's figures, 32 photos at the
 paper's spacing): with moves along the axis only (``slide_factor: 0``) the upper row,
 7.8 m above the leader and 10 m above the eaves, can only look down at the walls
-(median incidence 26.0 deg, p90 39.6); a slide of at most 1/4 of the footprint gives
-13.7 / 24.0, 1/2 (the default) 0.0 / 9.4 (every axis on the structure either way), 3/4
-0.0 / 11.6 (the corner cameras crowd each other). The slide also straightens the corner
-cameras elsewhere: p90 incidence on the built-in tower 32.1 -> 0.0 deg, on the 10 m
-column 26.2 -> 5.4, on the dome 7.6 -> 4.9. The separation is a hard limit: a slide
-that would bring two cameras within the minimum separation (+ margin) is shortened, so
-with ``formation.spacing: auto`` on the house (the rows already at the minimum
-separation, 8 m) most slides are cut and the median is 7.8 deg (p90 23.7): the house
-meets the issue's target with the paper's spacing, and with ``auto`` too.
+(median incidence 26.0 deg, p90 39.6). With slides and the 2 m separation margin of the
+axis moves: at most 1/4 of the footprint 13.7 / 24.0, 1/2 0.0 / 9.4 (every axis on the
+structure either way), 3/4 0.0 / 11.6 (the corner cameras crowd each other). Flown on
+PX4 (the simulator's records), a slid pair 7 m apart came within 3.3 m as the lower
+drone climbed past the upper one towards the roof viewpoint (the drones do not leave a
+viewpoint at the same instant), so a pair with a slid camera keeps
+:data:`SLIDE_SEPARATION_MARGIN_M` (5 m) more than the minimum separation: house 0.0 /
+20.2 deg (flown: the same, smallest separation 6.0 m, the formation's own at launch);
+margins of 3, 4, 6 m gave p90 12.4, 15.7, 22.5. With ``formation.spacing: auto`` (the
+rows already at the minimum separation, 8 m) most slides are refused: 9.1 / 24.2. The
+house meets the issue's target with the paper's spacing, and barely with ``auto``.
+Elsewhere the slide straightens the cameras past a corner: p90 incidence on the
+built-in tower 32.1 -> 0.0 deg, the 10 m column 26.2 -> 14.0, the dome 7.6 -> 4.9.
 
 Without the guard, on the Turtle Tower (808 photos) the slides cost coverage: 51.4 % ->
 45.5 % (20000 samples; the paper's parallel cameras 51.5 %), the oblique views of the
