@@ -85,11 +85,12 @@ cameras past a facade's edge lost; a guard per viewpoint (its own cameras' view 
 undid the house's slides too (their roof views are the roof viewpoint's anyway), hence
 the plan-wide count. With it (2 %): Turtle 51.5 %, median 0.0, p90 27.5 deg (30.9
 without slides), 69 of its 157 viewpoints with slides keep them; the house keeps all
-(coverage 100 %); the built-in tower 95.7 % (95.9 % without slides). It costs a second
-pass of the aim and the visibility count (the Turtle's aim about 7 s -> 20 s). Two other ideas were not
-needed: a more robust patch normal at an edge (the head-on part already keeps the
-larger square face of a footprint that straddles an eave) and a spacing rule on height
-(:mod:`planner.spacing` already scales the rows by the structure's height).
+(coverage 100 %); the built-in tower 95.7 % (96.1 % without slides; report.json). It
+costs a second pass of the aim and the visibility count (the Turtle's aim about 7 s ->
+20 s). Two other ideas were not needed: a more robust patch normal at an edge (the
+head-on part already keeps the larger square face of a footprint that straddles an
+eave) and a spacing rule on height (:mod:`planner.spacing` already scales the rows by
+the structure's height).
 
 The figures (:meth:`CameraAim.report`) are those of the issue: per camera whether its
 optical axis meets the structure within the cast range, the incidence there, and, for
