@@ -1,7 +1,7 @@
 """Per-drone aim vs the paper's parallel cameras: planned, and flown on simulated PX4 vehicles.
 
 Run: ``python bench/aim_figures.py [--cases builtin,turtle,column,dome,house] [--fly]
-[--speedup 20] [--runs 1]``.
+[--speedup 20] [--runs 1] [--slide F]`` (``--slide``: the per-drone plans' ``aim.slide_factor``).
 
 Per case and aim (``parallel``, the paper's; ``per_drone``, the default; the generated
 shapes also with ``formation.spacing: auto``) it plans the scenario with ``plan-mission``
