@@ -83,11 +83,12 @@ Without the guard, on the Turtle Tower (808 photos) the slides cost coverage: 51
 45.5 % (20000 samples; the paper's parallel cameras 51.5 %), the oblique views of the
 cameras past a facade's edge lost; a guard per viewpoint (its own cameras' view only)
 undid the house's slides too (their roof views are the roof viewpoint's anyway), hence
-the plan-wide count. With it (2 %): Turtle 51.5 %, median 0.0, p90 27.5 deg (30.9
-without slides), 69 of its 157 viewpoints with slides keep them; the house keeps all
+the plan-wide count. With it (2 %, counted on 20000 of the 100000 samples): Turtle
+51.5 %, median 0.0, p90 27.1 deg (30.9 without slides), 70 of its 157 viewpoints with
+slides keep them; the house keeps all
 (coverage 100 %); the built-in tower 95.7 % (96.1 % without slides; report.json). It
-costs a second pass of the aim and the visibility count (the Turtle's aim about 7 s ->
-20 s). Two other ideas were not needed: a more robust patch normal at an edge (the
+costs a second pass of the aim and the visibility count (the Turtle's aim 5.7 s ->
+12.8 s: two passes of 6 s, the count 1.3 s). Two other ideas were not needed: a more robust patch normal at an edge (the
 head-on part already keeps the larger square face of a footprint that straddles an
 eave) and a spacing rule on height (:mod:`planner.spacing` already scales the rows by
 the structure's height).
@@ -132,6 +133,8 @@ MOVE_BELOW_TURN_DEG = 5.0
 MOVE_FRACTIONS = (1.0, 0.75, 0.5, 0.25)
 #: The coverage rule the slide guard counts what a camera sees with (range, incidence).
 GUARD_COVERAGE = CoverageParams()
+#: The slide guard counts on at most this many of the surface samples (every k-th).
+GUARD_MAX_SAMPLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -380,16 +383,20 @@ def guard_slides(slid: CameraAim, still: CameraAim, samples: SurfaceSamples, ind
     A viewpoint whose cameras differ keeps ``slid``'s unless more than ``max_loss`` of
     the samples its cameras see in ``still`` are seen by no photo of ``slid`` anywhere
     (what it sees is counted by the coverage estimate's rule, :data:`GUARD_COVERAGE`,
-    with occlusion: :func:`planner.coverage.visible_pairs`). Returns the merged aim, with
+    with occlusion: :func:`planner.coverage.visible_pairs`, on at most
+    :data:`GUARD_MAX_SAMPLES` of ``samples``). Returns the merged aim, with
     ``slide_state`` (n,) int8: 0 no slide, 1 kept, 2 undone.
     """
     n, u = slid.photo.shape
     differ = (np.abs(slid.positions_m - still.positions_m).max(axis=(1, 2)) > 1e-6) \
         | (np.abs(slid.axes - still.axes).max(axis=(1, 2)) > 1e-6) | (slid.photo != still.photo).any(axis=1)
 
+    step = max(1, -(-len(samples.points_m) // GUARD_MAX_SAMPLES))
+    pts, nrm = samples.points_m[::step], samples.normals[::step]
+
     def seen(aim: CameraAim, vps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.flatnonzero((aim.photo & vps[:, None]).reshape(-1))
-        cam, smp = visible_pairs(samples.points_m, samples.normals, aim.positions_m.reshape(-1, 3)[idx],
+        cam, smp = visible_pairs(pts, nrm, aim.positions_m.reshape(-1, 3)[idx],
                                  aim.frames.reshape(-1, 3, 3)[idx], camera, GUARD_COVERAGE, index=index,
                                  tolerance_m=tolerance_m)
         return idx[cam] // u, smp
@@ -397,7 +404,7 @@ def guard_slides(slid: CameraAim, still: CameraAim, samples: SurfaceSamples, ind
     state = np.zeros(n, dtype=np.int8)
     if differ.any():
         _, s1 = seen(slid, np.ones(n, dtype=bool))
-        covered = np.zeros(len(samples.points_m), dtype=bool)
+        covered = np.zeros(len(pts), dtype=bool)
         covered[s1] = True
         v0, s0 = seen(still, differ)
         lost = np.bincount(v0[~covered[s0]], minlength=n)
