@@ -27,16 +27,28 @@ For every viewpoint (in visiting order) and every formation slot:
    elevation stays in the camera's pitch range (:class:`AimLimits`; the 3DR Solo's
    gimbal: -90..0, it cannot look up).
 4. Once its axis has settled (it turned less than :data:`MOVE_BELOW_TURN_DEG`), the
-   camera moves along it so that its head-on point is d away (``keep_distance``): where
+   camera moves: a camera square to its patch moves along its axis so that its head-on
+   point is d away (``keep_distance``); one that is not (its patch's normal does not
+   meet the structure square from where it is: a camera of the upper row above a
+   house's eave, one at a corner past the end of a wall) **slides** to where it would
+   be: d out along the normal of the head-on part of its patch from its head-on point,
+   brought within ``slide_factor`` of the footprint (w across, h up) of its slot in the
+   slot plane (the plane across the leader's look) and no lower than the floor or the
+   viewpoint's lowest slot (the formation's bottom row, which the viewpoints lifted clear). Where
    the move would put it closer than ``AimLimits.clearance_m`` to the structure (the
-   caller's distance function) or below the floor, a shorter move (3/4, 1/2, 1/4 of it,
-   or none) is taken; a move never takes a camera more than d from its slot; where two
-   cameras of a viewpoint would come closer than ``AimLimits.min_separation_m`` +
-   :data:`SEPARATION_MARGIN_M`, both keep their previous position.
+   caller's distance function), below the floor, more than d from its slot, or closer
+   than ``AimLimits.min_separation_m`` + :data:`SEPARATION_MARGIN_M` to another camera
+   of its viewpoint, a shorter move (3/4, 1/2, 1/4 of it, or none) is taken.
 5. Steps 2-4 are repeated (``iterations``) from the new position along the new axis,
    until the axes turn less than 0.2 deg and the moves are under 0.1 m. A camera whose
    last footprint holds nothing (it turned away from a sliver it saw at first) goes back
    to the paper's slot and axis and keeps its photo.
+6. **The slide guard** (:func:`guard_slides`): the aim is also made without slides
+   (moves along the axes only); a viewpoint keeps its slides unless they leave unseen
+   more than ``slide_max_loss`` (2 %) of the surface its cameras see without them, seen
+   by no photo of the plan (the coverage estimate's rule, with occlusion). A slide faces
+   a patch head-on but gives up what the camera saw obliquely from its slot; where no
+   other photo sees that, the slide is not worth it.
 
 Choices where the issue is silent, and why (measured on the built-in L-shaped tower,
 56 cameras): the issue asks for the inward normal averaged over the whole footprint. A
@@ -49,6 +61,38 @@ from the camera, and both rules agree. A head-on point farther than d counts as 
 30 deg more obliquely per d beyond it, so a camera over the edge of a roof keeps that
 roof rather than the lower one 40 m below it (which cost 11 points of roof coverage).
 
+The slide (issue 13 follow-up), measured on the bench's pitched-roof house (20 m x 30 m,
+8 m eaves, 20 deg roof; ``bench/aim_figures.py``, the plan's figures, 32 photos at the
+paper's spacing): with moves along the axis only (``slide_factor: 0``) the upper row,
+7.8 m above the leader and 10 m above the eaves, can only look down at the walls
+(median incidence 26.0 deg, p90 39.6). With slides and the 2 m separation margin of the
+axis moves: at most 1/4 of the footprint 13.7 / 24.0, 1/2 0.0 / 9.4 (every axis on the
+structure either way), 3/4 0.0 / 11.6 (the corner cameras crowd each other). Flown on
+PX4 (the simulator's records), a slid pair 7 m apart came within 3.3 m as the lower
+drone climbed past the upper one towards the roof viewpoint (the drones do not leave a
+viewpoint at the same instant), so a pair with a slid camera keeps
+:data:`SLIDE_SEPARATION_MARGIN_M` (5 m) more than the minimum separation: house 0.0 /
+20.2 deg (flown: the same, smallest separation 6.0 m, the formation's own at launch);
+margins of 3, 4, 6 m gave p90 12.4, 15.7, 22.5. With ``formation.spacing: auto`` (the
+rows already at the minimum separation, 8 m) most slides are refused: 9.1 / 24.2. The
+house meets the issue's target with the paper's spacing, and barely with ``auto``.
+Elsewhere the slide straightens the cameras past a corner: p90 incidence on the
+built-in tower 32.1 -> 0.0 deg, the 10 m column 26.2 -> 14.0, the dome 7.6 -> 4.9.
+
+Without the guard, on the Turtle Tower (808 photos) the slides cost coverage: 51.4 % ->
+45.5 % (20000 samples; the paper's parallel cameras 51.5 %), the oblique views of the
+cameras past a facade's edge lost; a guard per viewpoint (its own cameras' view only)
+undid the house's slides too (their roof views are the roof viewpoint's anyway), hence
+the plan-wide count. With it (2 %, counted on 20000 of the 100000 samples): Turtle
+51.5 %, median 0.0, p90 27.1 deg (30.9 without slides), 70 of its 157 viewpoints with
+slides keep them; the house keeps all
+(coverage 100 %); the built-in tower 95.7 % (96.1 % without slides; report.json). It
+costs a second pass of the aim and the visibility count (the Turtle's aim 5.7 s ->
+12.8 s: two passes of 6 s, the count 1.3 s). Two other ideas were not needed: a more robust patch normal at an edge (the
+head-on part already keeps the larger square face of a footprint that straddles an
+eave) and a spacing rule on height (:mod:`planner.spacing` already scales the rows by
+the structure's height).
+
 The figures (:meth:`CameraAim.report`) are those of the issue: per camera whether its
 optical axis meets the structure within the cast range, the incidence there, and, for
 the cameras that take photos, the median and 90th percentile incidence, next to the
@@ -58,13 +102,13 @@ same figures for the paper's parallel cameras.
 from __future__ import annotations
 
 import dataclasses
-
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
+from planner.coverage import CoverageParams, visible_pairs
 from planner.footprint import (
     SurfaceSamples,
     axis_frames,
@@ -79,10 +123,18 @@ AIM_MODES = ("per_drone", "parallel")
 
 #: Two cameras of a viewpoint are kept this much farther apart than the minimum separation.
 SEPARATION_MARGIN_M = 2.0
+#: ... and this much where one of them slid: the drones do not leave a viewpoint at the
+#: same instant, and on the house a slid pair 7 m apart came within 3.3 m as one climbed
+#: past the other towards the roof viewpoint (PX4 simulator, ``bench/aim_figures.py --fly``).
+SLIDE_SEPARATION_MARGIN_M = 5.0
 #: A camera moves along its axis only once the axis turned less than this in an iteration.
 MOVE_BELOW_TURN_DEG = 5.0
 #: Shorter moves tried when a full move breaks the clearance (fractions of the move).
 MOVE_FRACTIONS = (1.0, 0.75, 0.5, 0.25)
+#: The coverage rule the slide guard counts what a camera sees with (range, incidence).
+GUARD_COVERAGE = CoverageParams()
+#: The slide guard counts on at most this many of the surface samples (every k-th).
+GUARD_MAX_SAMPLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -103,6 +155,11 @@ class AimParams:
         of the image stays in view while the axis swings onto it).
     head_on_tol_deg : the head-on part of a patch: its samples seen within this of its
         least incidence; an axis within this of square to the surface it meets is square.
+    slide_factor : a camera that cannot face its patch square may slide within its slot
+        plane at most this fraction of the footprint across (w) and up (h) from its slot
+        (0: it only moves along its axis).
+    slide_max_loss : a viewpoint's slides are undone where they leave unseen more than this
+        fraction of what its cameras see without them (:func:`guard_slides`).
     """
 
     mode: str = "per_drone"
@@ -113,6 +170,8 @@ class AimParams:
     nadir_tol_deg: float = 3.0
     max_turn_deg: float = 15.0
     head_on_tol_deg: float = 5.0
+    slide_factor: float = 0.5
+    slide_max_loss: float = 0.02
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, AIM_MODES)
@@ -123,6 +182,8 @@ class AimParams:
         check_number("nadir_tol_deg", self.nadir_tol_deg, lo=0, hi=45)
         check_number("max_turn_deg", self.max_turn_deg, lo=0.5, hi=180)
         check_number("head_on_tol_deg", self.head_on_tol_deg, lo=0.1, hi=45)
+        check_number("slide_factor", self.slide_factor, lo=0, hi=1)
+        check_number("slide_max_loss", self.slide_max_loss, lo=0, hi=1)
 
 
 @dataclass(frozen=True)
@@ -167,6 +228,8 @@ class CameraAim:
     parallel : dict of (n, u) arrays ``axis_hit``, ``incidence_deg``, ``distance_m``,
         ``sees``: the paper's parallel cameras, for comparison.
     range_m : the cast range; distance_target_m : d.
+    slide_state : (n,) int8, per viewpoint: 0 no camera slid, 1 its slides kept, 2 undone
+        by the guard (:func:`guard_slides`); None: no slide tried.
     """
 
     mode: str
@@ -187,6 +250,7 @@ class CameraAim:
     range_m: float = 0.0
     distance_target_m: float = 0.0
     max_distance_factor: float = 1.5
+    slide_state: np.ndarray | None = None
 
     @property
     def frames(self) -> np.ndarray:
@@ -207,7 +271,9 @@ class CameraAim:
         per_vp = {name: getattr(self, name)[k] for name in (
             "look", "slots_m", "positions_m", "yaw_rad", "pitch_deg", "photo", "axis_hit", "incidence_deg",
             "distance_m", "moved_m", "clearance_limited", "separation_limited", "patch_distance_m")}
-        return dataclasses.replace(self, **per_vp, parallel={key: v[k] for key, v in self.parallel.items()})
+        state = None if self.slide_state is None else self.slide_state[k]
+        return dataclasses.replace(self, **per_vp, parallel={key: v[k] for key, v in self.parallel.items()},
+                                   slide_state=state)
 
     @property
     def axes(self) -> np.ndarray:
@@ -242,6 +308,8 @@ class CameraAim:
             "clearance_limited": int(self.clearance_limited.sum()),
             "separation_limited": int(self.separation_limited.sum()),
             "far": int(far.sum()),
+            "slide_viewpoints": {"kept": int((self.slide_state == 1).sum()), "undone": int((self.slide_state == 2).sum())}
+            if self.slide_state is not None else None,
             "parallel": {
                 "cameras_seeing_structure": int(par_sees.sum()),
                 "axis_on_structure": _frac(self.parallel["axis_hit"]),
@@ -296,6 +364,78 @@ def aim_cameras(
     floor_z_m : no camera moved below this height.
     tolerance_m : the caster's deviation (a proxy's): hits closer to a sample do not hide it.
     """
+    one = _aim_once(index, face_normals, samples, leader_m, look, formation, params, limits=limits,
+                    distance_m=distance_m, floor_z_m=floor_z_m, tolerance_m=tolerance_m)
+    if params.mode != "per_drone" or not params.keep_distance or params.slide_factor <= 0 or not len(one.photo):
+        return one
+    still = _aim_once(index, face_normals, samples, leader_m, look, formation,
+                      dataclasses.replace(params, slide_factor=0.0), limits=limits, distance_m=distance_m,
+                      floor_z_m=floor_z_m, tolerance_m=tolerance_m)
+    return guard_slides(one, still, samples, index, formation.require_camera(), max_loss=params.slide_max_loss,
+                        tolerance_m=tolerance_m)
+
+
+def guard_slides(slid: CameraAim, still: CameraAim, samples: SurfaceSamples, index: SegmentIndex, camera: Any, *,
+                 max_loss: float, tolerance_m: float = 0.05) -> CameraAim:
+    """``slid`` (the aim with slides) where its slides cost no coverage, else ``still`` (the
+    aim moving along the axes only), viewpoint by viewpoint.
+
+    A viewpoint whose cameras differ keeps ``slid``'s unless more than ``max_loss`` of
+    the samples its cameras see in ``still`` are seen by no photo of ``slid`` anywhere
+    (what it sees is counted by the coverage estimate's rule, :data:`GUARD_COVERAGE`,
+    with occlusion: :func:`planner.coverage.visible_pairs`, on at most
+    :data:`GUARD_MAX_SAMPLES` of ``samples``). Returns the merged aim, with
+    ``slide_state`` (n,) int8: 0 no slide, 1 kept, 2 undone.
+    """
+    n, u = slid.photo.shape
+    differ = (np.abs(slid.positions_m - still.positions_m).max(axis=(1, 2)) > 1e-6) \
+        | (np.abs(slid.axes - still.axes).max(axis=(1, 2)) > 1e-6) | (slid.photo != still.photo).any(axis=1)
+
+    step = max(1, -(-len(samples.points_m) // GUARD_MAX_SAMPLES))
+    pts, nrm = samples.points_m[::step], samples.normals[::step]
+
+    def seen(aim: CameraAim, vps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = np.flatnonzero((aim.photo & vps[:, None]).reshape(-1))
+        cam, smp = visible_pairs(pts, nrm, aim.positions_m.reshape(-1, 3)[idx],
+                                 aim.frames.reshape(-1, 3, 3)[idx], camera, GUARD_COVERAGE, index=index,
+                                 tolerance_m=tolerance_m)
+        return idx[cam] // u, smp
+
+    state = np.zeros(n, dtype=np.int8)
+    if differ.any():
+        _, s1 = seen(slid, np.ones(n, dtype=bool))
+        covered = np.zeros(len(pts), dtype=bool)
+        covered[s1] = True
+        v0, s0 = seen(still, differ)
+        lost = np.bincount(v0[~covered[s0]], minlength=n)
+        undo = differ & (lost > max_loss * np.maximum(np.bincount(v0, minlength=n), 1))
+        state[differ] = np.where(undo[differ], 2, 1)
+    else:
+        undo = differ
+    merged = {}
+    for f in dataclasses.fields(CameraAim):
+        a, b = getattr(slid, f.name), getattr(still, f.name)
+        if isinstance(a, np.ndarray) and a.shape[:1] == (n,) and f.name not in ("look", "slide_state"):
+            w = undo.reshape((n,) + (1,) * (a.ndim - 1))
+            merged[f.name] = np.where(w, b, a)
+    return dataclasses.replace(slid, **merged, slide_state=state)
+
+
+def _aim_once(
+    index: SegmentIndex,
+    face_normals: np.ndarray,
+    samples: SurfaceSamples,
+    leader_m: np.ndarray,
+    look: np.ndarray,
+    formation: Formation,
+    params: AimParams,
+    *,
+    limits: AimLimits = AimLimits(),
+    distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
+    floor_z_m: float = -math.inf,
+    tolerance_m: float = 0.05,
+) -> CameraAim:
+    """One pass of the aim (:func:`aim_cameras` without the slide guard)."""
     camera = formation.require_camera()
     d = camera.distance_m
     lead = np.asarray(leader_m, dtype=np.float64).reshape(-1, 3)
@@ -308,6 +448,9 @@ def aim_cameras(
     frames0 = np.repeat(ff.frames, u, axis=0)
     yaw0, pitch0 = heading.copy(), np.repeat(ff.pitch_deg, u)
     range_m = params.range_factor * d
+    half_w = params.slide_factor * formation.footprint_w_m
+    half_h = params.slide_factor * formation.footprint_h_m
+    low = np.repeat(slots[:, :, 2].min(axis=1), u)  # a slide stays above the formation's lowest slot
 
     def patches(p, fr):
         return visible_patches(samples, index, p, fr, camera, range_m=range_m, tolerance_m=tolerance_m,
@@ -325,6 +468,7 @@ def aim_cameras(
     par = {k: v.reshape(n, u) for k, v in par.items()}
     clear_lim = np.zeros(k_all, dtype=bool)
     sep_lim = np.zeros(k_all, dtype=bool)
+    slid = np.zeros(k_all, dtype=bool)
     pos, yaw, pitch = pos0.copy(), yaw0.copy(), pitch0.copy()
     if params.mode == "parallel":
         photo, final = np.ones(k_all, dtype=bool), patch0
@@ -352,15 +496,30 @@ def aim_cameras(
             new_ax = fr[:, :, 0]
             turn = np.degrees(np.arccos(np.clip(np.einsum("ki,ki->k", new_ax, ax), -1.0, 1.0)))
             full = pos.copy()
+            settled = (turn < MOVE_BELOW_TURN_DEG) & has
+            delta = np.zeros_like(p)
             if params.keep_distance:
                 # move once the axis has nearly settled (a camera still turning would
-                # move along an axis it is about to leave)
-                shift = np.where((turn < MOVE_BELOW_TURN_DEG) & has, np.einsum("ki,ki->k", to, new_ax) - d, 0.0)
-                full[act], limited = _moved(p, new_ax, shift, pos0[act], d, limits, distance_m, floor_z_m)
+                # move along an axis it is about to leave): along it to keep its head-on point at d
+                delta += np.where(settled, np.einsum("ki,ki->k", to, new_ax) - d, 0.0)[:, None] * new_ax
+            if params.keep_distance and params.slide_factor > 0:
+                # a camera that cannot face its patch square from where it is slides within
+                # its slot plane to where it would (d out along the patch's normal), bounded
+                slide = settled & ~square
+                goal = _in_slot_box(np.nan_to_num(pt.target_m) - d * np.nan_to_num(pt.target_normal), pos0[act],
+                                    frames0[act], half_w, half_h)
+                goal[:, 2] = np.maximum(goal[:, 2], np.maximum(floor_z_m, low[act]))
+                delta = np.where(slide[:, None], goal - p, delta)
+            if params.keep_distance:
+                sliding = slid.copy()  # slid before, or sliding now
+                if params.slide_factor > 0:
+                    sliding[act] |= slide & (np.linalg.norm(delta, axis=1) > 1e-3)
+                need = limits.min_separation_m + np.where(sliding, SLIDE_SEPARATION_MARGIN_M, SEPARATION_MARGIN_M)
+                full[act], limited, apart = _moved(pos, act, delta, pos0[act], d, limits, distance_m, floor_z_m, u,
+                                                   need)
+                slid[act] |= sliding[act] & (np.linalg.norm(full[act] - p, axis=1) > 1e-3)
                 clear_lim[act] |= limited
-                back = _separate(full, pos, u, limits.min_separation_m + SEPARATION_MARGIN_M)
-                sep_lim |= back
-                full[back] = pos[back]
+                sep_lim[act] |= apart
             step = np.linalg.norm(full[act] - p, axis=1)
             pos[act], yaw[act], pitch[act], frames[act] = full[act], y, pi, fr
             pt = patches(pos[act], frames[act])
@@ -385,15 +544,14 @@ def aim_cameras(
     )
 
 
-def _separate(new: np.ndarray, old: np.ndarray, u: int, min_m: float) -> np.ndarray:
+def _separate(new: np.ndarray, old: np.ndarray, u: int, min_m: np.ndarray) -> np.ndarray:
     """Cameras ((n*u, 3), viewpoint-major) that must keep ``old``: repeatedly, both
-    cameras of every pair of a viewpoint closer than ``min_m``."""
+    cameras of every pair of a viewpoint closer than the larger of their ``min_m`` ((n*u,) float)."""
     keep_old = np.zeros(len(new), dtype=bool)
+    moved = np.abs(new - old).sum(axis=1) > 0
     for _ in range(u * u):
-        p = np.where(keep_old[:, None], old, new).reshape(-1, u, 3)
-        dist = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)
-        dist[:, np.arange(u), np.arange(u)] = np.inf
-        bad = (dist < min_m).any(axis=2).reshape(-1) & ~keep_old & (np.abs(new - old).sum(axis=1) > 0)
+        p = np.where(keep_old[:, None], old, new)
+        bad = _crowded(p, u, min_m) & ~keep_old & moved
         if not bad.any():
             break
         keep_old |= bad
@@ -414,27 +572,62 @@ def _turn_towards(axis: np.ndarray, target: np.ndarray, max_deg: float) -> np.nd
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
-def _moved(p: np.ndarray, axis: np.ndarray, shift: np.ndarray, slot: np.ndarray, d: float, limits: AimLimits,
-           distance_m: Callable[[np.ndarray], np.ndarray] | None, floor_z_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each camera moved ``shift`` (k,) along ``axis`` (k, 3), or the longest of
-    :data:`MOVE_FRACTIONS` of it that keeps the clearance and the floor, never more than
-    d from its ``slot``; returns the positions (k, 3) and which moves were shortened."""
+def _in_slot_box(q: np.ndarray, slot: np.ndarray, frame: np.ndarray, half_w: float, half_h: float) -> np.ndarray:
+    """Points ``q`` (k, 3) brought within +-half_w across (the frame's left) and +-half_h
+    up (its up) of their ``slot`` (k, 3), in the slot plane of ``frame`` (k, 3, 3); the
+    component along the frame's look is kept."""
+    off = q - slot
+    a = np.clip(np.einsum("ki,ki->k", off, frame[:, :, 1]), -half_w, half_w)
+    b = np.clip(np.einsum("ki,ki->k", off, frame[:, :, 2]), -half_h, half_h)
+    c = np.einsum("ki,ki->k", off, frame[:, :, 0])
+    return slot + c[:, None] * frame[:, :, 0] + a[:, None] * frame[:, :, 1] + b[:, None] * frame[:, :, 2]
+
+
+def _moved(pos: np.ndarray, act: np.ndarray, delta: np.ndarray, slot: np.ndarray, d: float, limits: AimLimits,
+           distance_m: Callable[[np.ndarray], np.ndarray] | None, floor_z_m: float, u: int,
+           min_sep_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cameras ``act`` of ``pos`` ((n*u, 3), viewpoint-major) moved by ``delta`` (k, 3),
+    or by the longest of :data:`MOVE_FRACTIONS` of it that keeps the clearance, the floor
+    and ``min_sep_m`` ((n*u,) float, each camera's; a pair keeps the larger of its two) to
+    every other camera of the viewpoint, never more than d from its ``slot`` (k, 3); returns the positions (k, 3), which moves were shortened or refused
+    by the clearance, and which by the separation."""
+    p = pos[act]
+    todo = np.linalg.norm(delta, axis=1) > 1e-3
     out = p.copy()
-    todo = np.abs(shift) > 1e-3
-    limited = np.zeros(len(p), dtype=bool)
+    clear_lim = np.zeros(len(p), dtype=bool)
+    sep_lim = np.zeros(len(p), dtype=bool)
+    done = pos.copy()
     for f in MOVE_FRACTIONS:
         if not todo.any():
             break
-        q = p[todo] + (f * shift[todo])[:, None] * axis[todo]
-        ok = (q[:, 2] >= floor_z_m) & (np.linalg.norm(q - slot[todo], axis=1) <= d + 1e-9)
+        q = p + f * delta
+        ok = todo & (q[:, 2] >= floor_z_m) & (np.linalg.norm(q - slot, axis=1) <= d + 1e-9)
         if distance_m is not None and ok.any():
             ok[ok] = np.asarray(distance_m(q[ok]), dtype=np.float64) >= limits.clearance_m
-        idx = np.flatnonzero(todo)
-        out[idx[ok]] = q[ok]
-        limited[idx[ok]] = f < 1.0
-        todo[idx[ok]] = False
-    limited |= todo
-    return out, limited
+        clear_lim |= todo & ~ok
+        trial = done.copy()
+        trial[act[ok]] = q[ok]
+        crowded = _crowded(trial, u, min_sep_m)[act]
+        sep_lim |= ok & crowded
+        ok &= ~crowded
+        out[ok] = q[ok]
+        done[act[ok]] = q[ok]
+        todo &= ~ok
+    # a camera that moved next to one that could not: both back (none ever closer than min_sep_m)
+    back = _separate(done, pos, u, min_sep_m)[act]
+    out[back] = p[back]
+    sep_lim |= back
+    return out, clear_lim & ~sep_lim, sep_lim
 
 
-__all__ = ["AIM_MODES", "AimLimits", "AimParams", "CameraAim", "aim_cameras"]
+def _crowded(p: np.ndarray, u: int, min_m: np.ndarray) -> np.ndarray:
+    """(n*u,) bool, cameras of ``p`` ((n*u, 3), viewpoint-major) closer to another of their
+    viewpoint than the larger of the two's ``min_m`` ((n*u,) float)."""
+    q = p.reshape(-1, u, 3)
+    need = np.asarray(min_m, dtype=np.float64).reshape(-1, u)
+    dist = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=3)
+    dist[:, np.arange(u), np.arange(u)] = np.inf
+    return (dist < np.maximum(need[:, :, None], need[:, None, :])).any(axis=2).reshape(-1)
+
+
+__all__ = ["AIM_MODES", "GUARD_COVERAGE", "AimLimits", "AimParams", "CameraAim", "aim_cameras", "guard_slides"]

@@ -7,17 +7,38 @@ normal), never from the code under test.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+import trimesh
+from _launch import west_home
 from _shapes import box, column, dome, house
 
-from planner.aim import AimLimits, AimParams, aim_cameras
+from planner.aim import (
+    SEPARATION_MARGIN_M,
+    SLIDE_SEPARATION_MARGIN_M,
+    AimLimits,
+    AimParams,
+    aim_cameras,
+)
+from planner.coverage import CoverageParams
 from planner.errors import ParamError
 from planner.footprint import surface_samples, triangle_normals
 from planner.formation import Camera, Formation, FormationSpec, make_formation
+from planner.pipeline import (
+    aim_stage,
+    build_formation,
+    leg_costs,
+    make_viewpoints,
+    order_viewpoints,
+    prepare_model,
+)
 from planner.raycast import SegmentIndex
+from planner.routing import RoutingParams
+from planner.solve import SolverParams
+from planner.viewpoints import ViewpointParams
 
 CAMERA = Camera()
 D = CAMERA.distance_m
@@ -167,3 +188,81 @@ def test_aim_params_are_validated():
         AimParams(iterations=0)
     with pytest.raises(ParamError, match="pitch_max_deg"):
         AimLimits(pitch_min_deg=0.0, pitch_max_deg=-10.0)
+
+
+@pytest.fixture(scope="module")
+def house_plan():
+    """The pitched-roof house of the bench (20 m x 30 m, 8 m eaves, 20 deg roof) through the
+    planner's own stages at the paper's spacing: viewpoints, leg costs, order, aim."""
+    mesh = house(pitch_deg=20.0)
+    model = prepare_model(mesh, proxy_max_faces=CoverageParams().proxy_max_faces)
+    formation = build_formation(CAMERA, FormationSpec())
+    vps = make_viewpoints(model, formation, ViewpointParams(), rng=np.random.default_rng(5))
+    solver = SolverParams(name="aco", aco_iterations=30, runs=1)
+    costs = leg_costs(model, formation, vps, RoutingParams(), w1=solver.w1, w2=solver.w2,
+                      home_m=west_home(mesh, D))
+    order = order_viewpoints(vps, costs, solver, solvers=["aco"])
+    limits = AimLimits()
+
+    def run(params=None):
+        return aim_stage(model, formation, vps, costs, order, params or AimParams(), limits=limits).aim
+
+    return {"mesh": mesh, "run": run, "limits": limits}
+
+
+def test_house_photos_meet_the_issue_target_with_the_paper_spacing(house_plan):
+    aim = house_plan["run"]()
+    rep = aim.report()
+    # issue 13: at least 80 % of the photos' axes on the structure, median incidence <= 10 deg
+    assert rep["photos"] >= 0.9 * rep["cameras"]
+    assert rep["photos_axis_on_structure"] >= 0.8
+    assert rep["photos_incidence_median_deg"] <= 10.0
+    # a camera that only moves along its axis cannot: the upper row looks down at the walls
+    along = house_plan["run"](AimParams(slide_factor=0.0)).report()
+    assert along["photos_incidence_median_deg"] > 15.0
+
+
+def test_house_moved_cameras_keep_the_separation_and_the_clearance(house_plan):
+    aim, limits = house_plan["run"](), house_plan["limits"]
+    still = house_plan["run"](AimParams(slide_factor=0.0))
+    p = aim.positions_m
+    off = ~np.eye(p.shape[1], dtype=bool)
+    gap = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=3)
+    assert gap[:, off].min() >= limits.min_separation_m + SEPARATION_MARGIN_M - 1e-9
+    # a pair with a slid camera (not where the axis-only aim put it) keeps the wider margin
+    slid = np.linalg.norm(p - still.positions_m, axis=2) > 0.5
+    pair = (slid[:, :, None] | slid[:, None, :]) & off
+    assert pair.any() and gap[pair].min() >= limits.min_separation_m + SLIDE_SEPARATION_MARGIN_M - 1e-9
+    # the exact distance to the mesh (not the routing field the aim used)
+    _, dist, _ = trimesh.proximity.closest_point(house_plan["mesh"], p.reshape(-1, 3))
+    assert dist.min() >= limits.clearance_m
+    assert not house_plan["mesh"].contains(p.reshape(-1, 3)).any()
+    # no camera more than d from its slot; the upper row did move (the eaves are 10 m below it)
+    assert (aim.moved_m <= D + 1e-6).all() and aim.moved_m.max() > 5.0
+
+
+def test_the_slide_guard_undoes_a_viewpoint_whose_slides_lose_surface(house_plan):
+    from planner.aim import guard_slides
+
+    slid, still = house_plan["run"](), house_plan["run"](AimParams(slide_factor=0.0))
+    assert slid.slide_state is not None and (slid.slide_state == 1).sum() >= 4  # the house keeps its slides
+    assert slid.report()["slide_viewpoints"]["undone"] == 0
+    # two viewpoints alone (nothing else sees their surface): at the first the "slid"
+    # cameras turned to the sky and see nothing, the second did not slide at all
+    k = np.flatnonzero(slid.slide_state == 1)[:2]
+    still2 = still.subset(k)
+    sky = still2.pitch_deg.copy()
+    sky[0] = 60.0
+    blind = dataclasses.replace(still2, pitch_deg=sky, positions_m=slid.positions_m[k])
+    blind = dataclasses.replace(blind, positions_m=np.where(np.arange(2)[:, None, None] == 0, blind.positions_m,
+                                                            still2.positions_m))
+    mesh = house_plan["mesh"]
+    index = SegmentIndex(mesh.triangles)
+    samples = surface_samples(mesh, CAMERA, np.random.default_rng(3))
+    out = guard_slides(blind, still2, samples, index, CAMERA, max_loss=0.02)
+    assert out.slide_state.tolist() == [2, 0]
+    np.testing.assert_allclose(out.pitch_deg, still2.pitch_deg)
+    np.testing.assert_allclose(out.positions_m, still2.positions_m)
+    assert out.report()["slide_viewpoints"] == {"kept": 0, "undone": 1}
+    # a guard that allows any loss keeps it
+    assert guard_slides(blind, still2, samples, index, CAMERA, max_loss=1.0).slide_state.tolist() == [1, 0]
