@@ -9,11 +9,13 @@ UDP ports free at the time of the call, for tests that start simulated vehicles 
 tests of several engineers or CI jobs may run at once on one machine: fixed ports such
 as PX4's 14540 would cross their traffic).
 
-Under pytest-xdist (``.ci/run`` runs two workers on the two cores), every test of
-``tests/sim`` and ``tests/mission/flight`` (the ones that start simulated vehicles) is in
-one group, ``vehicles``, run by one worker one test at a time: the time-warped flights
-keep a core to themselves while the other worker runs the planner and file tests. A
-plain ``pytest`` run ignores the group.
+Under pytest-xdist (``.ci/run`` runs two workers on the two cores), the tests that
+start simulated vehicles are in two groups, each run by one worker one test at a time:
+``flights`` (``tests/mission/flight``: four-vehicle fleet flights through MAVSDK) and
+``sim`` (``tests/sim``: the simulator's own, mostly one or two vehicles). So at most one
+fleet flight and one simulator test run at once (a flight uses about a third of a core:
+its time warp holds with a planner test on the other core), and the planner and file
+tests fill the rest. A plain ``pytest`` run ignores the groups.
 """
 
 from __future__ import annotations
@@ -32,15 +34,18 @@ SHARED = Path(os.environ.get("COLONY_SHARED", REPO.parent / "shared"))
 DATA = Path(__file__).resolve().parent / "data"
 
 
-#: Test folders whose tests start simulated vehicles (see the module docstring).
-VEHICLE_DIRS = (Path(__file__).resolve().parent / "sim", Path(__file__).resolve().parent / "mission" / "flight")
+#: Test folders whose tests start simulated vehicles, and their xdist group (see the
+#: module docstring).
+VEHICLE_GROUPS = {Path(__file__).resolve().parent / "mission" / "flight": "flights",
+                  Path(__file__).resolve().parent / "sim": "sim"}
 
 
 def pytest_collection_modifyitems(config, items) -> None:
     for item in items:
         path = Path(str(item.path)).resolve()
-        if any(path.is_relative_to(d) for d in VEHICLE_DIRS):
-            item.add_marker(pytest.mark.xdist_group("vehicles"))
+        for folder, group in VEHICLE_GROUPS.items():
+            if path.is_relative_to(folder):
+                item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(scope="session")
