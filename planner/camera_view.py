@@ -4,7 +4,8 @@ The rule is the coverage estimate's (:mod:`planner.coverage`, steps 3-4), applie
 cameras given one by one instead of a formation at viewpoints, so that a flight's
 photos and the plan's estimate are counted alike:
 
-* :func:`seen_samples`: a surface sample is seen by a camera when it is in front of it,
+* :func:`seen_samples` (:func:`planner.coverage.seen_samples`, the estimate's own
+  test, re-exported here): a surface sample is seen by a camera when it is in front of it,
   inside the vertical field of view alpha (about the camera's ``up`` axis) and the
   horizontal beta (about its ``left`` axis), at most ``max_range_m`` away, facing the
   camera (the angle between the ray and the sample's normal below
@@ -25,87 +26,16 @@ frame of ``model.ply``).
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from planner.coverage import VERTICAL_NZ
+from planner.coverage import VERTICAL_NZ, seen_samples  # seen_samples: the estimate's own test
 from planner.raycast import SegmentIndex
 
 #: Downward faces this close (m) above the model's lowest point are its footprint on the
 #: ground: no camera can see them, and no fraction counts them (planner.coverage).
 GROUND_HEIGHT_M = 0.5
-
-
-def seen_samples(
-    points: np.ndarray,
-    normals: np.ndarray,
-    cam_pos: np.ndarray,
-    forward: np.ndarray,
-    left: np.ndarray,
-    up: np.ndarray,
-    *,
-    alpha_deg: float,
-    beta_deg: float,
-    max_range_m: float,
-    max_incidence_deg: float,
-    index: SegmentIndex,
-    tolerance_m: float = 0.05,
-    skip: np.ndarray | None = None,
-    batch: int = 64,
-) -> np.ndarray:
-    """Which samples (n,) some camera sees, by the rule of the module docstring.
-
-    ``skip`` : (n,) bool, samples not to test (e.g. ground faces). Returns (n,) bool.
-    """
-    pts = np.asarray(points, float).reshape(-1, 3)
-    nrm = np.asarray(normals, float).reshape(-1, 3)
-    cams = np.asarray(cam_pos, float).reshape(-1, 3)
-    f, lf, uu = (np.asarray(a, float).reshape(-1, 3) for a in (forward, left, up))
-    covered = np.zeros(len(pts), dtype=bool)
-    if not len(cams) or not len(pts):
-        return covered
-    skip = np.zeros(len(pts), dtype=bool) if skip is None else np.asarray(skip, bool)
-    tan_a = math.tan(math.radians(alpha_deg) / 2)
-    tan_b = math.tan(math.radians(beta_deg) / 2)
-    cos_inc = math.cos(math.radians(max_incidence_deg))
-    tree = cKDTree(pts)
-    for s in range(0, len(cams), batch):
-        sl = slice(s, min(s + batch, len(cams)))
-        lists = tree.query_ball_point(cams[sl], max_range_m, return_sorted=False)
-        lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-        if lens.sum() == 0:
-            continue
-        cam = np.repeat(np.arange(sl.start, sl.stop), lens)
-        smp = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-        keep = ~covered[smp] & ~skip[smp]
-        cam, smp = cam[keep], smp[keep]
-        v = pts[smp] - cams[cam]
-        depth = np.einsum("ij,ij->i", v, f[cam])
-        dist = np.linalg.norm(v, axis=1)
-        ok = (
-            (depth > 1e-3)
-            & (np.abs(np.einsum("ij,ij->i", v, lf[cam])) <= depth * tan_b)
-            & (np.abs(np.einsum("ij,ij->i", v, uu[cam])) <= depth * tan_a)
-            & (-np.einsum("ij,ij->i", v, nrm[smp]) >= cos_inc * dist)
-        )
-        cam, smp, dist = cam[ok], smp[ok], dist[ok]
-        # one unoccluded ray per sample is enough: try the nearest camera first
-        order = np.lexsort((dist, smp))
-        cam, smp, dist = cam[order], smp[order], dist[order]
-        while len(smp):
-            first = np.ones(len(smp), dtype=bool)
-            first[1:] = smp[1:] != smp[:-1]
-            c1, s1, d1 = cam[first], smp[first], dist[first]
-            blocked = index.segment_hits(
-                cams[c1], pts[s1], t_hi=np.maximum(1.0 - tolerance_m / np.maximum(d1, 1e-9), 1e-6)
-            )
-            covered[s1[~blocked]] = True
-            rest = ~first & ~covered[smp]
-            cam, smp, dist = cam[rest], smp[rest], dist[rest]
-    return covered
 
 
 def ground_samples(points: np.ndarray, normals: np.ndarray, zmin: float) -> np.ndarray:

@@ -82,6 +82,88 @@ def sample_surface(mesh: Any, n: int, rng: np.random.Generator) -> tuple[np.ndar
     return pts, mesh.face_normals[face], face
 
 
+def _in_view(pts: np.ndarray, nrm: np.ndarray, cams: np.ndarray, forward: np.ndarray, left: np.ndarray,
+             up: np.ndarray, cam: np.ndarray, smp: np.ndarray, *, alpha_deg: float, beta_deg: float,
+             max_incidence_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of the (camera ``cam``, sample ``smp``) pairs, those where the sample is in front of
+    the camera, inside alpha (about ``up``) x beta (about ``left``) and faces it (ray to
+    normal within ``max_incidence_deg``): ``(cam, smp, dist)``, dist the range (p,)."""
+    tan_a = math.tan(math.radians(alpha_deg) / 2)
+    tan_b = math.tan(math.radians(beta_deg) / 2)
+    cos_inc = math.cos(math.radians(max_incidence_deg))
+    v = pts[smp] - cams[cam]
+    depth = np.einsum("ij,ij->i", v, forward[cam])
+    dist = np.linalg.norm(v, axis=1)
+    ok = (
+        (depth > 1e-3)
+        & (np.abs(np.einsum("ij,ij->i", v, left[cam])) <= depth * tan_b)
+        & (np.abs(np.einsum("ij,ij->i", v, up[cam])) <= depth * tan_a)
+        & (-np.einsum("ij,ij->i", v, nrm[smp]) >= cos_inc * dist)
+    )
+    return cam[ok], smp[ok], dist[ok]
+
+
+def seen_samples(
+    points: np.ndarray,
+    normals: np.ndarray,
+    cam_pos: np.ndarray,
+    forward: np.ndarray,
+    left: np.ndarray,
+    up: np.ndarray,
+    *,
+    alpha_deg: float,
+    beta_deg: float,
+    max_range_m: float,
+    max_incidence_deg: float,
+    index: SegmentIndex,
+    tolerance_m: float = 0.05,
+    skip: np.ndarray | None = None,
+    batch: int = 64,
+) -> np.ndarray:
+    """Which samples (n,) some camera sees: in view (:func:`_in_view`), at most
+    ``max_range_m`` away, and the segment camera -> sample crosses no triangle of
+    ``index`` (hits closer than ``tolerance_m`` to the sample do not occlude it).
+
+    points, normals : (n, 3) float; cam_pos, forward, left, up : (m, 3) float, one row
+    per camera. ``skip`` : (n,) bool, samples not to test (e.g. ground faces).
+    Returns (n,) bool.
+    """
+    pts = np.asarray(points, float).reshape(-1, 3)
+    nrm = np.asarray(normals, float).reshape(-1, 3)
+    cams = np.asarray(cam_pos, float).reshape(-1, 3)
+    f, lf, uu = (np.asarray(a, float).reshape(-1, 3) for a in (forward, left, up))
+    covered = np.zeros(len(pts), dtype=bool)
+    if not len(cams) or not len(pts):
+        return covered
+    skip = np.zeros(len(pts), dtype=bool) if skip is None else np.asarray(skip, bool)
+    tree = cKDTree(pts)
+    for s in range(0, len(cams), batch):
+        sl = slice(s, min(s + batch, len(cams)))
+        lists = tree.query_ball_point(cams[sl], max_range_m, return_sorted=False)
+        lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+        if lens.sum() == 0:
+            continue
+        cam = np.repeat(np.arange(sl.start, sl.stop), lens)
+        smp = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        keep = ~covered[smp] & ~skip[smp]
+        cam, smp, dist = _in_view(pts, nrm, cams, f, lf, uu, cam[keep], smp[keep], alpha_deg=alpha_deg,
+                                  beta_deg=beta_deg, max_incidence_deg=max_incidence_deg)
+        # one unoccluded ray per sample is enough: try the nearest camera first
+        order = np.lexsort((dist, smp))
+        cam, smp, dist = cam[order], smp[order], dist[order]
+        while len(smp):
+            first = np.ones(len(smp), dtype=bool)
+            first[1:] = smp[1:] != smp[:-1]
+            c1, s1, d1 = cam[first], smp[first], dist[first]
+            blocked = index.segment_hits(
+                cams[c1], pts[s1], t_hi=np.maximum(1.0 - tolerance_m / np.maximum(d1, 1e-9), 1e-6)
+            )
+            covered[s1[~blocked]] = True
+            rest = ~first & ~covered[smp]
+            cam, smp, dist = cam[rest], smp[rest], dist[rest]
+    return covered
+
+
 def estimate_coverage(
     mesh: Any,
     leader_m: np.ndarray,
@@ -147,52 +229,14 @@ def camera_coverage(
     ground = (normals[:, 2] < -0.9) & (pts[:, 2] < zmin + 0.5)
     cams = np.asarray(positions_m, float).reshape(-1, 3)
     axes = np.asarray(frames, float).reshape(-1, 3, 3)
-    covered = np.zeros(len(pts), dtype=bool)
     n_cam = len(cams)
-    if n_cam:
-        if index is None:
-            index = SegmentIndex(mesh.triangles)
-        f, left, up = axes[:, :, 0], axes[:, :, 1], axes[:, :, 2]
-        tan_a = math.tan(math.radians(camera.alpha_deg) / 2)
-        tan_b = math.tan(math.radians(camera.beta_deg) / 2)
-        cos_inc = math.cos(math.radians(params.max_incidence_deg))
-        r_max = params.max_range_factor * camera.distance_m
-        tree = cKDTree(pts)
-        for s in range(0, n_cam, 64):
-            sl = slice(s, min(s + 64, n_cam))
-            lists = tree.query_ball_point(cams[sl], r_max, return_sorted=False)
-            lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-            if lens.sum() == 0:
-                continue
-            cam = np.repeat(np.arange(sl.start, sl.stop), lens)
-            smp = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-            keep = ~covered[smp] & ~ground[smp]
-            cam, smp = cam[keep], smp[keep]
-            v = pts[smp] - cams[cam]
-            depth = np.einsum("ij,ij->i", v, f[cam])
-            dist = np.linalg.norm(v, axis=1)
-            ok = (
-                (depth > 1e-3)
-                & (np.abs(np.einsum("ij,ij->i", v, left[cam])) <= depth * tan_b)
-                & (np.abs(np.einsum("ij,ij->i", v, up[cam])) <= depth * tan_a)
-                & (-np.einsum("ij,ij->i", v, normals[smp]) >= cos_inc * dist)
-            )
-            cam, smp, dist = cam[ok], smp[ok], dist[ok]
-            if not len(cam):
-                continue
-            # one ray per still-uncovered sample is enough: try the nearest camera first
-            order = np.lexsort((dist, smp))
-            cam, smp, dist = cam[order], smp[order], dist[order]
-            while len(smp):
-                first = np.ones(len(smp), dtype=bool)
-                first[1:] = smp[1:] != smp[:-1]
-                c1, s1, d1 = cam[first], smp[first], dist[first]
-                blocked = index.segment_hits(
-                    cams[c1], pts[s1], t_hi=np.maximum(1.0 - tolerance_m / np.maximum(d1, 1e-9), 1e-6)
-                )
-                covered[s1[~blocked]] = True
-                rest = ~first & ~covered[smp]
-                cam, smp, dist = cam[rest], smp[rest], dist[rest]
+    if n_cam and index is None:
+        index = SegmentIndex(mesh.triangles)
+    covered = seen_samples(pts, normals, cams, axes[:, :, 0], axes[:, :, 1], axes[:, :, 2],
+                           alpha_deg=camera.alpha_deg, beta_deg=camera.beta_deg,
+                           max_range_m=params.max_range_factor * camera.distance_m,
+                           max_incidence_deg=params.max_incidence_deg, index=index, tolerance_m=tolerance_m,
+                           skip=ground)
     valid = ~ground
     nz = normals[:, 2]
     reachable = None
@@ -270,10 +314,6 @@ def visible_pairs(
     cams = np.asarray(cams, float).reshape(-1, 3)
     if len(pts) == 0 or len(cams) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    f, left, up = axes[:, :, 0], axes[:, :, 1], axes[:, :, 2]
-    tan_a = math.tan(math.radians(camera.alpha_deg) / 2)
-    tan_b = math.tan(math.radians(camera.beta_deg) / 2)
-    cos_inc = math.cos(math.radians(params.max_incidence_deg))
     tree = cKDTree(pts)
     lists = tree.query_ball_point(cams, params.max_range_factor * camera.distance_m, return_sorted=False)
     lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
@@ -281,16 +321,9 @@ def visible_pairs(
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     cam = np.repeat(np.arange(len(cams)), lens)
     smp = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-    v = pts[smp] - cams[cam]
-    depth = np.einsum("ij,ij->i", v, f[cam])
-    dist = np.linalg.norm(v, axis=1)
-    ok = (
-        (depth > 1e-3)
-        & (np.abs(np.einsum("ij,ij->i", v, left[cam])) <= depth * tan_b)
-        & (np.abs(np.einsum("ij,ij->i", v, up[cam])) <= depth * tan_a)
-        & (-np.einsum("ij,ij->i", v, np.asarray(normals, float)[smp]) >= cos_inc * dist)
-    )
-    cam, smp, dist = cam[ok], smp[ok], dist[ok]
+    cam, smp, dist = _in_view(pts, np.asarray(normals, float), cams, axes[:, :, 0], axes[:, :, 1], axes[:, :, 2],
+                              cam, smp, alpha_deg=camera.alpha_deg, beta_deg=camera.beta_deg,
+                              max_incidence_deg=params.max_incidence_deg)
     if len(cam) == 0:
         return cam, smp
     blocked = index.segment_hits(cams[cam], pts[smp],
