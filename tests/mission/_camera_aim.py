@@ -5,6 +5,10 @@ Shared by the end-to-end flights (``flight/test_fly_e2e.py``, ``flight/test_fly_
 
 from __future__ import annotations
 
+import math
+
+import pymap3d
+
 from sim import SimFleet
 
 #: At a wall photo the true camera bearing is within this of the plan's. The ROI aims the
@@ -14,6 +18,8 @@ AIM_BEARING_TOL_DEG = 5.0
 #: Every photo's true gimbal pitch is within this of the plan's (a roof photo planned at
 #: -90 is aimed at -89, mission.paths.settle.ROI_STEEPEST_DEG).
 AIM_PITCH_TOL_DEG = 5.0
+#: Every photo is taken within this (m, 3D) of its planned waypoint.
+PHOTO_POS_TOL_M = 3.0
 #: A photo planned within this of the horizon is a wall photo (walls are planned at 0).
 WALL_PITCH_DEG = 30.0
 
@@ -23,10 +29,10 @@ def _wrap180(a: float) -> float:
 
 
 def check_camera_aim(mj: dict, sim_photos: list) -> str:
-    """Every planned photo taken; wall photos' camera bearing and every photo's pitch as
-    planned (simulator ground truth). ``sim_photos``: each vehicle's ``SimVehicle.photos``
+    """Every planned photo taken, where it was planned (position), wall photos' camera
+    bearing and every photo's pitch as planned (simulator ground truth). ``sim_photos``: each vehicle's ``SimVehicle.photos``
     in drone order. Returns a one-line summary."""
-    worst_bearing = worst_pitch = 0.0
+    worst_bearing = worst_pitch = worst_pos = 0.0
     walls = 0
     for d, photos in zip(mj["drones"], sim_photos):
         planned = [w for s in d["sorties"] for w in s["waypoints"] if w["photo"]]
@@ -35,6 +41,10 @@ def check_camera_aim(mj: dict, sim_photos: list) -> str:
             pitch_err = abs(ph.gimbal_pitch_deg - w["gimbal_pitch_deg"])
             assert pitch_err <= AIM_PITCH_TOL_DEG, (d["id"], k, ph.gimbal_pitch_deg, w["gimbal_pitch_deg"])
             worst_pitch = max(worst_pitch, pitch_err)
+            e, n, u = pymap3d.geodetic2enu(ph.lat, ph.lon, ph.alt, w["lat_deg"], w["lon_deg"], w["alt_amsl_m"])
+            pos_err = math.dist((e, n, u), (0.0, 0.0, 0.0))
+            assert pos_err <= PHOTO_POS_TOL_M, (d["id"], k, pos_err)
+            worst_pos = max(worst_pos, pos_err)
             if abs(w["gimbal_pitch_deg"]) <= WALL_PITCH_DEG:
                 err = abs(_wrap180(ph.heading_deg + ph.gimbal_yaw_deg - w["heading_deg"] - w["gimbal_yaw_deg"]))
                 assert err <= AIM_BEARING_TOL_DEG, (d["id"], k, ph.heading_deg, w["heading_deg"])
@@ -42,7 +52,7 @@ def check_camera_aim(mj: dict, sim_photos: list) -> str:
                 walls += 1
     assert walls > 0
     return (f"camera aim: {sum(len(p) for p in sim_photos)} photos, {walls} on walls, camera bearing within "
-            f"{worst_bearing:.2f} deg, pitch within {worst_pitch:.2f} deg of the plan")
+            f"{worst_bearing:.2f} deg, pitch within {worst_pitch:.2f} deg, position within {worst_pos:.2f} m of the plan")
 
 
 class RecordingSimFleet(SimFleet):

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pymap3d
 import pytest
 from _camera_aim import RecordingSimFleet, check_camera_aim
 
@@ -41,7 +40,6 @@ from mission.telemetry.reader import read_flight_log, validate_flight_log
 
 SPEEDUP = 20.0
 GIMBAL_TOL_DEG = 2.0
-PHOTO_POS_TOL_M = 3.0
 # The simulator flies every leg along the straight 3D line between waypoints (as
 # AC_WPNav and PX4 do). What remains off the planned polyline is the turn at waypoints
 # passed without stopping: the next leg starts at the 2 m acceptance radius with the
@@ -308,16 +306,14 @@ def test_default_scenario_on_four_arducopters(ardupilot_out, tmp_path, capsys, u
     assert all(landed)
 
     aim = check_camera_aim(mj, sim_photos)
-    # the simulator's ground truth: a photo at every photo waypoint, gimbal as planned
-    lat0, lon0, alt0, _ = mission.origin
+    # the simulator's ground truth: a photo at every photo waypoint (its position checked by
+    # check_camera_aim), gimbal as planned
     for d, photos in zip(mj["drones"], sim_photos):
         planned = [w for s in d["sorties"] for w in s["waypoints"] if w["photo"]]
         assert len(photos) == len(planned)
         for ph, w in zip(photos, planned):
             assert abs(ph.gimbal_pitch_deg - w["gimbal_pitch_deg"]) <= GIMBAL_TOL_DEG
             assert abs((ph.gimbal_yaw_deg - w["gimbal_yaw_deg"] + 180) % 360 - 180) <= GIMBAL_TOL_DEG
-            e, n, u = pymap3d.geodetic2enu(ph.lat, ph.lon, ph.alt, w["lat_deg"], w["lon_deg"], w["alt_amsl_m"])
-            assert math.dist((e, n, u), (0, 0, 0)) <= PHOTO_POS_TOL_M
 
     # the log: every schema valid JSON Schema, every message valid against it
     flog = read_flight_log(log_path)

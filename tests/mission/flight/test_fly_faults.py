@@ -365,7 +365,10 @@ def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, t
     t_pause = next(m.log_time_ns for m in flog.messages["/events"] if m.data["message"] == "Ctrl-C: pausing the fleet")
     for d in (1, 2, 3, 4):
         modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_pause]
-        assert modes[:2] == ["HOLD", "MISSION"], (d, modes)  # paused, then resumed
+        # paused, then resumed; a drone the fleet clock was resuming from its own hold at the
+        # Ctrl-C reports that MISSION first (then the pause's HOLD)
+        held = modes.index("HOLD") if "HOLD" in modes else len(modes)
+        assert modes[:held] in ([], ["MISSION"]) and "MISSION" in modes[held + 1:], (d, modes)
         assert "RETURN_TO_LAUNCH" in modes
 
 
