@@ -364,11 +364,15 @@ def test_ctrl_c_pauses_and_asks_then_a_second_ctrl_c_returns_all_home(out_dir, t
     assert any("returning all home (second Ctrl-C)" in m for m in msgs)
     t_pause = next(m.log_time_ns for m in flog.messages["/events"] if m.data["message"] == "Ctrl-C: pausing the fleet")
     for d in (1, 2, 3, 4):
-        modes = [m.data["mode"] for m in flog.drone(d, "flight_mode") if m.log_time_ns >= t_pause]
-        # paused, then resumed; a drone the fleet clock was resuming from its own hold at the
-        # Ctrl-C reports that MISSION first (then the pause's HOLD)
-        held = modes.index("HOLD") if "HOLD" in modes else len(modes)
-        assert modes[:held] in ([], ["MISSION"]) and "MISSION" in modes[held + 1:], (d, modes)
+        log_modes = flog.drone(d, "flight_mode")
+        before = [m.data["mode"] for m in log_modes if m.log_time_ns < t_pause][-1:]
+        modes = [m.data["mode"] for m in log_modes if m.log_time_ns >= t_pause]
+        # paused, then resumed: HOLD in force at the Ctrl-C or reported after it, then MISSION
+        # (a drone the fleet clock holds is already in HOLD; one it was resuming at that
+        # moment reports that MISSION first, then the pause's HOLD)
+        seq = before + modes
+        held = seq.index("HOLD") if "HOLD" in seq else len(seq)
+        assert held <= 1 and "MISSION" in seq[held + 1:], (d, before, modes)
         assert "RETURN_TO_LAUNCH" in modes
 
 
