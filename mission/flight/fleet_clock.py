@@ -16,11 +16,32 @@ it leaves when its hold runs out): the others must catch up with that one::
 
     tau <- max(tau, min(tau + dt, min_i p_i + lead_s), max_committed p_c)
 
-Each drone's lag ``e_i = tau - p_i`` (positive: behind) sets a speed *ratio*, applied on
-top of the plan's speed for the current leg (the mission's own DO_CHANGE_SPEED items
-set that speed at every waypoint, so the ratio is re-sent after each one)::
+A drone on a leg its horizontal speed controls, whose kinematics are known
+(:class:`Eta`: the distance left to its waypoint, its speed along the leg now), is
+told the speed that brings it there when the clock does (*arrival control*): the clock
+reaches the waypoint's planned arrival ``a_w`` in ``T* = (a_w - tau) / rho`` seconds of
+flight at its current rate, and the ratio is the one whose speed ``v`` flies the rest of
+the leg in ``T*`` (:func:`remaining_time_s`: speed up or slow down to ``v`` at the
+vehicle's acceleration, cruise, brake to the point)::
+
+    r_i = clip(v(T*) / v_plan, ratio_min, ratio_max)
+
+This is dead-beat where a proportional law on the lag is not: how far a drone is
+behind in *planned* seconds says little about when it arrives once the drones fly at
+other speeds than the plan's (the braking at the end of a leg takes the same seconds at
+any speed, so at half the speed a drone 3 m short of the point is a second behind one
+1.4 m short, though the plan's profile puts them 0.2 s apart), and the skew that
+matters is in seconds of flight. The clock's progress of such a drone is
+``a_w - rho ETA_i``, its ETA at the speed it flies (:mod:`mission.flight.formation_keeper`).
+
+Any other drone (a leg whose speed is not known yet) follows a proportional law on its
+lag ``e_i = tau - p_i`` (positive: behind)::
 
     r_i = clip(rho + gain_1_s e_i, ratio_min, ratio_max)
+
+Either ratio is applied on top of the plan's speed for the current leg (the mission's
+own DO_CHANGE_SPEED items set that speed at every waypoint, so the ratio is re-sent
+after each one).
 
 ``rho`` is the clock's own rate (planned seconds per flight second, smoothed over
 ``rate_tau_s``): 1 while no drone holds the clock back, less while the slowest one
@@ -51,6 +72,12 @@ from dataclasses import dataclass, field
 from mission.config.validation import check_number
 
 
+#: Smallest clock rate taken to turn planned seconds into seconds of flight.
+MIN_RATE = 0.1
+
+#: A line speed this close to the climb-rate cap is asked with the largest ratio.
+CAP_SHARE = 0.9
+
 #: Largest clock rate taken into the feed-forward (a clock that jumps to a committed
 #: drone would otherwise ask every drone for its top speed at once).
 MAX_RATE = 1.5
@@ -63,6 +90,9 @@ class ClockParams:
     lead_s : how far the clock may run ahead of the slowest drone (s).
     gain_1_s : ratio per second of lag.
     rate_tau_s : time constant of the clock-rate estimate (flight s).
+    map_rate_tau_s : time constant of the slower rate estimate :attr:`FleetClock.map_rate`
+        with which the drones' kinematics become progress (flight s; slower, so that the
+        progress does not chase the rate it sets).
     ratio_min, ratio_max : limits of the ratio over the plan's leg speed (the vehicle's
         own speed limits are the sender's, :mod:`mission.flight.formation_keeper`).
     deadband : smallest change of ratio worth a command.
@@ -72,7 +102,8 @@ class ClockParams:
     lead_s: float = 0.3
     gain_1_s: float = 0.5
     rate_tau_s: float = 1.0
-    ratio_min: float = 0.2
+    map_rate_tau_s: float = 4.0
+    ratio_min: float = 0.05
     ratio_max: float = 2.0
     deadband: float = 0.04
     min_interval_s: float = 1.0
@@ -81,22 +112,90 @@ class ClockParams:
         check_number("lead_s", self.lead_s, lo=0, hi=60)
         check_number("gain_1_s", self.gain_1_s, lo=0, hi=10)
         check_number("rate_tau_s", self.rate_tau_s, lo=0, hi=600)
+        check_number("map_rate_tau_s", self.map_rate_tau_s, lo=0, hi=600)
         check_number("ratio_min", self.ratio_min, lo=0, hi=1, lo_open=True)
         check_number("ratio_max", self.ratio_max, lo=1, hi=10)
         check_number("deadband", self.deadband, lo=0, hi=1)
         check_number("min_interval_s", self.min_interval_s, lo=0, hi=600)
 
 
+def remaining_time_s(dist_m: float, speed_m_s: float, cruise_m_s: float, accel_m_s2: float) -> float:
+    """Seconds to fly ``dist_m`` to a stop, starting at ``speed_m_s`` along the line,
+    changing to ``cruise_m_s`` and braking to rest at ``accel_m_s2`` (a trapezoid, or a
+    triangle when the distance is too short to reach the cruise; closer than the
+    braking distance of the present speed, the time of a uniform braking onto the
+    point)."""
+    d = max(0.0, float(dist_m))
+    u = max(0.0, float(speed_m_s))
+    v = max(1e-3, float(cruise_m_s))
+    a = max(1e-3, float(accel_m_s2))
+    if d <= 1e-9:
+        return 0.0
+    if d <= u * u / (2 * a):
+        return 2 * d / u
+    if u <= v:
+        d_acc, d_dec = (v * v - u * u) / (2 * a), v * v / (2 * a)
+        if d_acc + d_dec <= d:
+            return (v - u) / a + (d - d_acc - d_dec) / v + v / a
+        vp = math.sqrt((2 * a * d + u * u) / 2)
+        return (vp - u) / a + vp / a
+    d_slow, d_dec = (u * u - v * v) / (2 * a), v * v / (2 * a)
+    if d_slow + d_dec <= d:
+        return (u - v) / a + (d - d_slow - d_dec) / v + v / a
+    return (d - u * u / (2 * a)) / u + u / a
+
+
+def cruise_for_time(dist_m: float, speed_m_s: float, time_s: float, accel_m_s2: float, *,
+                    hi_m_s: float) -> float:
+    """The cruise speed (at most ``hi_m_s``) with which :func:`remaining_time_s` takes
+    ``time_s``: bisection, the time falls as the cruise rises; ``hi_m_s`` when even that
+    is too slow."""
+    lo, hi = 1e-3, max(1e-3, float(hi_m_s))
+    if remaining_time_s(dist_m, speed_m_s, hi, accel_m_s2) >= time_s:
+        return hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if remaining_time_s(dist_m, speed_m_s, mid, accel_m_s2) > time_s:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class Eta:
+    """A drone on a leg its horizontal speed controls, as kinematics along the leg's
+    line: the distance to its waypoint, its speed along the line now, the line's share
+    that is horizontal, the plan's horizontal speed on the leg (ratio 1), the line speed
+    the climb or descent rate allows (inf on a level leg), the waypoint's planned arrival
+    (planned s) and the acceleration. A ratio scales the horizontal speed; the line
+    speed is the horizontal one over the share, at most the climb-rate cap."""
+
+    remaining_m: float
+    speed_m_s: float
+    horiz_share: float
+    plan_horiz_m_s: float
+    line_cap_m_s: float
+    arrive_s: float
+    accel_m_s2: float
+
+    def line_speed_m_s(self, ratio: float) -> float:
+        """The line speed at ``ratio`` times the plan's horizontal speed."""
+        return min(ratio * self.plan_horiz_m_s / max(self.horiz_share, 1e-9), self.line_cap_m_s)
+
+
 @dataclass(frozen=True)
 class DroneInput:
     """One drone at one update: its progress (planned s), whether it is moving on a leg
-    its speed controls, the leg it is on (waypoint index it flies to), and whether it
-    cannot wait for the clock (module docstring)."""
+    its speed controls, the leg it is on (waypoint index it flies to), whether it
+    cannot wait for the clock, and its kinematics on the leg when known (module
+    docstring)."""
 
     progress_s: float
     moving: bool
     leg: int
     committed: bool = False
+    eta: Eta | None = None
 
 
 @dataclass
@@ -118,6 +217,7 @@ class FleetClock:
     params: ClockParams = field(default_factory=ClockParams)
     tau_s: float = 0.0
     rate: float = 1.0
+    map_rate: float = 1.0
     _last_s: float | None = None
     _drones: dict[str, _DroneState] = field(default_factory=dict)
 
@@ -153,11 +253,13 @@ class FleetClock:
                 k = 1.0 if p.rate_tau_s <= 0 else min(1.0, dt / p.rate_tau_s)
                 inst = min((tau - self.tau_s) / dt, MAX_RATE)
                 self.rate += (inst - self.rate) * k
+                k2 = 1.0 if p.map_rate_tau_s <= 0 else min(1.0, dt / p.map_rate_tau_s)
+                self.map_rate += (self.rate - self.map_rate) * k2
             self.tau_s = tau
         due: dict[str, float] = {}
         for name, d in drones.items():
             st = self._drones.setdefault(name, _DroneState())
-            r = min(p.ratio_max, max(p.ratio_min, self.rate + p.gain_1_s * (self.tau_s - d.progress_s)))
+            r = min(p.ratio_max, max(p.ratio_min, self._ratio(d)))
             st.ratio = r
             if not d.moving:
                 continue
@@ -170,6 +272,24 @@ class FleetClock:
             if abs(r - st.sent_ratio) > p.deadband and now_s - st.sent_at_s >= p.min_interval_s:
                 due[name] = r
         return due
+
+    def _ratio(self, d: DroneInput) -> float:
+        """The ratio the law asks of one drone, before the limits (module docstring)."""
+        e = d.eta
+        if e is None or not d.moving or e.plan_horiz_m_s <= 0 or e.horiz_share <= 0:
+            return self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
+        t_star = (e.arrive_s - self.tau_s) / max(self.rate, MIN_RATE)
+        if t_star <= 0:
+            return self.params.ratio_max
+        hi = e.line_speed_m_s(self.params.ratio_max)
+        v = cruise_for_time(e.remaining_m, e.speed_m_s, t_star, e.accel_m_s2, hi_m_s=hi)
+        if v >= CAP_SHARE * e.line_cap_m_s:
+            # as fast as the climb or descent rate allows: the horizontal speed must not
+            # be what limits it (where the cap binds, the ratio that just reaches it is
+            # a cliff no estimate of the leg's shape can stand on)
+            return self.params.ratio_max
+        # the horizontal speed of that line speed (below the climb-rate cap it is its share)
+        return v * e.horiz_share / e.plan_horiz_m_s
 
     def sent(self, name: str, ratio: float, now_s: float) -> None:
         """Drone ``name`` was told ``ratio`` at ``now_s`` (the vehicle accepted it)."""
@@ -185,4 +305,4 @@ class FleetClock:
         return max(ps) - min(ps)
 
 
-__all__ = ["ClockParams", "DroneInput", "FleetClock"]
+__all__ = ["ClockParams", "DroneInput", "Eta", "FleetClock", "cruise_for_time", "remaining_time_s"]

@@ -434,7 +434,8 @@ class FleetFlight:
         if self.params.formation_clock and self.mission.synchronised:
             t0_ns = self.clock.now_ns()
             keeper = FormationKeeper(runs, self.mission.vehicle, now_s=lambda: (self.clock.now_ns() - t0_ns) / 1e9,
-                                     lag_limit_s=max(LAG_LIMIT_S, self.mission.tolerated_skew_s or 0.0))
+                                     lag_limit_s=max(LAG_LIMIT_S, self.mission.tolerated_skew_s or 0.0),
+                                     time_scale=self.params.time_scale)
             if not keeper.enabled:
                 self.event("INFO", f"sortie {k}: the plan has no clock (missions.json arrive_s/depart_s); "
                                    "flying the synchronised speeds open-loop")

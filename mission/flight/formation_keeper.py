@@ -68,16 +68,18 @@ import numpy as np
 from mission.config.vehicle_profile import VehicleProfile
 from mission.errors import FlightError
 from mission.flight.drone_run import DroneRun
-from mission.flight.fleet_clock import ClockParams, DroneInput, FleetClock
+from mission.flight.fleet_clock import MIN_RATE, ClockParams, DroneInput, Eta, FleetClock, remaining_time_s
 from mission.flight.frames import geodetic_to_enu
 from mission.flight.reaim import reaim
-from mission.paths.sync import HORIZ_EPS_M
+from mission.paths.sync import HORIZ_EPS_M, line_speed_limits
 from mission.paths.timeline import leg_time_fraction
 
 log = logging.getLogger(__name__)
 
-#: A drone this close to its next waypoint stands in its hold there (m).
-ARRIVE_RADIUS_M = 0.75
+#: A drone this close to its next waypoint stands in its hold there (m): the radius
+#: within which a waypoint with a hold counts as reached (the simulator's, sim/executor.py).
+ARRIVE_RADIUS_M = 0.5
+
 #: A position older than this (wall s) leaves the drone out of the clock.
 STALE_WALL_S = 0.5
 #: Wall seconds between two updates of the clock.
@@ -168,6 +170,8 @@ class DroneProgress:
     last_pos_wall_s: float = -math.inf
     last_pos_s: float = math.nan
     pos_enu: np.ndarray | None = None
+    vel_enu: np.ndarray | None = None
+    eta: Eta | None = None
 
     def _geometric_leg(self, leg: int) -> int:
         """``leg + 1`` when the position has left leg ``leg`` for the next one (it is
@@ -195,18 +199,25 @@ class DroneProgress:
         d_next, f_next = seg(b, c)
         return leg + 1 if f_now >= 1.0 and f_next > 0.0 and d_next + 0.5 < d_now else leg
 
-    def update(self, leg: int, now_s: float, *, rate: float = 1.0) -> tuple[float, bool, bool, bool]:
-        """(progress_s, moving on a controllable leg, takes part in the clock, holding).
+    def update(self, leg: int, now_s: float, *, rate: float = 1.0,
+               clock_rate: float = 1.0) -> tuple[float, bool, bool, bool]:
+        """(progress_s, moving on a controllable leg, takes part in the clock, holding);
+        :attr:`eta` is the drone's kinematics on a controllable leg (None elsewhere, or
+        before its velocity is known).
 
         On a leg the position is ``now_s - last_pos_s`` old (telemetry arrives every
         0.4-0.6 s of flight at a 20-30x time warp): the progress is carried forward by
-        that age times ``rate``, the drone's speed ratio."""
+        that age times ``rate``, the drone's speed ratio (with its velocity known, the
+        distance left shrinks by the velocity times the age). With the velocity
+        known, the progress on a controllable leg is the waypoint's planned arrival less
+        ``clock_rate`` times the drone's ETA at the speed it flies (:meth:`_eta_progress`)."""
         p = self.plan
         n = len(p.enu)
         if self.pos_enu is not None and 0 < leg < n - 1:
             leg = max(leg, self._geometric_leg(leg))
         if leg != self.leg:
             self.leg, self.arrived_at_s = leg, None
+        self.eta = None
         if leg <= 0 or self.pos_enu is None:
             return 0.0, False, leg <= 0 and self.pos_enu is not None, False
         if leg >= n:
@@ -216,7 +227,8 @@ class DroneProgress:
         a, b = p.enu[leg - 1], p.enu[leg]
         x = self.pos_enu
         if self.arrived_at_s is None and float(np.linalg.norm(x - b)) <= ARRIVE_RADIUS_M:
-            self.arrived_at_s = now_s
+            # the fix that showed it there, not this update (up to a period later)
+            self.arrived_at_s = min(now_s, self.last_pos_s) if math.isfinite(self.last_pos_s) else now_s
         if self.arrived_at_s is not None:
             prog = min(float(p.depart_s[leg]), float(p.arrive_s[leg]) + (now_s - self.arrived_at_s))
             return prog, False, True, True
@@ -229,7 +241,40 @@ class DroneProgress:
         t0, t1 = float(p.depart_s[leg - 1]), float(p.arrive_s[leg])
         age = max(0.0, now_s - self.last_pos_s) if math.isfinite(self.last_pos_s) else 0.0
         prog = min(t1, t0 + g * (t1 - t0) + age * rate) if g < 1.0 else t1
+        if p.controllable[leg] and self.vel_enu is not None and den > 1e-9:
+            # the lesser of the two: along the plan's profile, the share of the leg flown
+            # (it keeps the formation's shape along the leg: a drone slower than the clock
+            # asks is as far behind as it stands); by kinematics, the ETA (it sees the
+            # end of a leg flown at another speed than the plan's)
+            prog = min(prog, self._eta_progress(leg, f, ab / math.sqrt(den), now_s, clock_rate))
         return prog, bool(p.controllable[leg]), True, False
+
+
+    def _eta_progress(self, leg: int, f: float, unit: np.ndarray, now_s: float, clock_rate: float) -> float:
+        """Progress on controllable leg ``leg`` from the drone's kinematics, which do not
+        depend on the speed it was told: the waypoint's planned arrival less
+        ``clock_rate`` times the time the rest of the leg takes from the drone's speed
+        along it now (the velocity's component; the distance left shrinks by it times
+        the position's age) at the plan's line speed times ``clock_rate`` (the speed
+        the clock asks of a drone on time), braking onto the point at the vehicle's
+        acceleration (:func:`mission.flight.fleet_clock.remaining_time_s`). For a drone
+        on the plan at rate 1 this is the plan's own profile; at another rate the
+        braking is not stretched, as no autopilot stretches it; a drone slower than the
+        clock asks (a headwind, its own limit) is taken to speed up, and the clock,
+        which follows the slowest, slows until it is not. Sets :attr:`eta`."""
+        p, prof = self.plan, self.profile
+        length = float(math.hypot(p.horiz_m[leg], p.dz_m[leg]))
+        u = max(0.0, float(self.vel_enu @ unit))
+        age = max(0.0, now_s - self.last_pos_s) if math.isfinite(self.last_pos_s) else 0.0
+        d = max(0.0, (1.0 - f) * length - u * age)
+        # the climb-rate cap of the line speed (no horizontal speed lifts it)
+        cap = float(line_speed_limits(p.horiz_m[leg], p.dz_m[leg], np.inf, 0.0, prof.climb_rate_m_s,
+                                      prof.descent_rate_m_s)[0])
+        rho = max(clock_rate, MIN_RATE)
+        t0, t1 = float(p.depart_s[leg - 1]), float(p.arrive_s[leg])
+        self.eta = Eta(d, u, float(p.horiz_m[leg]) / length, float(p.speed_m_s[leg]), cap, t1, prof.accel_m_s2)
+        return float(np.clip(t1 - rho * remaining_time_s(d, u, self.eta.line_speed_m_s(rho), prof.accel_m_s2),
+                             t0, t1))
 
 
 @dataclass
@@ -251,13 +296,16 @@ class FormationKeeper:
     flight seconds since the mission start; ``lag_limit_s`` : how far behind a drone may
     fall before the watch holds the others (:meth:`laggards`); ``hold_ahead`` : hold a
     drone that runs ahead at hold-safe waypoints; ``active(run)`` : whether the clock
-    takes the drone in (by default :data:`MOVING`: not held by the watch, not stopped).
+    takes the drone in (by default :data:`MOVING`: not held by the watch, not stopped);
+    ``time_scale`` : flight seconds per wall second (the simulator's speedup), to time a
+    resume between two updates.
     """
 
     def __init__(self, runs: Sequence[DroneRun], profile: VehicleProfile, *, now_s: Callable[[], float],
                  params: ClockParams | None = None, lag_limit_s: float = LAG_LIMIT_S, hold_ahead: bool = True,
-                 active: Callable[[DroneRun], bool] = lambda r: r.status in MOVING) -> None:
+                 active: Callable[[DroneRun], bool] = lambda r: r.status in MOVING, time_scale: float = 1.0) -> None:
         self.profile = profile
+        self.time_scale = max(float(time_scale), 1e-3)
         self.lag_limit_s = float(lag_limit_s)
         self.hold_ahead = hold_ahead
         self.now_s = now_s
@@ -298,6 +346,10 @@ class FormationKeeper:
             if self._closed:  # a keeper of an earlier sortie
                 return
             st = v.state
+            if kind == "velocity":
+                n, e, d = payload
+                if math.isfinite(n) and math.isfinite(e) and math.isfinite(d):
+                    prog.vel_enu = np.array([e, n, -d])
             if kind == "position" and math.isfinite(st.lat_deg):
                 prog.pos_enu = np.array(geodetic_to_enu(st.lat_deg, st.lon_deg, st.alt_amsl_m, run.origin))
                 prog.last_pos_wall_s = time.monotonic()
@@ -339,7 +391,8 @@ class FormationKeeper:
         for name, (r, prog) in self.drones.items():
             if r.sortie is None or not self.active(r):
                 continue
-            progress, moving, part, holding = prog.update(r.waypoint_index(), now, rate=self.clock.sent_ratio(name))
+            progress, moving, part, holding = prog.update(r.waypoint_index(), now, rate=self.clock.sent_ratio(name),
+                                                          clock_rate=self.clock.map_rate)
             if holding:
                 self.holding.add(name)
             if not part:
@@ -355,7 +408,7 @@ class FormationKeeper:
                 (holding and not (prog.plan.hold_safe[w] and name not in self._hold_leg_done(name, w)))
                 or (not holding and not prog.plan.controllable[w]))
             inputs[name] = DroneInput(progress, moving and r.status in ("flying", "behind"), prog.leg,
-                                      bool(committed and r.status == "flying"))
+                                      bool(committed and r.status == "flying"), prog.eta)
         self.inputs = inputs
         due = self.clock.update(now, inputs)
         if len(inputs) >= 2:
@@ -420,8 +473,15 @@ class FormationKeeper:
                 if wait_clock - remaining > HOLD_LEAD_S and wait_clock > float(p.hold_s[w]) + self.latency_s + HOLD_LEAD_S:
                     self._hold_leg[name] = w
                     self._run(name, "pausing", r.vehicle.pause_mission, "held", None)
-            elif state == "held" and wait_clock <= float(p.hold_s[w]) + self.latency_s:
-                self._run(name, "resuming", lambda r=r: self._resume(r), None, "held")
+            elif state == "held":
+                # resume so that the restarted hold ends when the clock lets it go: the
+                # command takes effect about half its round trip after it is sent; in
+                # flight seconds at the clock's rate; timed to the moment rather than
+                # to the next update (a period is 0.4-0.6 s of flight at 20-30x)
+                go_in_s = (wait_clock - float(p.hold_s[w])) / max(self.clock.rate, MIN_RATE) - 0.5 * self.latency_s
+                if go_in_s <= 1.5 * PERIOD_WALL_S * self.time_scale:
+                    delay_wall = max(0.0, go_in_s) / self.time_scale
+                    self._run(name, "resuming", lambda r=r: self._resume(r), None, "held", delay_wall_s=delay_wall)
 
     async def _resume(self, r: DroneRun) -> None:
         """Resume ``r``'s mission, then aim its camera again in the background
@@ -437,10 +497,13 @@ class FormationKeeper:
         not be held there again, so it cannot wait."""
         return {name} if self._hold_leg.get(name) == w and name not in self.clock_holds else set()
 
-    def _run(self, name: str, state: str, call: Callable[[], Any], done: str | None, failed: str | None) -> None:
+    def _run(self, name: str, state: str, call: Callable[[], Any], done: str | None, failed: str | None, *,
+             delay_wall_s: float = 0.0) -> None:
         self.clock_holds[name] = state
 
         async def go() -> None:
+            if delay_wall_s > 0:
+                await asyncio.sleep(delay_wall_s)
             t0 = self.now_s()
             try:
                 await call()

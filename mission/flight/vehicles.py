@@ -183,6 +183,9 @@ class VehicleState:
     attitude_source: str = "none"
     attitude_time_s: float | None = None
     photos: int = 0
+    #: ground velocity (north, east, down, m/s): GLOBAL_POSITION_INT's vx, vy, vz, read
+    #: raw (MAVSDK 4.1's velocity_ned stream lagged the position by seconds in flight)
+    vel_ned_m_s: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     last_seen: float = 0.0
     status_text: str = ""
 
@@ -346,6 +349,14 @@ class Vehicle:
             self._release_photos()
             self._tend_attitude_streams()
 
+        def on_global_position(msg: Any) -> None:
+            f = self._fields(msg)
+            try:
+                st.vel_ned_m_s = (float(f["vx"]) / 100.0, float(f["vy"]) / 100.0, float(f["vz"]) / 100.0)
+            except (KeyError, TypeError, ValueError):
+                return
+            self._emit("velocity", st.vel_ned_m_s)
+
         def on_home(h: Any) -> None:
             st.home_lat_deg, st.home_lon_deg, st.home_alt_amsl_m = h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
             self._emit("home", h)
@@ -430,6 +441,8 @@ class Vehicle:
         ]
         streams += [(name, lambda name=name: direct.subscribe_message(name), self._on_camera_message)
                     for name in CAMERA_MESSAGES]
+        streams.append(("GLOBAL_POSITION_INT", lambda: direct.subscribe_message("GLOBAL_POSITION_INT"),
+                        on_global_position))
         for name, sub, handler in streams:
             self._tasks.append(asyncio.create_task(self._pump(name, sub, handler), name=f"{self.name}-{name}"))
         # the worse attitude sources: listened to while no better one speaks

@@ -168,8 +168,95 @@ def test_progress_follows_the_planned_speed_profile_and_the_hold():
     prog.pos_enu, prog.last_pos_s = np.array([25.0, 0.0, 10.0]), 5.5
     assert prog.update(1, 6.0, rate=0.8)[0] == pytest.approx(6.0 + 0.5 * 0.8, abs=1e-6)
     # on the waypoint: the planned arrival plus the time there, at most the departure
-    prog.pos_enu = np.array([50.0, 0.3, 10.0])
+    prog.pos_enu, prog.last_pos_s = np.array([50.0, 0.3, 10.0]), 13.0
     p, moving, part, holding = prog.update(1, 13.0)
     assert (p, moving, holding) == (12.0, False, True)
     assert prog.update(1, 13.5)[0] == pytest.approx(12.5)
     assert prog.update(1, 30.0)[0] == pytest.approx(14.0)
+
+
+# ------------------------------------------------------------ arrival control (ETA)
+def test_remaining_time_is_the_trapezoid_of_the_plan():
+    from mission.flight.fleet_clock import remaining_time_s
+    from mission.paths.sync import trapezoid_time_s
+    # from rest: the plan's rest-to-rest time
+    assert remaining_time_s(50.0, 0.0, 5.0, 2.5) == pytest.approx(float(trapezoid_time_s(50.0, 5.0, 2.5)))
+    # cruising at 5 m/s, 20 m left: 18 m at 5 m/s then 2 s of braking over 5 m... 15 m + 5 m
+    assert remaining_time_s(20.0, 5.0, 5.0, 2.5) == pytest.approx(15.0 / 5.0 + 2.0)
+    # inside the braking distance: a uniform braking onto the point
+    assert remaining_time_s(2.0, 4.0, 4.0, 2.5) == pytest.approx(1.0)
+    # slowing from 5 to 2 m/s first: longer than at 5, shorter than at 2 from the start
+    t = remaining_time_s(30.0, 5.0, 2.0, 2.5)
+    assert remaining_time_s(30.0, 5.0, 5.0, 2.5) < t < remaining_time_s(30.0, 2.0, 2.0, 2.5)
+    assert remaining_time_s(0.0, 3.0, 3.0, 2.5) == 0.0
+
+
+def test_cruise_for_time_inverts_remaining_time():
+    from mission.flight.fleet_clock import cruise_for_time, remaining_time_s
+    for d, u, t in [(30.0, 2.0, 12.0), (30.0, 5.0, 20.0), (8.0, 0.0, 6.0), (50.0, 4.0, 9.0)]:
+        v = cruise_for_time(d, u, t, 2.5, hi_m_s=10.0)
+        assert remaining_time_s(d, u, v, 2.5) == pytest.approx(t, abs=1e-3)
+    # too little time: the top speed
+    assert cruise_for_time(30.0, 2.0, 1.0, 2.5, hi_m_s=10.0) == 10.0
+
+
+def test_arrival_control_asks_the_speed_that_arrives_with_the_clock():
+    from mission.flight.fleet_clock import Eta, remaining_time_s
+    c = FleetClock(P)
+    # the clock at 10 s and rate 1; the waypoint is planned at 20 s: each drone is asked
+    # the speed that flies its rest of the leg in 10 s, whatever it flies now
+    c.tau_s, c.rate, c._last_s = 10.0, 1.0, 10.0
+    drones = {"near": DroneInput(12.0, True, 1, False, Eta(20.0, 5.0, 1.0, 5.0, np.inf, 20.0, 2.5)),
+              "far": DroneInput(9.8, True, 1, False, Eta(55.0, 5.0, 1.0, 5.0, np.inf, 20.0, 2.5))}
+    c.update(10.0, drones)
+    for name, d in drones.items():
+        v = c.ratio(name) * 5.0
+        assert remaining_time_s(d.eta.remaining_m, 5.0, v, 2.5) == pytest.approx(10.0, abs=0.01), name
+    assert c.ratio("near") < 1.0 < c.ratio("far")
+    # at half the clock's rate the same planned 10 s are 20 s of flight: slower still
+    c2 = FleetClock(ClockParams(ratio_min=0.05))
+    c2.tau_s, c2.rate, c2._last_s = 10.0, 0.5, 10.0
+    c2.update(10.0, {"near": drones["near"]})
+    assert remaining_time_s(20.0, 5.0, c2.ratio("near") * 5.0, 2.5) == pytest.approx(20.0, abs=0.01)
+
+
+def test_arrival_control_on_a_climb_capped_leg_asks_the_top_ratio_not_a_cliff():
+    from mission.flight.fleet_clock import Eta
+    # a descending leg: 30 % horizontal, the descent rate caps the line at 1.5 m/s; the
+    # plan's horizontal speed 5 m/s would be 16.7 m/s along the line: any ratio above
+    # 0.09 flies the cap. Late: it is asked the top ratio, not the 0.09 that just reaches
+    # the cap on paper
+    c = FleetClock(ClockParams(ratio_min=0.01))
+    c.tau_s, c.rate, c._last_s = 10.0, 1.0, 10.0
+    e = Eta(20.0, 1.5, 0.3, 5.0, 1.5, 20.0, 2.5)
+    assert e.line_speed_m_s(1.0) == 1.5 and e.line_speed_m_s(0.05) == pytest.approx(0.05 * 5.0 / 0.3)
+    c.update(10.0, {"late": DroneInput(9.0, True, 1, False, e)})
+    assert c.ratio("late") == c.params.ratio_max
+    # early (plenty of time): the horizontal speed of the slower line speed it needs
+    c.update(10.0, {"early": DroneInput(9.0, True, 1, False, Eta(5.0, 1.5, 0.3, 5.0, 1.5, 20.0, 2.5))})
+    v_line = c.ratio("early") * 5.0 / 0.3
+    assert 0.2 < v_line < 1.0
+
+
+def test_progress_with_the_velocity_is_the_lesser_of_profile_and_eta():
+    # with the velocity known, on a level leg: the lesser of the plan's profile (the
+    # share of the leg flown) and the planned arrival less the clock's rate times the
+    # ETA at the clock's pace (rate x the plan's speed)
+    from mission.flight.fleet_clock import remaining_time_s
+    prog = DroneProgress(_plan(), VehicleProfile())
+    prog.pos_enu, prog.last_pos_s, prog.vel_enu = np.array([30.0, 0.0, 10.0]), 6.0, np.array([5.0, 0.0, 0.0])
+    p, moving, part, holding = prog.update(1, 6.0)
+    # on the plan both say the same: 20 m left is 3 s of cruise and 2 s of braking
+    assert p == pytest.approx(12.0 - remaining_time_s(20.0, 5.0, 5.0, 2.5), abs=1e-6) and p == pytest.approx(7.0)
+    assert moving and prog.eta is not None and prog.eta.remaining_m == pytest.approx(20.0)
+    # flying 1 m/s at the same place: later than the profile says (it must speed up again)
+    prog.vel_enu = np.array([1.0, 0.0, 0.0])
+    slow = prog.update(1, 6.0)[0]
+    assert slow == pytest.approx(12.0 - remaining_time_s(20.0, 1.0, 5.0, 2.5), abs=1e-6) and slow < 7.0
+    # at rate 0.5 flying 2.5 m/s: the ETA is fewer planned seconds than the profile's
+    # (the braking is not stretched), the share of the leg flown rules
+    prog.vel_enu = np.array([2.5, 0.0, 0.0])
+    assert prog.update(1, 6.0, clock_rate=0.5)[0] == pytest.approx(7.0, abs=1e-6)
+    # near the end, slow: the ETA rules (the profile's braking is a second at full speed)
+    prog.pos_enu, prog.vel_enu = np.array([47.0, 0.0, 10.0]), np.array([0.5, 0.0, 0.0])
+    assert prog.update(1, 6.0)[0] == pytest.approx(12.0 - remaining_time_s(3.0, 0.5, 5.0, 2.5), abs=1e-6)
