@@ -10,7 +10,9 @@ loopback, time-warped), once per mode:
   only (a drone two waypoints behind holds the others);
 * ``closed``: the fleet clock (speed commands, clock holds at hold-safe waypoints);
 
-each calm and with ``--wind 6@45`` (6 m/s from the north-east, per-vehicle gusts). The
+each calm and with ``--wind 6@45`` (6 m/s from the north-east, per-vehicle gusts; the
+Turtle Tower in wind flies ``scenarios/turtle_tower_windy.yaml``, its sorties budgeted
+for that wind, ``vehicle.design_wind_m_s``). The
 flight log is replayed (``replay-flight --json``, its ``fleet`` key) for:
 
 * ``skew``: ``max_departure_skew_s``, the largest spread of the drones' departures
@@ -64,14 +66,19 @@ log = logging.getLogger("bench.formation")
 
 REPO = _here.parent
 CASES = {"small_tower": None, "turtle": REPO / "scenarios" / "turtle_tower.yaml"}
+#: the plan flown in wind: its sorties budgeted for the wind (vehicle.design_wind_m_s), as
+#: an operator plans a windy day; the built-in scenario's one short sortie fits either way
+WINDY_CASES = {"turtle": REPO / "scenarios" / "turtle_tower_windy.yaml"}
 
 
-def plan(case: str, out_root: Path) -> Path:
-    """Plan ``case`` into ``out_root/case/plan`` (once: an existing plan is reused)."""
-    out = out_root / case / "plan"
+def plan(case: str, out_root: Path, *, windy: bool = False) -> Path:
+    """Plan ``case`` into ``out_root/case/plan`` (``plan_windy`` from :data:`WINDY_CASES`
+    for a windy flight; once: an existing plan is reused)."""
+    windy = windy and case in WINDY_CASES
+    out = out_root / case / ("plan_windy" if windy else "plan")
     if (out / "missions.json").is_file():
         return out
-    scenario = CASES[case]
+    scenario = WINDY_CASES[case] if windy else CASES[case]
     argv = ([str(scenario)] if scenario else []) + ["-o", str(out)]
     with contextlib.redirect_stdout(io.StringIO()):
         rc = plan_main(argv)
@@ -171,9 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     for case in args.cases.split(","):
         if case not in CASES:
             ap.error(f"--cases: {case!r} is not one of {', '.join(CASES)}")
-        out = plan(case, args.out)
         speedup = args.turtle_speedup if case == "turtle" else args.speedup
         for wind in args.winds.split(","):
+            out = plan(case, args.out, windy=wind != "calm")
             for mode in args.modes.split(","):
                 log_path = args.out / case / f"{mode}_{wind.replace('@', 'from')}.mcap"
                 row = {"case": case, **fly(out, log_path, mode=mode, wind=wind, speedup=speedup,

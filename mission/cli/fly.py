@@ -289,6 +289,10 @@ def _fly_mission(args: argparse.Namespace, mission: FleetMission, params: Flight
 
     if not args.sim:
         return run(args.connect or [f"udpin://0.0.0.0:{14540 + i}" for i in range(len(mission.drones))])
+    if wind is not None and wind[0] > mission.vehicle.design_wind_m_s:
+        print(f"fly-mission: warning: the sorties are budgeted for {mission.vehicle.design_wind_m_s:g} m/s of wind "
+              f"(vehicle.design_wind_m_s), the simulated wind is {wind[0]:g} m/s: a sortie may end on the "
+              f"battery failsafe", file=sys.stderr)
     try:
         fleet = SimulatedFleet(mission, speedup=args.speedup, base_port=args.base_port, drop=args.drop, seed=0,
                                wind=wind, gust_sigma_m_s=args.gust)

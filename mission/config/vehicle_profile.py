@@ -69,9 +69,19 @@ class VehicleProfile:
         'heading' CONDITION_YAW and DO_MOUNT_CONTROL re-issued before every photo
         waypoint. :mod:`mission.formats.dialects` compares the two.
     endurance_s : usable flight time of a full battery (Solo with gimbal + GoPro: about
-        20 minutes).
+        20 minutes), flying ``cruise_speed_m_s`` in calm air.
     reserve_fraction : fraction of ``endurance_s`` kept in reserve; each sortie must fit
-        in ``endurance_s * (1 - reserve_fraction)``.
+        in ``endurance_s * (1 - reserve_fraction)`` (in calm air, see ``design_wind_m_s``).
+    hover_current_a, current_per_speed_a : the battery current, ``hover_current_a +
+        current_per_speed_a * airspeed`` (a multirotor's power grows with its airspeed);
+        the planner derates the budget with it for wind, and the simulator's battery is
+        this one (its capacity: ``endurance_s`` at ``cruise_speed_m_s``), so the plan and
+        the test bed agree on what a sortie costs. The defaults are the simulator's
+        Solo-class figures (14 A hovering, 0.6 A per m/s).
+    design_wind_m_s : the wind the sorties are budgeted for: every second is counted at
+        the current of flying ``cruise_speed_m_s`` into it, so the budget shrinks by
+        ``I(cruise) / I(cruise + design_wind)`` (0: calm air, the budget above). A plan
+        flown in more wind than this can end a sortie on the battery failsafe.
     """
 
     autopilot: str = "ardupilot"
@@ -95,6 +105,9 @@ class VehicleProfile:
     aim: str = "roi"
     endurance_s: float = 1200.0
     reserve_fraction: float = 0.25
+    hover_current_a: float = 14.0
+    current_per_speed_a: float = 0.6
+    design_wind_m_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("autopilot", self.autopilot, AUTOPILOTS)
@@ -123,6 +136,9 @@ class VehicleProfile:
         check_choice("aim", self.aim, AIM_SCHEMES)
         check_number("endurance_s", self.endurance_s, lo=0, lo_open=True)
         check_number("reserve_fraction", self.reserve_fraction, lo=0, hi=1, hi_open=True)
+        check_number("hover_current_a", self.hover_current_a, lo=0, hi=500, lo_open=True)
+        check_number("current_per_speed_a", self.current_per_speed_a, lo=0, hi=100)
+        check_number("design_wind_m_s", self.design_wind_m_s, lo=0, hi=30)
 
     @property
     def firmware_type(self) -> int:
@@ -136,7 +152,18 @@ class VehicleProfile:
             return self.photo_command
         return "digicam" if self.autopilot == "ardupilot" else "image_start_capture"
 
+    def current_a(self, airspeed_m_s: float) -> float:
+        """Battery current at ``airspeed_m_s`` (the energy model of the class docstring)."""
+        return self.hover_current_a + self.current_per_speed_a * max(0.0, float(airspeed_m_s))
+
+    @property
+    def capacity_mah(self) -> float:
+        """The battery's charge: ``endurance_s`` at ``cruise_speed_m_s`` in calm air."""
+        return self.current_a(self.cruise_speed_m_s) * self.endurance_s / 3.6
+
     @property
     def sortie_budget_s(self) -> float:
-        """Flight time one sortie may use: ``endurance_s * (1 - reserve_fraction)``."""
-        return self.endurance_s * (1.0 - self.reserve_fraction)
+        """Flight time one sortie may use: ``endurance_s * (1 - reserve_fraction)``, less
+        in wind: times ``I(cruise) / I(cruise + design_wind_m_s)``."""
+        derate = self.current_a(self.cruise_speed_m_s) / self.current_a(self.cruise_speed_m_s + self.design_wind_m_s)
+        return self.endurance_s * (1.0 - self.reserve_fraction) * derate

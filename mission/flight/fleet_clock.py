@@ -17,8 +17,11 @@ it leaves when its hold runs out): the others must catch up with that one::
     tau <- max(tau, min(tau + dt, min_i p_i + lead_s), max_committed p_c)
 
 A drone on a leg its horizontal speed controls, whose kinematics are known
-(:class:`Eta`: the distance left to its waypoint, its speed along the leg now), is
-told the speed that brings it there when the clock does (*arrival control*): the clock
+(:class:`Eta`: the distance left to its waypoint, its speed along the leg now), is, in
+the last ``arrival_window_s`` of flight before the clock reaches the waypoint, told the
+speed that brings it there when the clock does (*arrival control*; before that it
+follows the proportional law below, which keeps it where the plan has it at that
+time: the plan's separation is checked on those positions): the clock
 reaches the waypoint's planned arrival ``a_w`` in ``T* = (a_w - tau) / rho`` seconds of
 flight at its current rate, and the ratio is the one whose speed ``v`` flies the rest of
 the leg in ``T*`` (:func:`remaining_time_s`: speed up or slow down to ``v`` at the
@@ -90,6 +93,9 @@ class ClockParams:
     lead_s : how far the clock may run ahead of the slowest drone (s).
     gain_1_s : ratio per second of lag.
     rate_tau_s : time constant of the clock-rate estimate (flight s).
+    arrival_window_s : the arrival control takes over this many seconds of flight
+        before the clock reaches the waypoint's arrival (module docstring); before that,
+        the proportional law keeps the drone on the plan's positions in time.
     map_rate_tau_s : time constant of the slower rate estimate :attr:`FleetClock.map_rate`
         with which the drones' kinematics become progress (flight s; slower, so that the
         progress does not chase the rate it sets).
@@ -103,6 +109,7 @@ class ClockParams:
     gain_1_s: float = 0.5
     rate_tau_s: float = 1.0
     map_rate_tau_s: float = 4.0
+    arrival_window_s: float = 4.0
     ratio_min: float = 0.05
     ratio_max: float = 2.0
     deadband: float = 0.04
@@ -113,6 +120,7 @@ class ClockParams:
         check_number("gain_1_s", self.gain_1_s, lo=0, hi=10)
         check_number("rate_tau_s", self.rate_tau_s, lo=0, hi=600)
         check_number("map_rate_tau_s", self.map_rate_tau_s, lo=0, hi=600)
+        check_number("arrival_window_s", self.arrival_window_s, lo=0, hi=3600)
         check_number("ratio_min", self.ratio_min, lo=0, hi=1, lo_open=True)
         check_number("ratio_max", self.ratio_max, lo=1, hi=10)
         check_number("deadband", self.deadband, lo=0, hi=1)
@@ -279,6 +287,10 @@ class FleetClock:
         if e is None or not d.moving or e.plan_horiz_m_s <= 0 or e.horiz_share <= 0:
             return self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
         t_star = (e.arrive_s - self.tau_s) / max(self.rate, MIN_RATE)
+        if t_star > self.params.arrival_window_s:
+            # along the leg: keep to the plan's positions in time (the plan's separation
+            # is checked on them)
+            return self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
         if t_star <= 0:
             return self.params.ratio_max
         hi = e.line_speed_m_s(self.params.ratio_max)

@@ -9,7 +9,13 @@ share ``f`` of the leg's length becomes a planned time between the previous
 waypoint's departure and this one's arrival (:func:`mission.paths.timeline.leg_time_fraction`:
 the rest-to-rest speed profile of the plan). Within ``ARRIVE_RADIUS_M`` of the
 waypoint it stands in its hold: its progress is the planned arrival plus the flight time
-since it got there, at most the planned departure. Left out of the clock: a drone
+since it got there, at most the planned departure. On a leg the horizontal speed
+controls, with the drone's velocity known (GLOBAL_POSITION_INT's vx, vy, vz), the
+progress is the lesser of that and the kinematic one (:meth:`DroneProgress._eta_progress`:
+the planned arrival less the clock's rate times the drone's ETA at the clock's pace), and
+the drone's distance and speed along the leg go to the clock
+(:class:`mission.flight.fleet_clock.Eta`), which tells it the speed that arrives with
+the clock. Left out of the clock: a drone
 before its first leg, on its landing leg (not synchronised), or whose position is older
 than ``STALE_WALL_S`` (a lossy or lost link: it flies on at its last speed, and a lost
 link stops the fleet in :mod:`mission.flight.watch`).
@@ -256,7 +262,8 @@ class DroneProgress:
         ``clock_rate`` times the time the rest of the leg takes from the drone's speed
         along it now (the velocity's component; the distance left shrinks by it times
         the position's age) at the plan's line speed times ``clock_rate`` (the speed
-        the clock asks of a drone on time), braking onto the point at the vehicle's
+        the clock asks of a drone on time; the drone's own where it flies faster),
+        braking onto the point at the vehicle's
         acceleration (:func:`mission.flight.fleet_clock.remaining_time_s`). For a drone
         on the plan at rate 1 this is the plan's own profile; at another rate the
         braking is not stretched, as no autopilot stretches it; a drone slower than the
@@ -273,8 +280,9 @@ class DroneProgress:
         rho = max(clock_rate, MIN_RATE)
         t0, t1 = float(p.depart_s[leg - 1]), float(p.arrive_s[leg])
         self.eta = Eta(d, u, float(p.horiz_m[leg]) / length, float(p.speed_m_s[leg]), cap, t1, prof.accel_m_s2)
-        return float(np.clip(t1 - rho * remaining_time_s(d, u, self.eta.line_speed_m_s(rho), prof.accel_m_s2),
-                             t0, t1))
+        # at the clock's pace, or faster where the drone flies faster (catching up)
+        v_fly = min(max(self.eta.line_speed_m_s(rho), u), cap)
+        return float(np.clip(t1 - rho * remaining_time_s(d, u, v_fly, prof.accel_m_s2), t0, t1))
 
 
 @dataclass
@@ -380,6 +388,26 @@ class FormationKeeper:
             return False
         _, prog = entry
         return run.name in self.holding and 0 < prog.leg < len(prog.plan.enu) and bool(prog.plan.hold_safe[prog.leg])
+
+    def adopt_hold(self, run: DroneRun) -> bool:
+        """Take over a drone the watch paused at a hold-safe waypoint (its laggard caught
+        up): the clock resumes it so that its restarted hold ends when the clock lets it
+        go (:meth:`_hold_ahead`), instead of at once (a resume restarts the waypoint's
+        whole hold: at a viewpoint with an 8 s settle hold, 8 s late). False when it
+        does not stand there (the watch resumes it)."""
+        entry = self.drones.get(run.name)
+        if entry is None or not self.hold_ahead:
+            return False
+        _, prog = entry
+        w = prog.leg
+        # standing on the waypoint since before the pause (the clock leaves a paused
+        # drone out, its arrival is kept while its leg does not change)
+        if not (0 < w < len(prog.plan.enu) and prog.plan.hold_safe[w] and prog.arrived_at_s is not None
+                and w == run.waypoint_index() and not prog.plan.landing[w]):
+            return False
+        self.clock_holds[run.name] = "held"
+        self._hold_leg[run.name] = prog.leg
+        return True
 
     def step(self) -> dict[str, float]:
         """One update: progress of every drone, the clock, the commands due (sent in the

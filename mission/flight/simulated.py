@@ -29,8 +29,11 @@ VehicleProfile                             sim.VehicleConfig
 The simulated vehicles turn exactly as fast as the plan assumes, so the settle holds
 (:mod:`mission.paths.settle`) are flown at their tightest. The profile's mission-side
 fields (``min_speed_m_s``, ``hold_s``, ``photo_command``, ``aim``) reach the vehicle
-through the items; ``endurance_s`` and ``reserve_fraction`` are the planner's budget,
-while the simulated battery keeps its own model.
+through the items. The battery is the plan's (``hover_current_a``,
+``current_per_speed_a``, and a capacity that flies ``endurance_s`` at
+``cruise_speed_m_s`` in calm air, :attr:`VehicleProfile.capacity_mah`; the simulator's
+failsafe stays at its 20 %, below the plan's 25 % reserve): a sortie the planner
+budgets fits the simulated battery in the wind it was budgeted for.
 
 Fence: a vehicle set up for the plan, as an operator would (:func:`plan_fence_fields`):
 the simulator's default fence (120 m altitude, 500 m radius) is raised to what each
@@ -76,6 +79,10 @@ def envelope_fields(profile: VehicleProfile) -> dict[str, Any]:
     out: dict[str, Any] = {name: getattr(profile, name) for name in SAME_NAME_FIELDS}
     out["autopilot"] = profile.autopilot
     out["mount"] = profile.has_mount
+    # the plan's battery (VehicleProfile: endurance_s at cruise_speed_m_s in calm air)
+    out["hover_current_a"] = profile.hover_current_a
+    out["current_per_speed_a"] = profile.current_per_speed_a
+    out["capacity_mah"] = profile.capacity_mah
     if not profile.gimbal_yaw:
         out["gimbal_yaw_min_deg"] = out["gimbal_yaw_max_deg"] = 0.0
     return out

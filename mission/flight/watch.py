@@ -174,6 +174,9 @@ class SortieWatch:
         elif self.paused_by and (not laggards or caught_up):
             paused = [r for r in active if r.status == "paused" and not r.finished()]
             self.event("INFO", f"{', '.join(sorted(self.paused_by))} caught up; resuming")
+            if self.keeper is not None:
+                # standing in a hold: resumed by the clock, to leave on it
+                paused = [r for r in paused if not self.keeper.adopt_hold(r)]
             await self._command("resume", paused)
             for r in active:
                 r.status = "flying"

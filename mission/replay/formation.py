@@ -4,10 +4,12 @@ the logged tracks (:func:`departure_skew`).
 A drone's departure from waypoint k is found on its track, not in its autopilot's
 mission progress (which the simulator reports once per tick, 0.4-0.6 s of flight at a
 20-30x time warp): its positions are projected onto its own planned polyline
-(:func:`mission.paths.timeline.along_path_m`), and the first sample between
-``DEPART_MIN_M`` and half the next leg past the waypoint, within ``OFF_PATH_MAX_M`` of
-the path, gives the departure as its time less the time the plan's speed profile needs
-from rest to that distance (:func:`mission.paths.timeline.leg_time_fraction`: the drone
+(:func:`mission.paths.timeline.along_path_m`); from the first sample between
+``DEPART_FAR_M`` and half the next leg past the waypoint, within ``OFF_PATH_MAX_M`` of
+the path, back to where the track last crossed ``DEPART_MIN_M`` past it (interpolated
+between the two samples around it: an overshoot of the waypoint on arrival crosses it
+too, a hold earlier), the departure is that moment less the time the plan's speed
+profile needs from rest to ``DEPART_MIN_M`` (:func:`mission.paths.timeline.leg_time_fraction`: the drone
 accelerates at the envelope's rate whatever its leg speed, so the first metre takes
 about as long on every leg; without the correction a slow leg would look late).
 
@@ -36,6 +38,9 @@ from mission.replay.tracks import DroneTrack
 DEPART_MIN_M = 0.3
 #: ... and within this distance of the planned path (m).
 OFF_PATH_MAX_M = 3.0
+#: The drone has left when it is this far along the next leg (m): from there back to
+#: where it crossed DEPART_MIN_M (an overshoot on arrival crosses DEPART_MIN_M too).
+DEPART_FAR_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -78,17 +83,26 @@ def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
             nxt = s.enu[k + 1] - s.enu[k]
             length = float(np.linalg.norm(nxt))
             lo, hi = at[j] + DEPART_MIN_M, at[j] + max(DEPART_MIN_M, 0.5 * length)
-            idx = np.flatnonzero((along >= lo) & (along <= hi) & (off <= OFF_PATH_MAX_M))
+            far = min(hi, at[j] + max(DEPART_MIN_M, DEPART_FAR_M))
+            idx = np.flatnonzero((along >= far) & (along <= max(hi, far + DEPART_FAR_M)) & (off <= OFF_PATH_MAX_M))
             if not len(idx) or length <= DEPART_MIN_M:
                 continue
+            # the drone gone for good (past DEPART_FAR_M), back to where it crossed
+            # DEPART_MIN_M (an overshoot on arrival crosses it too, a hold earlier)
             i = int(idx[0])
+            while i > 0 and along[i - 1] >= lo:
+                i -= 1
+            t_cross = float(t[i])
+            if i > 0 and along[i] > along[i - 1]:
+                w = (lo - along[i - 1]) / (along[i] - along[i - 1])
+                t_cross = float(t[i - 1] + min(max(w, 0.0), 1.0) * (t[i] - t[i - 1]))
             horiz, dz = float(np.hypot(nxt[0], nxt[1])), float(nxt[2])
             v = s.speed_m_s[k + 1] if len(s.speed_m_s) == n and math.isfinite(s.speed_m_s[k + 1]) else 5.0
             kw = {"accel_m_s2": p.accel_m_s2, "climb_rate_m_s": p.climb_rate_m_s,
                   "descent_rate_m_s": p.descent_rate_m_s}
-            share = float(leg_time_fraction((along[i] - at[j]) / length, horiz, dz, v, **kw))
+            share = float(leg_time_fraction(DEPART_MIN_M / length, horiz, dz, v, **kw))
             since = share * float(leg_time_s(horiz, dz, v, **kw))
-            out[(s.index, k)] = t[i] - since - s.depart_s[k]
+            out[(s.index, k)] = t_cross - since - s.depart_s[k]
     return out
 
 

@@ -87,6 +87,8 @@ def test_bad_fields_name_file_and_field(tmp_path, section, field, value, needle)
         ("vehicle", "autopilot", "inav", "vehicle.autopilot: must be one of 'ardupilot', 'px4', got 'inav'"),
         ("vehicle", "cruise_speed_m_s", 12.0, "vehicle.cruise_speed_m_s: must be in (0, max_speed_m_s=10], got 12.0"),
         ("vehicle", "reserve_fraction", 1.0, "vehicle.reserve_fraction: must be in [0, 1), got 1.0"),
+        ("vehicle", "design_wind_m_s", 31, "vehicle.design_wind_m_s: must be in [0, 30], got 31"),
+        ("vehicle", "hover_current_a", 0, "vehicle.hover_current_a: must be in (0, 500], got 0"),
         ("vehicle", "gimbal_yaw", 1, "vehicle.gimbal_yaw: must be true or false, got 1"),
         ("vehicle", "endurance_s", float("nan"), "vehicle.endurance_s: must be a finite number in (0, inf), got nan"),
         ("origin", "lat_deg", 91, "origin.lat_deg: must be in [-90, 90], got 91"),

@@ -6,6 +6,8 @@ drone's progress (mission.flight.formation_keeper.DroneProgress) on a planned le
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -202,7 +204,7 @@ def test_cruise_for_time_inverts_remaining_time():
 
 def test_arrival_control_asks_the_speed_that_arrives_with_the_clock():
     from mission.flight.fleet_clock import Eta, remaining_time_s
-    c = FleetClock(P)
+    c = FleetClock(dataclasses.replace(P, arrival_window_s=60.0))
     # the clock at 10 s and rate 1; the waypoint is planned at 20 s: each drone is asked
     # the speed that flies its rest of the leg in 10 s, whatever it flies now
     c.tau_s, c.rate, c._last_s = 10.0, 1.0, 10.0
@@ -214,10 +216,23 @@ def test_arrival_control_asks_the_speed_that_arrives_with_the_clock():
         assert remaining_time_s(d.eta.remaining_m, 5.0, v, 2.5) == pytest.approx(10.0, abs=0.01), name
     assert c.ratio("near") < 1.0 < c.ratio("far")
     # at half the clock's rate the same planned 10 s are 20 s of flight: slower still
-    c2 = FleetClock(ClockParams(ratio_min=0.05))
+    c2 = FleetClock(ClockParams(ratio_min=0.05, arrival_window_s=60.0))
     c2.tau_s, c2.rate, c2._last_s = 10.0, 0.5, 10.0
     c2.update(10.0, {"near": drones["near"]})
     assert remaining_time_s(20.0, 5.0, c2.ratio("near") * 5.0, 2.5) == pytest.approx(20.0, abs=0.01)
+
+
+def test_arrival_control_only_near_the_arrival():
+    from mission.flight.fleet_clock import Eta
+    # 10 s of flight before the clock reaches the arrival, the window 4 s: the
+    # proportional law (rate + gain x lag) keeps the drone where the plan has it
+    c = FleetClock(P)
+    c.tau_s, c.rate, c._last_s = 10.0, 1.0, 10.0
+    c.update(10.0, {"a": DroneInput(9.0, True, 1, False, Eta(40.0, 5.0, 1.0, 5.0, np.inf, 20.0, 2.5))})
+    assert c.ratio("a") == pytest.approx(1.0 + P.gain_1_s * 1.0)
+    # 3 s before: the speed that arrives with the clock
+    c.update(17.0, {"a": DroneInput(16.9, True, 1, False, Eta(5.0, 5.0, 1.0, 5.0, np.inf, 20.0, 2.5))})
+    assert c.ratio("a") != pytest.approx(c.rate + P.gain_1_s * (c.tau_s - 16.9))
 
 
 def test_arrival_control_on_a_climb_capped_leg_asks_the_top_ratio_not_a_cliff():
@@ -226,7 +241,7 @@ def test_arrival_control_on_a_climb_capped_leg_asks_the_top_ratio_not_a_cliff():
     # plan's horizontal speed 5 m/s would be 16.7 m/s along the line: any ratio above
     # 0.09 flies the cap. Late: it is asked the top ratio, not the 0.09 that just reaches
     # the cap on paper
-    c = FleetClock(ClockParams(ratio_min=0.01))
+    c = FleetClock(ClockParams(ratio_min=0.01, arrival_window_s=60.0))
     c.tau_s, c.rate, c._last_s = 10.0, 1.0, 10.0
     e = Eta(20.0, 1.5, 0.3, 5.0, 1.5, 20.0, 2.5)
     assert e.line_speed_m_s(1.0) == 1.5 and e.line_speed_m_s(0.05) == pytest.approx(0.05 * 5.0 / 0.3)

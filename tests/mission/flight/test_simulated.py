@@ -62,6 +62,26 @@ def test_the_default_profile_sets_the_simulated_envelope():
     assert cfg.mount is p.has_mount is True
 
 
+def test_the_simulated_battery_is_the_plans_and_fits_its_budget():
+    """The simulator's battery is the plan's energy model with the capacity that flies
+    endurance_s at cruise in calm air; a sortie budgeted for a wind leaves the plan's
+    reserve at the current of cruising into that wind (the budget shrinks with it)."""
+    from sim.battery import Battery
+    p = VehicleProfile()
+    cfg = sim_vehicle_config(p)
+    assert (cfg.hover_current_a, cfg.current_per_speed_a) == (p.hover_current_a, p.current_per_speed_a) == (14.0, 0.6)
+    assert cfg.capacity_mah == pytest.approx((14.0 + 0.6 * 5.0) * 1200.0 / 3.6)
+    for wind in (0.0, 6.0):
+        q = VehicleProfile(design_wind_m_s=wind)
+        b = Battery(capacity_mah=sim_vehicle_config(q).capacity_mah, hover_current_a=14.0, current_per_speed_a=0.6)
+        # the whole budget flown at cruise into the design wind (the worst case it is for)
+        for _ in range(int(q.sortie_budget_s)):
+            b.step(1.0, airborne=True, armed=True, airspeed_m_s=q.cruise_speed_m_s + wind)
+        assert b.percent == pytest.approx(100 * q.reserve_fraction, abs=0.2)
+    assert VehicleProfile(design_wind_m_s=6.0).sortie_budget_s == pytest.approx(900.0 * 17.0 / 20.6)
+    assert VehicleProfile().sortie_budget_s == pytest.approx(900.0)
+
+
 def test_a_profile_with_a_yawing_gimbal_keeps_the_simulators_yaw_range():
     cfg = sim_vehicle_config(VehicleProfile(autopilot="px4", gimbal_yaw=True, gimbal_pitch_max_deg=20.0))
     assert cfg.autopilot == "px4"
