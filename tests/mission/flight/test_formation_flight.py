@@ -24,9 +24,10 @@ only with ``COLONY_SLOW_FLIGHTS=1`` (the end-to-end PX4 flight already flies the
 calm air; this one adds 27 s to CI).
 
 The 10 % packet-loss flight runs only with ``COLONY_LOSSY_FLIGHT=1``: at a 20x time warp
-one lost command costs MAVSDK's 0.5 s wall retry, 10 s of flight, and the flight
-measured 21-36 s of skew and 0.8-1.1 m of separation (required 5 m). It is the issue's
-acceptance test and fails today; it is left out of CI (50 s) until it can pass.
+one lost command costs MAVSDK's 0.5 s wall retry, 10 s of flight; it measured 21-36 s of
+skew and 0.8-1.1 m of separation (required 5 m) in the last round and failed at mission
+start (TIMEOUT after MAVSDK's retries) in this one. It is the issue's acceptance test and
+fails today; it is left out of CI (50 s) until it can pass.
 """
 
 from __future__ import annotations
