@@ -120,6 +120,33 @@ def _reached_takeoff_alt(run: DroneRun, alt_m: float) -> bool:
     return run.vehicle.state.rel_alt_m >= 0.9 * alt_m - 0.3
 
 
+#: Tries of a mission start whose answer did not come (a lossy link).
+START_TRIES = 3
+#: After a start reported failed, how long (wall s) the flight mode is watched for the
+#: vehicle having started (its status comes at 2 Hz of wall time, a lost one later).
+START_SETTLE_WALL_S = 1.2
+
+
+async def _start_mission(r: DroneRun) -> None:
+    """Start ``r``'s mission; on a lossy link the vehicle may have started and only the
+    answer was lost (its flight mode says so), or the command itself was lost (tried
+    again, up to :data:`START_TRIES` times). Raises the last FlightError."""
+    for attempt in range(START_TRIES):
+        try:
+            await r.vehicle.start_mission()
+            return
+        except FlightError as e:
+            try:
+                await r.vehicle.wait_for(lambda st: st.flight_mode == "MISSION", timeout_s=START_SETTLE_WALL_S,
+                                         what="MISSION")
+                log.info("%s (but the vehicle started its mission)", e)
+                return
+            except FlightError:
+                if attempt + 1 == START_TRIES or r.vehicle.inhibited:
+                    raise e from None
+                log.info("%s; trying again", e)
+
+
 class FleetFlight:
     """One fleet flight; see the module docstring for the flow.
 
@@ -396,7 +423,7 @@ class FleetFlight:
                 raise FlightError(f"take-off timed out: {', '.join(late)}")
             self._refresh()
             await asyncio.sleep(0.05)
-        res = await asyncio.gather(*(r.vehicle.start_mission() for r in runs), return_exceptions=True)
+        res = await asyncio.gather(*(_start_mission(r) for r in runs), return_exceptions=True)
         if self._stop.is_set():
             await self._abort_take_off(runs, asyncio.sleep(0))
         bad = [(r, e) for r, e in zip(runs, res) if isinstance(e, BaseException)]
