@@ -4,9 +4,9 @@ the logged tracks (:func:`departure_skew`).
 A drone's departure from waypoint k is found on its track, not in its autopilot's
 mission progress (which the simulator reports once per tick, 0.4-0.6 s of flight at a
 20-30x time warp): its positions are projected onto its own planned polyline
-(:func:`mission.paths.timeline.along_path_m`); from the first sample between
-``DEPART_FAR_M`` and half the next leg past the waypoint, within ``OFF_PATH_MAX_M`` of
-the path, back to where the track last crossed ``DEPART_MIN_M`` past it (interpolated
+(:func:`mission.paths.timeline.along_path_m`); from the first sample past
+``DEPART_FAR_M`` (at most half the next leg) and still on that leg, within
+``OFF_PATH_MAX_M`` of the path, back to where the track last crossed ``DEPART_MIN_M`` past it (interpolated
 between the two samples around it: an overshoot of the waypoint on arrival crosses it
 too, a hold earlier), the departure is that moment less the time the plan's speed
 profile needs from rest to ``DEPART_MIN_M`` (:func:`mission.paths.timeline.leg_time_fraction`: the drone
@@ -83,8 +83,10 @@ def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
             nxt = s.enu[k + 1] - s.enu[k]
             length = float(np.linalg.norm(nxt))
             lo, hi = at[j] + DEPART_MIN_M, at[j] + max(DEPART_MIN_M, 0.5 * length)
-            far = min(hi, at[j] + max(DEPART_MIN_M, DEPART_FAR_M))
-            idx = np.flatnonzero((along >= far) & (along <= max(hi, far + DEPART_FAR_M)) & (off <= OFF_PATH_MAX_M))
+            # anywhere on the next leg (a sparse or gappy track may skip a narrow window)
+            end = at[j] + length
+            far = min(max(hi, lo), at[j] + max(DEPART_MIN_M, DEPART_FAR_M), end)
+            idx = np.flatnonzero((along >= far) & (along <= end) & (off <= OFF_PATH_MAX_M))
             if not len(idx) or length <= DEPART_MIN_M:
                 continue
             # the drone gone for good (past DEPART_FAR_M), back to where it crossed
