@@ -284,13 +284,14 @@ class FleetClock:
     def _ratio(self, d: DroneInput) -> float:
         """The ratio the law asks of one drone, before the limits (module docstring)."""
         e = d.eta
+        proportional = self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
         if e is None or not d.moving or e.plan_horiz_m_s <= 0 or e.horiz_share <= 0:
-            return self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
+            return proportional
         t_star = (e.arrive_s - self.tau_s) / max(self.rate, MIN_RATE)
         if t_star > self.params.arrival_window_s:
             # along the leg: keep to the plan's positions in time (the plan's separation
             # is checked on them)
-            return self.rate + self.params.gain_1_s * (self.tau_s - d.progress_s)
+            return proportional
         if t_star <= 0:
             return self.params.ratio_max
         hi = e.line_speed_m_s(self.params.ratio_max)

@@ -124,6 +124,8 @@ class LegPlan:
     controllable : (n,) bool, the horizontal speed changes the leg's time (not a
         vertical leg, not the landing).
     landing : (n,) bool; hold_safe : (n,) bool; hold_s : (n,) float, the mission's holds.
+    line_cap_m_s : (n,) float, the line speed the climb or descent rate allows on the leg
+        into each waypoint (inf on a level leg; no horizontal speed lifts it).
     """
 
     enu: np.ndarray
@@ -136,6 +138,7 @@ class LegPlan:
     landing: np.ndarray
     hold_safe: np.ndarray
     hold_s: np.ndarray
+    line_cap_m_s: np.ndarray
 
 
 def leg_plan(run: DroneRun, profile: VehicleProfile) -> LegPlan | None:
@@ -162,7 +165,8 @@ def leg_plan(run: DroneRun, profile: VehicleProfile) -> LegPlan | None:
     controllable = (horiz > HORIZ_EPS_M) & (horiz >= MIN_HORIZONTAL_SHARE * length) & ~landing
     controllable[0] = False
     return LegPlan(enu, v, arrive, depart, horiz, dz, controllable, landing,
-                   np.array([bool(w.hold_safe) for w in wps]), np.array([float(w.hold_s) for w in wps]))
+                   np.array([bool(w.hold_safe) for w in wps]), np.array([float(w.hold_s) for w in wps]),
+                   line_speed_limits(horiz, dz, np.inf, 0.0, profile.climb_rate_m_s, profile.descent_rate_m_s)[0])
 
 
 @dataclass
@@ -274,9 +278,7 @@ class DroneProgress:
         u = max(0.0, float(self.vel_enu @ unit))
         age = max(0.0, now_s - self.last_pos_s) if math.isfinite(self.last_pos_s) else 0.0
         d = max(0.0, (1.0 - f) * length - u * age)
-        # the climb-rate cap of the line speed (no horizontal speed lifts it)
-        cap = float(line_speed_limits(p.horiz_m[leg], p.dz_m[leg], np.inf, 0.0, prof.climb_rate_m_s,
-                                      prof.descent_rate_m_s)[0])
+        cap = float(p.line_cap_m_s[leg])
         rho = max(clock_rate, MIN_RATE)
         t0, t1 = float(p.depart_s[leg - 1]), float(p.arrive_s[leg])
         self.eta = Eta(d, u, float(p.horiz_m[leg]) / length, float(p.speed_m_s[leg]), cap, t1, prof.accel_m_s2)

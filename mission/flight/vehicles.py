@@ -184,7 +184,7 @@ class VehicleState:
     attitude_time_s: float | None = None
     photos: int = 0
     #: ground velocity (north, east, down, m/s): GLOBAL_POSITION_INT's vx, vy, vz, read
-    #: raw (MAVSDK 4.1's velocity_ned stream lagged the position by seconds in flight)
+    #: raw, so that it is of the same message (the same instant) as the position
     vel_ned_m_s: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     last_seen: float = 0.0
     status_text: str = ""

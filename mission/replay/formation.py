@@ -85,7 +85,7 @@ def departures(tr: DroneTrack, p: PlannedDrone) -> dict[tuple[int, int], float]:
             lo, hi = at[j] + DEPART_MIN_M, at[j] + max(DEPART_MIN_M, 0.5 * length)
             # anywhere on the next leg (a sparse or gappy track may skip a narrow window)
             end = at[j] + length
-            far = min(max(hi, lo), at[j] + max(DEPART_MIN_M, DEPART_FAR_M), end)
+            far = min(hi, at[j] + max(DEPART_MIN_M, DEPART_FAR_M), end)
             idx = np.flatnonzero((along >= far) & (along <= end) & (off <= OFF_PATH_MAX_M))
             if not len(idx) or length <= DEPART_MIN_M:
                 continue

@@ -154,7 +154,7 @@ def _plan() -> LegPlan:
     return LegPlan(enu=enu, speed_m_s=np.array([5.0, 5.0, 5.0]), arrive_s=np.array([0.0, 12.0, 25.0]),
                    depart_s=np.array([0.0, 14.0, 27.0]), horiz_m=np.array([0.0, 50.0, 40.0]),
                    dz_m=np.zeros(n), controllable=np.array([False, True, True]), landing=np.zeros(n, bool),
-                   hold_safe=np.ones(n, bool), hold_s=np.array([0.0, 2.0, 2.0]))
+                   hold_safe=np.ones(n, bool), hold_s=np.array([0.0, 2.0, 2.0]), line_cap_m_s=np.full(n, np.inf))
 
 
 def test_progress_follows_the_planned_speed_profile_and_the_hold():

@@ -13,10 +13,11 @@ least the plan's required separation, the separation measured over at least
 MIN_MEASURED of the airborne time.
 
 The departure skew is printed, not asserted: the issue asks at most 1.0 s; with the
-arrival control this flight measured 0.8-1.3 s by the simulator on ArduCopter in quiet
-single runs and 1.2 s on PX4 (before it: 2.5-4.4 s and 2.3-6.8 s), but 4.3 s in one run
-beside the other test worker (the slowed drone makes 1.2 m/s over the ground for the
-plan's 5 on the headwind leg): a bound tight enough to mean something would be flaky. Issue 9 stays open on it. What the clock does hold in every run is asserted: the
+arrival control this flight measured 0.9-3.2 s by the simulator on ArduCopter in four
+quiet single runs and 0.9 s on PX4 in one (before it: 2.5-4.4 s and 2.3-6.8 s), but 4.3 s
+in one run beside the other test worker and 7.4 s in one CI run (the slowed drone makes
+1.2 m/s over the ground for the plan's 5 on the headwind leg): a bound tight enough to
+mean something would be flaky. Issue 9 stays open on it. What the clock does hold in every run is asserted: the
 flight completes, every drone got speed commands, the separation stays at or above the
 plan's required separation over the measured share of the flight. The PX4 flight runs
 only with ``COLONY_SLOW_FLIGHTS=1`` (the end-to-end PX4 flight already flies the clock in
